@@ -1,0 +1,183 @@
+"""Every default of LAP Face lives here, in frozen dataclasses.
+
+A config file (JSON) only overrides these values; an unknown key is an error
+(see :func:`from_dict`).  Nothing else in the package hard-codes a constant that
+belongs to the method.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field, fields, is_dataclass
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+
+SUPPORTED_TARGET_SIZES = (64, 128, 256)
+
+
+@dataclass(frozen=True)
+class RendererConfig:
+    """Camera and scene constants of Unsup3D (Wu et al. 2020), which LAP keeps."""
+
+    fov_deg: float = 10.0  # full field of view of the pinhole camera
+    min_depth: float = 0.9
+    max_depth: float = 1.1
+    border_depth: float = 1.05  # depth forced on a 2-pixel left/right border of the canonical map
+    rot_center_depth: float = 1.0  # rotations are about the point (0, 0, rot_center_depth)
+    xyz_rotation_range_deg: float = 60.0  # tanh output * this = Euler angles (x pitch, y yaw, z roll)
+    xy_translation_range: float = 0.1
+    z_translation_range: float = 0.0
+    # Lighting: ambient and diffuse in [0, 1], direction (lx, ly, 1) normalised.
+    light_xy_range: float = 1.0
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Widths and variants of the networks (paper sections 3 and 4)."""
+
+    nf: int = 16  # base width; the official LAP code uses 64
+    zdim: int = 128  # latent size of the view/light encoders; official 512
+    agg_channels: int = 128  # c, the channels of the aggregated ID code x_i
+    image_size: int = 64  # photos are resized to this for the aggregation, view, light and confidence nets
+    canonical_size: int = 64  # size of the ID-consistent a_c, d_c
+    target_sizes: tuple[int, ...] = (64, 128, 256)  # one attribute-refining network per output size
+    aggregation: str = "adaptive"  # "adaptive" (eq. 4, softmax weights) | "average" (ablation)
+    injection: str = "last3"  # "last3" (8x8, 4x4, 1x1; paper) | "full" | "vector" | "none"
+    filtered_connection: bool = True
+    refine_residual_scale: float = 0.5  # refiner predicts a tanh residual on the canonical raw maps
+
+    def __post_init__(self):
+        if self.aggregation not in ("adaptive", "average"):
+            raise ConfigError(f"network.aggregation must be 'adaptive' or 'average', not {self.aggregation!r}")
+        if self.injection not in ("last3", "full", "vector", "none"):
+            raise ConfigError(
+                f"network.injection must be one of 'last3', 'full', 'vector', 'none', not {self.injection!r}"
+            )
+        for s in self.target_sizes:
+            if s not in SUPPORTED_TARGET_SIZES:
+                raise ConfigError(f"target size {s} is not supported; choose from {SUPPORTED_TARGET_SIZES}")
+        if self.image_size != 64 or self.canonical_size != 64:
+            raise ConfigError("image_size and canonical_size are fixed at 64 in this release")
+        if self.nf < 4 or self.zdim < 8 or self.agg_channels < 8:
+            raise ConfigError("network widths are too small (nf >= 4, zdim >= 8, agg_channels >= 8)")
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Loss weights (paper eqs. 3 and 5, Unsup3D's perceptual term)."""
+
+    flip_weight: float = 0.5  # weight of the flipped branch (eq. 2 -> eq. 3 with sigma')
+    perceptual_weight: float = 1.0
+    perceptual: str = "structural"  # "structural" (multi-scale SSIM features, no weights) | "vgg16"
+    vgg16_path: str = ""  # a user-supplied torchvision VGG16 state dict (safetensors) for perceptual="vgg16"
+    relaxed_region_weight: float = 0.3  # M_re on eyes, brows and mouth (eq. 5)
+    use_relaxed: bool = True
+    # Documented deviation (see docs/training.md): on synthetic collections the ground-truth depth
+    # may guide the start of the curriculum; the weight fades to `depth_supervision_end`.
+    depth_supervision_start: float = 0.0
+    depth_supervision_end: float = 0.0
+    eps: float = 1e-7
+
+
+@dataclass(frozen=True)
+class SyntheticConfig:
+    image_size: int = 64
+    num_identities: int = 100000  # identity indices are seeds; held-out sets use a disjoint range
+    heldout_offset: int = 10_000_000
+
+
+@dataclass(frozen=True)
+class StageConfig:
+    name: str = "aggregate"  # "aggregate" | "personalize" | "joint"
+    steps: int = 1000
+    lr: float = 1e-4
+    difficulty_start: float = 0.0  # curriculum: linear from start to end over the stage
+    difficulty_end: float = 1.0
+    target_size: int = 64
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    batch_identities: int = 8
+    min_set: int = 1
+    max_set: int = 6
+    seed: int = 0
+    threads: int = 0  # 0 = torch default
+    log_every: int = 20
+    sample_every: int = 500
+    checkpoint_every: int = 200
+    curriculum: bool = True
+    single_image: bool = False  # Unsup3D-re: no aggregation across photos, no personalisation
+    stages: tuple[StageConfig, ...] = (
+        StageConfig("aggregate", 3000, 1e-4, 0.0, 1.0, 64),
+        StageConfig("personalize", 1000, 1e-4, 0.5, 1.0, 64),
+        StageConfig("joint", 500, 1e-4, 1.0, 1.0, 64),
+    )
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    renderer: RendererConfig = field(default_factory=RendererConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+
+
+@dataclass(frozen=True)
+class Config:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
+
+
+def _build(cls, data: Any, where: str):
+    if not is_dataclass(cls):
+        return data
+    if isinstance(data, cls):
+        return data
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where or 'config'} must be a mapping, got {type(data).__name__}")
+    known = {f.name: f for f in fields(cls)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ConfigError(f"unknown config key(s) {unknown} in {where or 'config'}; known: {sorted(known)}")
+    kwargs = {}
+    defaults = cls()
+    for name, value in data.items():
+        f = known[name]
+        default = getattr(defaults, name)
+        sub = f"{where}.{name}" if where else name
+        if is_dataclass(default):
+            kwargs[name] = _build(type(default), value, sub)
+        elif name == "stages":
+            kwargs[name] = tuple(_build(StageConfig, v, f"{sub}[{i}]") for i, v in enumerate(value))
+        elif isinstance(default, tuple):
+            kwargs[name] = tuple(value)
+        else:
+            kwargs[name] = value
+    try:
+        return dataclasses.replace(defaults, **kwargs)
+    except TypeError as exc:  # pragma: no cover - defensive
+        raise ConfigError(f"bad value in {where or 'config'}: {exc}") from exc
+
+
+def from_dict(data: dict, cls=Config):
+    """Build ``cls`` from nested overrides; unknown keys raise :class:`ConfigError`."""
+    return _build(cls, data, "")
+
+
+def to_dict(cfg) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def load_config(path: str | Path) -> Config:
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{path}: config file not found") from exc
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: not valid JSON ({exc})") from exc
+    return from_dict(data)
