@@ -1,0 +1,180 @@
+"""Find the face in a photo and cut the square crop the model expects.
+
+Detection uses OpenCV's Haar cascades (shipped inside opencv-python-headless < 5): the frontal
+cascade first, the profile cascade (on the photo and its mirror image) only when no frontal face is
+found.  The crop rule that turns a detector box into the model's framing is documented in
+docs/reconstruct.md; its constants are ``CROP_SCALE`` and ``CROP_OFFSET``.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from .errors import LapError, NoFaceError
+from .results import Crop
+
+# Crop rule: side = CROP_SCALE * haar_width, centre = haar_centre + CROP_OFFSET * haar_width.
+# Calibrated so that the face oval spans ~80% of the crop width, centred, eyes a little above the
+# middle: the framing of the synthetic training faces (docs/data.md) and of Unsup3D's CelebA crops.
+CROP_SCALE = 1.25
+CROP_OFFSET = (0.0, 0.06)  # (x, y) in units of the Haar box width; +y moves the crop down
+
+# The Haar detector is run on a copy resized into this range: faster on big photos, and able to
+# see a face that fills a small, already-cropped photo (its smallest window is 24 px).
+DETECT_MAX_SIDE = 800
+DETECT_MIN_SIDE = 240
+MIN_FACE_FRACTION = 0.08  # ignore detections narrower than this fraction of the photo's short side
+SMALL_FACE_PX = 48  # a face narrower than this (original pixels) gets a "blurry result" warning
+
+
+class FaceBox(NamedTuple):
+    """A detector box in original pixels."""
+
+    x: float
+    y: float
+    w: float
+    h: float
+    kind: str  # "frontal" | "profile"
+
+    @property
+    def area(self) -> float:
+        return self.w * self.h
+
+
+@cache
+def _cascade(name: str) -> cv2.CascadeClassifier:
+    path = cv2.data.haarcascades + name
+    cascade = cv2.CascadeClassifier(path)
+    if cascade.empty():
+        raise LapError(f"{path}: OpenCV's Haar cascade is missing; reinstall opencv-python-headless<5")
+    return cascade
+
+
+def detect_faces(image: np.ndarray) -> list[FaceBox]:
+    """All faces in an (H, W, 3) [0, 1] image, largest first; profile faces only if no frontal one."""
+    grey, scale = _detector_input(image)
+    boxes = _run_cascade("haarcascade_frontalface_default.xml", grey, "frontal")
+    if not boxes:
+        boxes = _run_cascade("haarcascade_profileface.xml", grey, "profile")
+        mirrored = _run_cascade("haarcascade_profileface.xml", grey[:, ::-1].copy(), "profile")
+        width = grey.shape[1]
+        boxes += [b._replace(x=width - b.x - b.w) for b in mirrored]
+    boxes = [FaceBox(b.x / scale, b.y / scale, b.w / scale, b.h / scale, b.kind) for b in boxes]
+    return sorted(boxes, key=lambda b: b.area, reverse=True)
+
+
+def _detector_input(image: np.ndarray) -> tuple[np.ndarray, float]:
+    height, width = image.shape[:2]
+    scale = min(1.0, DETECT_MAX_SIDE / max(height, width))
+    if min(height, width) * scale < DETECT_MIN_SIDE:
+        scale = DETECT_MIN_SIDE / min(height, width)
+    grey = cv2.cvtColor((np.clip(image, 0, 1) * 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
+    if scale != 1.0:
+        size = (max(1, round(width * scale)), max(1, round(height * scale)))
+        grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+        scale = grey.shape[1] / width
+    # Equalising makes the cascade far less sensitive to exposure (dark or washed-out photos).
+    return cv2.equalizeHist(grey), scale
+
+
+def _run_cascade(name: str, grey: np.ndarray, kind: str) -> list[FaceBox]:
+    min_side = max(24, int(MIN_FACE_FRACTION * min(grey.shape)))
+    found = _cascade(name).detectMultiScale(
+        grey, scaleFactor=1.1, minNeighbors=5, minSize=(min_side, min_side)
+    )
+    return [
+        FaceBox(float(x), float(y), float(w), float(h), kind)
+        for (x, y, w, h) in np.asarray(found).reshape(-1, 4)
+    ]
+
+
+def crop_box_from_face(face: FaceBox) -> tuple[int, int, int, int]:
+    """The square crop (x0, y0, x1, y1), in original pixels, that frames ``face`` like the training data."""
+    side = max(1, round(CROP_SCALE * face.w))
+    cx = face.x + face.w / 2 + CROP_OFFSET[0] * face.w
+    cy = face.y + face.h / 2 + CROP_OFFSET[1] * face.w
+    x0, y0 = round(cx - side / 2), round(cy - side / 2)
+    return (x0, y0, x0 + side, y0 + side)
+
+
+def centre_square_box(width: int, height: int) -> tuple[int, int, int, int]:
+    side = min(width, height)
+    x0, y0 = (width - side) // 2, (height - side) // 2
+    return (x0, y0, x0 + side, y0 + side)
+
+
+def crop_matrix(box: tuple[int, int, int, int], size: int) -> np.ndarray:
+    """(3, 3) matrix taking crop pixel centres (u, v, 1) at crop size ``size`` to original pixels.
+
+    Pixel centres are aligned (cv2.resize's convention): crop pixel u covers original
+    [x0 + u * k, x0 + (u + 1) * k) with k = side / size, so its centre is x0 + (u + 0.5) * k - 0.5.
+    """
+    x0, y0, x1, _ = box
+    k = (x1 - x0) / size
+    return np.array(
+        [[k, 0.0, x0 + 0.5 * k - 0.5], [0.0, k, y0 + 0.5 * k - 0.5], [0.0, 0.0, 1.0]], dtype=np.float64
+    )
+
+
+def cut_square(image: np.ndarray, box: tuple[int, int, int, int], size: int) -> np.ndarray:
+    """The ``box`` of ``image`` resized to (size, size, 3); parts past the border repeat the edge pixels."""
+    height, width = image.shape[:2]
+    x0, y0, x1, y1 = box
+    inside = image[max(y0, 0) : min(y1, height), max(x0, 0) : min(x1, width)]
+    if inside.size == 0:  # the box lies wholly outside: repeat the nearest edge pixel
+        inside = image[
+            np.clip(y0, 0, height - 1) : np.clip(y0, 0, height - 1) + 1,
+            np.clip(x0, 0, width - 1) : np.clip(x0, 0, width - 1) + 1,
+        ]
+        pads = (0, y1 - y0 - 1, 0, x1 - x0 - 1)
+    else:
+        pads = (max(0, -y0), max(0, y1 - height), max(0, -x0), max(0, x1 - width))
+    if any(pads):
+        inside = cv2.copyMakeBorder(np.ascontiguousarray(inside), *pads, borderType=cv2.BORDER_REPLICATE)
+    side = x1 - x0
+    interpolation = cv2.INTER_AREA if side > size else cv2.INTER_CUBIC
+    crop = cv2.resize(np.ascontiguousarray(inside), (size, size), interpolation=interpolation)
+    return np.clip(crop, 0.0, 1.0).astype(np.float32)
+
+
+def detect_and_crop(
+    image: np.ndarray, size: int, path: str | None = None, detect: bool = True
+) -> tuple[np.ndarray, Crop]:
+    """Crop the (largest) face of ``image`` to (size, size, 3) float32 in [0, 1], with its :class:`Crop`.
+
+    ``detect=False`` takes the photo as already framed and uses its centre square.  Raises
+    :class:`NoFaceError` (naming ``path``) when detection finds no face.
+    """
+    name = path if path is not None else "<array>"
+    height, width = image.shape[:2]
+    warnings: list[str] = []
+    if detect:
+        faces = detect_faces(image)
+        if not faces:
+            raise NoFaceError(
+                name, "no face found (try a frontal photo, or --no-detect for an already-cropped face)"
+            )
+        face = faces[0]
+        if len(faces) > 1:
+            warnings.append(f"{name}: {len(faces)} faces found; using the largest")
+        if face.kind == "profile":
+            warnings.append(f"{name}: no frontal face found; using a profile detection")
+        if face.w < SMALL_FACE_PX:
+            warnings.append(f"{name}: the face is only {face.w:.0f} pixels wide; the result will be blurry")
+        box = crop_box_from_face(face)
+    else:
+        box = centre_square_box(width, height)
+    crop = cut_square(image, box, size)
+    info = Crop(
+        path=name,
+        box=tuple(int(v) for v in box),
+        original_size=(width, height),
+        crop_to_original=crop_matrix(box, size),
+        detected=detect,
+        warnings=tuple(warnings),
+    )
+    return crop, info

@@ -1,0 +1,1 @@
+"""A corpus of awkward and broken photos, generated on demand (nothing binary is committed)."""
