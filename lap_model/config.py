@@ -47,6 +47,7 @@ class NetworkConfig:
     aggregation: str = "adaptive"  # "adaptive" (eq. 4, softmax weights) | "average" (ablation)
     injection: str = "last3"  # "last3" (8x8, 4x4, 1x1; paper) | "full" | "vector" | "none"
     filtered_connection: bool = True
+    refiner_max_mult: int = 4  # the refiners' widest layer is nf * this (keeps the shipped file small)
     refine_residual_scale: float = 0.5  # refiner predicts a tanh residual on the canonical raw maps
 
     def __post_init__(self):

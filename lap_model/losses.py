@@ -1,0 +1,218 @@
+"""Losses of LAP: equation 3 (confidence-calibrated L1) and its flipped form, equation 5 (the relaxed
+consistency loss), and a structural term standing in for Unsup3D's VGG perceptual loss.
+
+Why a structural term: no VGG weights can be downloaded here, and a VGG16-to-relu3_3 pass costs
+about 0.76 GMAC per 64 px image (several seconds a training step on a 2-core CPU).  The default
+``perceptual="structural"`` uses a per-pixel SSIM dissimilarity map (no weights, ~1 % of a step),
+calibrated by the structural confidence map exactly as Unsup3D calibrates its perceptual term.
+``perceptual="vgg16"`` loads a user-supplied torchvision VGG16 state dict (safetensors) instead.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .config import LossConfig
+from .errors import ConfigError
+
+SQRT2 = math.sqrt(2.0)
+
+
+def calibrated_l1(recon, image, sigma, mask=None, eps: float = 1e-7):
+    """Equation 3.  recon, image (B, C, H, W); sigma (B, 1, H, W) > 0; mask (B, 1, H, W) or None.
+
+    L = 1/|Omega| * sum over the mask (pixels and channels) of ln(sqrt(2) sigma) + sqrt(2) |I^ - I| / sigma
+    which is -1/|Omega| sum ln( 1/(sqrt2 sigma) exp(-sqrt2 |I^ - I| / sigma) ).
+    """
+    sigma = sigma + eps
+    per = torch.log(SQRT2 * sigma) + SQRT2 * (recon - image).abs() / sigma
+    if mask is None:
+        return per.mean()
+    mask = mask.to(per.dtype).expand_as(per)
+    return (per * mask).sum() / mask.sum().clamp_min(1.0)
+
+
+def relaxed_consistency(recon, image, sigma, relaxed_mask, valid=None, eps: float = 1e-7):
+    """Equation 5.  relaxed_mask M_re (B, 1, H, W): face 1, background 0, eyes/brows/mouth 0.3.
+
+    L = 1/|M_re| * sum of ln(sqrt(2) sigma) + sqrt(2) |M_re (I^ - I)| / sigma, the sum taken over the
+    valid pixels (and channels) and |M_re| the sum of M_re over the same elements.
+    """
+    sigma = sigma + eps
+    m = relaxed_mask.to(recon.dtype).expand_as(recon)
+    per = torch.log(SQRT2 * sigma) + SQRT2 * (m * (recon - image)).abs() / sigma
+    v = torch.ones_like(per) if valid is None else valid.to(per.dtype).expand_as(per)
+    return (per * v).sum() / (m * v).sum().clamp_min(1.0)
+
+
+def relaxed_mask_from_regions(regions: torch.Tensor, region_weight: float) -> torch.Tensor:
+    """Region labels (B, H, W) uint8: 0 background, 1 face, 2 eyes, 3 brows, 4 mouth -> M_re (B, 1, H, W)."""
+    m = torch.zeros(regions.shape, dtype=torch.float32, device=regions.device)
+    m = torch.where(regions == 1, torch.ones_like(m), m)
+    m = torch.where(regions >= 2, torch.full_like(m, region_weight), m)
+    return m[:, None]
+
+
+def _gaussian_window(size: int, sigma: float, device, dtype) -> torch.Tensor:
+    x = torch.arange(size, device=device, dtype=dtype) - (size - 1) / 2
+    g = torch.exp(-(x**2) / (2 * sigma**2))
+    g = g / g.sum()
+    return (g[:, None] * g[None, :])[None, None]
+
+
+def dssim_map(a: torch.Tensor, b: torch.Tensor, window: int = 7, sigma: float = 1.5) -> torch.Tensor:
+    """Per-pixel structural dissimilarity (1 - SSIM) / 2 of images in [-1, 1].  (B, C, H, W) -> (B, 1, H, W)."""
+    a = a / 2 + 0.5
+    b = b / 2 + 0.5
+    c = a.shape[1]
+    w = _gaussian_window(window, sigma, a.device, a.dtype).expand(c, 1, window, window)
+    pad = window // 2
+    blur = lambda x: F.conv2d(F.pad(x, (pad,) * 4, mode="replicate"), w, groups=c)  # noqa: E731
+    mu_a, mu_b = blur(a), blur(b)
+    var_a = blur(a * a) - mu_a**2
+    var_b = blur(b * b) - mu_b**2
+    cov = blur(a * b) - mu_a * mu_b
+    c1, c2 = 0.01**2, 0.03**2
+    ssim = ((2 * mu_a * mu_b + c1) * (2 * cov + c2)) / ((mu_a**2 + mu_b**2 + c1) * (var_a + var_b + c2))
+    return ((1 - ssim) / 2).mean(1, keepdim=True)
+
+
+class VGG16Features(nn.Module):
+    """torchvision's VGG16 ``features`` up to relu3_3 (keys ``features.N.weight``), weights supplied by the user."""
+
+    def __init__(self):
+        super().__init__()
+        cfg = [64, 64, "M", 128, 128, "M", 256, 256, 256]
+        layers: list[nn.Module] = []
+        cin = 3
+        for v in cfg:
+            if v == "M":
+                layers.append(nn.MaxPool2d(2))
+            else:
+                layers += [nn.Conv2d(cin, v, 3, padding=1), nn.ReLU(inplace=False)]
+                cin = v
+        self.features = nn.Sequential(*layers)
+        self.register_buffer("mean", torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1))
+        self.register_buffer("std", torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1))
+
+    def forward(self, image):  # (B, 3, H, W) in [-1, 1] -> (B, 256, H/4, W/4)
+        return self.features(((image / 2 + 0.5) - self.mean) / self.std)
+
+
+@lru_cache(maxsize=2)
+def load_vgg16(path: str) -> VGG16Features:
+    from safetensors.torch import load_file
+
+    if not path:
+        raise ConfigError("loss.perceptual='vgg16' needs loss.vgg16_path, a VGG16 state dict in safetensors")
+    try:
+        state = load_file(path)
+    except Exception as exc:  # noqa: BLE001 - any failure is reported with the file name
+        raise ConfigError(f"{path}: cannot read a VGG16 safetensors file ({exc})") from exc
+    net = VGG16Features()
+    wanted = {k for k in net.state_dict() if k.startswith("features.")}
+    missing = wanted - set(state)
+    if missing:
+        raise ConfigError(f"{path}: not a torchvision VGG16 state dict (missing {sorted(missing)[:3]} ...)")
+    net.load_state_dict({k: state[k] for k in wanted}, strict=False)
+    net.eval().requires_grad_(False)
+    return net
+
+
+def structural_term(recon, image, sigma, valid, cfg: LossConfig):
+    """Unsup3D's calibrated perceptual form  e / (2 sigma^2) + ln sigma  at 1/4 resolution.
+
+    recon, image (B, 3, H, W); sigma (B, 1, H/4, W/4); valid (B, 1, H, W) bool.
+    e is the pooled DSSIM map ("structural") or the mean squared VGG16 relu3_3 difference ("vgg16").
+    """
+    if cfg.perceptual == "structural":
+        err = F.avg_pool2d(dssim_map(recon, image), 4)
+    elif cfg.perceptual == "vgg16":
+        net = load_vgg16(cfg.vgg16_path).to(recon.device)
+        err = (net(recon) - net(image)).pow(2).mean(1, keepdim=True)
+    else:
+        raise ConfigError(f"loss.perceptual must be 'structural' or 'vgg16', not {cfg.perceptual!r}")
+    valid_small = -F.max_pool2d(-valid.to(err.dtype), 4)  # a cell counts only if all its pixels are valid
+    per = err / (2 * sigma**2 + cfg.eps) + torch.log(sigma + cfg.eps)
+    return (per * valid_small).sum() / valid_small.sum().clamp_min(1.0)
+
+
+def _branch_losses(recon, recon_flip, image, conf, conf_struct, valid, relaxed, cfg: LossConfig):
+    """Eq. 3 or eq. 5 for the plain and flipped branches, plus the structural term.  All (M, ...) flat."""
+    valid = valid[:, None]
+    if relaxed is not None:
+        photo = relaxed_consistency(recon, image, conf[:, :1], relaxed, valid, cfg.eps)
+        photo_flip = relaxed_consistency(recon_flip, image, conf[:, 1:], relaxed, valid, cfg.eps)
+    else:
+        photo = calibrated_l1(recon, image, conf[:, :1], valid, cfg.eps)
+        photo_flip = calibrated_l1(recon_flip, image, conf[:, 1:], valid, cfg.eps)
+    terms = {"photo": photo, "photo_flip": photo_flip}
+    if cfg.perceptual_weight > 0:
+        terms["struct"] = structural_term(recon, image, conf_struct[:, :1], valid, cfg)
+        terms["struct_flip"] = structural_term(recon_flip, image, conf_struct[:, 1:], valid, cfg)
+    return terms
+
+
+def _weighted_sum(terms: dict, cfg: LossConfig) -> torch.Tensor:
+    total = terms["photo"] + cfg.flip_weight * terms["photo_flip"]
+    if "struct" in terms:
+        total = total + cfg.perceptual_weight * (terms["struct"] + cfg.flip_weight * terms["struct_flip"])
+    return total
+
+
+def aggregation_loss(out, photos, set_mask, cfg: LossConfig, regions=None):
+    """Stage 1: every photo of the set rebuilt from (a_c, d_c); eq. 5 where region labels exist.
+
+    photos (B, N, 3, S, S); set_mask (B, N); regions (B, N, S, S) or None.  Returns (total, terms).
+    """
+    keep = set_mask.flatten()
+    flat = lambda x: x.flatten(0, 1)[keep]  # noqa: E731
+    relaxed = None
+    if regions is not None and cfg.use_relaxed:
+        relaxed = relaxed_mask_from_regions(flat(regions), cfg.relaxed_region_weight)
+    elif regions is not None:
+        relaxed = None  # the "w/o RCL" ablation: plain eq. 3
+    terms = _branch_losses(
+        flat(out.recon), flat(out.recon_flip), flat(photos), flat(out.conf), flat(out.conf_struct),
+        flat(out.recon_mask), relaxed, cfg,
+    )
+    return _weighted_sum(terms, cfg), terms
+
+
+def personalization_loss(out, target, cfg: LossConfig):
+    """Stage 2: eq. 3 and its flipped form on the target rebuilt from (a_t, d_t).  target (B, 3, R, R)."""
+    terms = _branch_losses(
+        out.target_recon, out.target_recon_flip, target, out.target_conf, out.target_conf_struct,
+        out.target_mask, None, cfg,
+    )
+    return _weighted_sum(terms, cfg), terms
+
+
+def depth_supervision(out, gt_canonical_depth: torch.Tensor) -> torch.Tensor:
+    """Documented deviation: L1 between d_c and the synthetic ground-truth canonical depth where it is finite.
+
+    gt (B, S, S) with NaN outside the face.
+    """
+    finite = torch.isfinite(gt_canonical_depth)
+    gt = torch.nan_to_num(gt_canonical_depth, nan=0.0)
+    return ((out.canon_depth - gt).abs() * finite).sum() / finite.sum().clamp_min(1)
+
+
+def unsupervised_loss(out, photos, target, loss_cfg: LossConfig, set_mask=None, regions=None, stage="joint"):
+    """The paper's unsupervised objective for a stage ("aggregate", "personalize" or "joint").
+
+    Used by training and by per-subject refinement at test time.  Returns a scalar tensor.
+    """
+    if set_mask is None:
+        set_mask = torch.ones(photos.shape[:2], dtype=torch.bool, device=photos.device)
+    total = photos.new_zeros(())
+    if stage in ("aggregate", "joint"):
+        total = total + aggregation_loss(out, photos, set_mask, loss_cfg, regions)[0]
+    if stage in ("personalize", "joint"):
+        total = total + personalization_loss(out, target, loss_cfg)[0]
+    return total

@@ -1,0 +1,234 @@
+"""The LAP model: aggregate an ID-consistent face from N photos, then personalise it to a target.
+
+``LAPModel.forward`` returns a :class:`LAPOutput` and stores nothing on ``self``.
+Shapes: B identities, N photos a set (padded sets carry ``set_mask``), S = 64 (the size the
+aggregation, view, light and confidence nets see), R = the target size (64, 128 or 256).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .config import ModelConfig, RendererConfig
+from .errors import ConfigError
+from .networks import (
+    AttributeRefiner,
+    CodeDecoder,
+    ConfidenceNet,
+    InjectionEncoder,
+    MultiLevelEncoder,
+    VectorEncoder,
+    aggregate,
+)
+from .renderer import Renderer
+
+
+@dataclass
+class LAPOutput:
+    """What one forward pass says.  Images are in [-1, 1]; depth in model units."""
+
+    canon_depth: torch.Tensor  # (B, S, S) d_c
+    canon_albedo: torch.Tensor  # (B, 3, S, S) a_c
+    weights_albedo: torch.Tensor  # (B, N, c) normalised channel weights of eq. 4 (0 for padding)
+    weights_depth: torch.Tensor  # (B, N, c)
+    photo_weights: torch.Tensor  # (B, N) mean channel weight per photo, sums to 1 over the set
+    view: torch.Tensor  # (B, N, 6) raw viewpoint (tanh) of every photo
+    light: torch.Tensor  # (B, N, 4) raw light (tanh) of every photo
+    conf: torch.Tensor  # (B, N, 2, S, S) sigma, sigma' for eq. 3 / eq. 5
+    conf_struct: torch.Tensor  # (B, N, 2, S/4, S/4) for the structural term
+    recon: torch.Tensor | None  # (B, N, 3, S, S) each photo rebuilt from (a_c, d_c) - eq. 1
+    recon_flip: torch.Tensor | None  # (B, N, 3, S, S) the same from the flipped (a_c', d_c') - eq. 2
+    recon_mask: torch.Tensor | None  # (B, N, S, S) bool, valid pixels of both
+    target_index: torch.Tensor  # (B,) long
+    target_depth: torch.Tensor  # (B, R, R) d_t
+    target_albedo: torch.Tensor  # (B, 3, R, R) a_t
+    target_normal: torch.Tensor  # (B, R, R, 3)
+    target_shading: torch.Tensor  # (B, 1, R, R) in the canonical frame
+    target_view: torch.Tensor  # (B, 6)
+    target_light: torch.Tensor  # (B, 4)
+    target_conf: torch.Tensor  # (B, 2, R, R)
+    target_conf_struct: torch.Tensor  # (B, 2, R/4, R/4)
+    target_recon: torch.Tensor  # (B, 3, R, R)
+    target_recon_flip: torch.Tensor  # (B, 3, R, R)
+    target_mask: torch.Tensor  # (B, R, R) bool
+    target_view_depth: torch.Tensor  # (B, R, R) depth in the target photo's view (fill outside the mask)
+    attention: tuple[torch.Tensor, ...]  # filtered-connection masks A of the depth refiner, (B, 1, h, w)
+
+
+def rescale_depth(normalised: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
+    """[-1, 1] -> [min_depth, max_depth]."""
+    return (1 + normalised) / 2 * cfg.max_depth + (1 - normalised) / 2 * cfg.min_depth
+
+
+def normalise_depth(depth: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
+    """[min_depth, max_depth] -> [-1, 1]; the inverse of :func:`rescale_depth`."""
+    return (2 * depth - cfg.max_depth - cfg.min_depth) / (cfg.max_depth - cfg.min_depth)
+
+
+def apply_border(depth: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
+    """Unsup3D pins a 2-pixel left/right border to ``border_depth`` so the mesh edge stays behind the face."""
+    w = depth.shape[-1]
+    border = torch.zeros_like(depth)
+    border[..., :2] = 1
+    border[..., w - 2 :] = 1
+    return depth * (1 - border) + border * cfg.border_depth
+
+
+def depth_from_raw(raw: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
+    """Unsup3D's depth head: mean-centre the raw map, tanh, rescale, border.  (B, H, W) -> (B, H, W)."""
+    centred = raw - raw.flatten(1).mean(1)[:, None, None]
+    return apply_border(rescale_depth(torch.tanh(centred), cfg), cfg)
+
+
+class LAPModel(nn.Module):
+    def __init__(self, cfg: ModelConfig | None = None):
+        super().__init__()
+        cfg = cfg or ModelConfig()
+        self.cfg = cfg
+        n = cfg.network
+        self.view_net = VectorEncoder(6, n.nf, n.zdim)
+        self.light_net = VectorEncoder(4, n.nf, n.zdim)
+        self.conf_net = ConfidenceNet(n.nf, n.zdim)
+        self.albedo_encoder = MultiLevelEncoder(n.nf, n.zdim, n.agg_channels)
+        self.depth_encoder = MultiLevelEncoder(n.nf, n.zdim, n.agg_channels)
+        self.albedo_decoder = CodeDecoder(n.agg_channels, 3, n.nf)
+        self.depth_decoder = CodeDecoder(n.agg_channels, 1, n.nf)
+        self.albedo_injection = InjectionEncoder(n.nf, n.zdim)
+        self.depth_injection = InjectionEncoder(n.nf, n.zdim)
+        self.albedo_refiners = nn.ModuleDict({str(s): AttributeRefiner(3, s, n) for s in n.target_sizes})
+        self.depth_refiners = nn.ModuleDict({str(s): AttributeRefiner(1, s, n) for s in n.target_sizes})
+        self.renderer = Renderer(cfg.renderer)
+
+    # groups of parameters, for the training stages of section 4.3
+    def aggregation_parameters(self):
+        for m in (self.view_net, self.light_net, self.conf_net, self.albedo_encoder, self.depth_encoder,
+                  self.albedo_decoder, self.depth_decoder):
+            yield from m.parameters()
+
+    def personalization_parameters(self):
+        for m in (self.albedo_injection, self.depth_injection, self.albedo_refiners, self.depth_refiners):
+            yield from m.parameters()
+
+    def _check_inputs(self, photos: torch.Tensor, resolution: int, set_mask):
+        if photos.dim() != 5 or photos.shape[2] != 3:
+            raise ConfigError(f"photos must be (B, N, 3, S, S), got {tuple(photos.shape)}")
+        if photos.shape[1] == 0:
+            raise ConfigError("a photo set needs at least one photo (N = 0 given)")
+        s = self.cfg.network.image_size
+        if photos.shape[-2:] != (s, s):
+            raise ConfigError(f"photos must be {s}x{s}, got {tuple(photos.shape[-2:])}")
+        if str(resolution) not in self.albedo_refiners:
+            raise ConfigError(
+                f"resolution {resolution} is not supported by this model; choose from "
+                f"{sorted(int(k) for k in self.albedo_refiners)}"
+            )
+        if set_mask is not None and bool((set_mask.sum(1) == 0).any()):
+            raise ConfigError("every set needs at least one valid photo (set_mask has an empty row)")
+
+    def aggregate(self, photos: torch.Tensor, set_mask: torch.Tensor):
+        """(B, N, 3, S, S) -> a_c (B, 3, S, S), d_c (B, S, S), weights_albedo, weights_depth (B, N, c)."""
+        b, n = photos.shape[:2]
+        flat = photos.flatten(0, 1)
+        mode = self.cfg.network.aggregation
+        xa, wa = self.albedo_encoder(flat)
+        xd, wd = self.depth_encoder(flat)
+        code_a, weights_a = aggregate(xa.view(b, n, -1), wa.view(b, n, -1), set_mask, mode)
+        code_d, weights_d = aggregate(xd.view(b, n, -1), wd.view(b, n, -1), set_mask, mode)
+        albedo = torch.tanh(self.albedo_decoder(code_a))
+        depth = depth_from_raw(self.depth_decoder(code_d)[:, 0], self.cfg.renderer)
+        return albedo, depth, weights_a, weights_d
+
+    def personalize(self, albedo_c, depth_c, target_photo, resolution: int, enabled: bool):
+        """(a_c, d_c) at S and the target photo at S -> (a_t (B, 3, R, R), d_t (B, R, R), attention)."""
+        up = (lambda x: x) if resolution == albedo_c.shape[-1] else (
+            lambda x: F.interpolate(x, size=(resolution, resolution), mode="bilinear", align_corners=True)
+        )
+        albedo_up = up(albedo_c)
+        depth_norm_up = up(normalise_depth(depth_c, self.cfg.renderer)[:, None])
+        if not enabled:
+            depth = apply_border(rescale_depth(depth_norm_up[:, 0], self.cfg.renderer), self.cfg.renderer)
+            return albedo_up, depth, ()
+        use_injection = self.cfg.network.injection != "none"
+        inj_a = self.albedo_injection(target_photo) if use_injection else None
+        inj_d = self.depth_injection(target_photo) if use_injection else None
+        key = str(resolution)
+        albedo_t, _ = self.albedo_refiners[key](albedo_up, inj_a)
+        depth_norm_t, attention = self.depth_refiners[key](depth_norm_up, inj_d)
+        depth_t = apply_border(rescale_depth(depth_norm_t[:, 0], self.cfg.renderer), self.cfg.renderer)
+        return albedo_t, depth_t, tuple(attention)
+
+    def _render_pair(self, albedo, depth, light, view, out_size=None):
+        """Render (a, d) and the flipped (a', d') under the same light and view (eqs. 1 and 2)."""
+        albedo2 = torch.cat([albedo, albedo.flip(-1)], 0)
+        depth2 = torch.cat([depth, depth.flip(-1)], 0)
+        result = self.renderer.render(albedo2, depth2, light.repeat(2, 1), view.repeat(2, 1), out_size)
+        b = albedo.shape[0]
+        image, mask = result.image, result.mask
+        return image[:b], image[b:], mask[:b] & mask[b:], result, b
+
+    def forward(
+        self,
+        photos: torch.Tensor,
+        target: torch.Tensor | None = None,
+        target_index: int | torch.Tensor = 0,
+        set_mask: torch.Tensor | None = None,
+        resolution: int = 64,
+        personalize: bool = True,
+        render_set: bool = True,
+    ) -> LAPOutput:
+        """photos (B, N, 3, 64, 64) in [-1, 1]; target (B, 3, R, R) is only needed by the losses.
+
+        ``render_set`` rebuilds every photo of the set from (a_c, d_c) (stage 1 needs it; inference
+        does not).  ``personalize=False`` uses the upsampled canonical maps as the target maps.
+        """
+        self._check_inputs(photos, resolution, set_mask)
+        b, n, _, s, _ = photos.shape
+        device = photos.device
+        if set_mask is None:
+            set_mask = torch.ones(b, n, dtype=torch.bool, device=device)
+        if isinstance(target_index, int):
+            target_index = torch.full((b,), target_index, dtype=torch.long, device=device)
+        flat = photos.flatten(0, 1)
+        view = self.view_net(flat).view(b, n, 6)
+        light = self.light_net(flat).view(b, n, 4)
+        conf, conf_struct = self.conf_net(flat)
+        conf = conf.view(b, n, 2, s, s)
+        conf_struct = conf_struct.view(b, n, 2, s // 4, s // 4)
+        albedo_c, depth_c, weights_a, weights_d = self.aggregate(photos, set_mask)
+
+        recon = recon_flip = recon_mask = None
+        if render_set:
+            rep = lambda x: x[:, None].expand(b, n, *x.shape[1:]).flatten(0, 1)  # noqa: E731
+            recon, recon_flip, recon_mask, _, _ = self._render_pair(
+                rep(albedo_c), rep(depth_c), light.flatten(0, 1), view.flatten(0, 1)
+            )
+            recon = recon.view(b, n, 3, s, s)
+            recon_flip = recon_flip.view(b, n, 3, s, s)
+            recon_mask = recon_mask.view(b, n, s, s)
+
+        pick = torch.arange(b, device=device)
+        target_photo = photos[pick, target_index]
+        albedo_t, depth_t, attention = self.personalize(albedo_c, depth_c, target_photo, resolution, personalize)
+        view_t, light_t = view[pick, target_index], light[pick, target_index]
+        t_recon, t_recon_flip, t_mask, t_result, _ = self._render_pair(albedo_t, depth_t, light_t, view_t, resolution)
+        t_conf = conf[pick, target_index]
+        t_conf_struct = conf_struct[pick, target_index]
+        if resolution != s:
+            t_conf = F.interpolate(t_conf, size=(resolution, resolution), mode="bilinear", align_corners=False)
+            t_conf_struct = F.interpolate(t_conf_struct, size=(resolution // 4,) * 2, mode="bilinear",
+                                          align_corners=False)
+        photo_weights = 0.5 * (weights_a.mean(-1) + weights_d.mean(-1))
+        return LAPOutput(
+            canon_depth=depth_c, canon_albedo=albedo_c, weights_albedo=weights_a, weights_depth=weights_d,
+            photo_weights=photo_weights, view=view, light=light, conf=conf, conf_struct=conf_struct,
+            recon=recon, recon_flip=recon_flip, recon_mask=recon_mask, target_index=target_index,
+            target_depth=depth_t, target_albedo=albedo_t, target_normal=t_result.normals[:b],
+            target_shading=t_result.shading[:b], target_view=view_t, target_light=light_t,
+            target_conf=t_conf, target_conf_struct=t_conf_struct, target_recon=t_recon,
+            target_recon_flip=t_recon_flip, target_mask=t_mask, target_view_depth=t_result.view_depth[:b],
+            attention=attention,
+        )
