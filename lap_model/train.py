@@ -353,3 +353,41 @@ def _print_progress(stage: StageConfig, progress: Progress, logs: dict):
 
 def with_overrides(cfg: Config, **train_fields) -> Config:
     return replace(cfg, train=replace(cfg.train, **train_fields))
+
+
+def main(argv=None) -> int:
+    """``lap-train --config FILE --out DIR``: run or resume training (a checkpoint in DIR resumes it)."""
+    import argparse
+
+    from .config import load_config
+    from .errors import LapError
+
+    p = argparse.ArgumentParser(prog="lap-train", description=main.__doc__)
+    p.add_argument("--config", help="JSON file overriding lap_model.config defaults (unknown keys are errors)")
+    p.add_argument("--out", required=True, help="run folder: checkpoint, losses.csv/png, samples/, model.safetensors")
+    p.add_argument("--device", default="cpu", help="cpu or cuda[:N]; under torchrun each rank takes its own GPU")
+    p.add_argument("--max-minutes", type=float, default=None, help="stop (with a checkpoint) after this long")
+    p.add_argument("--quiet", action="store_true")
+    args = p.parse_args(argv)
+    try:
+        cfg = load_config(args.config) if args.config else Config()
+        device = args.device
+        if device.startswith("cuda") and "LOCAL_RANK" in os.environ:
+            device = f"cuda:{os.environ['LOCAL_RANK']}"
+        progress = train(cfg, args.out, device=device,
+                         max_seconds=None if args.max_minutes is None else args.max_minutes * 60, quiet=args.quiet)
+    except LapError as exc:
+        print(f"lap-train: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if dist.is_available() and dist.is_initialized():
+            dist.destroy_process_group()
+    done = progress.stage >= len(cfg.train.stages)
+    print(f"lap-train: {'finished' if done else 'paused'} at stage {progress.stage} step {progress.step} "
+          f"({progress.global_step} steps, {progress.seconds / 60:.1f} min); weights in {Path(args.out) / 'model.safetensors'}",
+          file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

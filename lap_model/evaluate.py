@@ -1,0 +1,128 @@
+"""``lap-eval``: SIDE, MAD and SSIM on a dataset in the evaluation format (docs/data.md).
+
+Protocol (Unsup3D's): the predicted depth is the target's depth in its own view (the renderer's
+z-buffer of d_t seen from the predicted viewpoint) at the photo's size; the ground truth is the
+photo's depth along the camera axis (NaN outside the face); both masks are eroded by one pixel;
+normals for MAD come from each depth with the same camera.  SSIM compares the model's
+re-rendering with the photo in the face region.  Each photo of an identity is the target once; with
+``n_photos = k`` its set is the target and the next k - 1 photos of the identity (cyclically).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from . import metrics
+from .model import LAPModel
+
+
+@dataclass
+class EvalResult:
+    count: int
+    side: tuple[float, float]  # mean, std (x1e-2)
+    mad: tuple[float, float]  # degrees
+    ssim: tuple[float, float]
+
+    def as_dict(self) -> dict:
+        return {"count": self.count, "side_x1e2": self.side, "mad_deg": self.mad, "ssim": self.ssim}
+
+
+def _group_by_identity(samples) -> dict[str, list]:
+    groups: dict[str, list] = {}
+    for s in samples:
+        groups.setdefault(s.identity, []).append(s)
+    return groups
+
+
+def _to_tensor(image: np.ndarray) -> torch.Tensor:
+    """(H, W, 3) in [0, 1] -> (3, 64, 64) in [-1, 1]."""
+    t = torch.from_numpy(np.ascontiguousarray(image, dtype=np.float32)).permute(2, 0, 1)[None]
+    if t.shape[-1] != 64:
+        t = F.interpolate(t, size=(64, 64), mode="bilinear", align_corners=False, antialias=True)
+    return t[0] * 2 - 1
+
+
+@torch.no_grad()
+def evaluate(model: LAPModel, root: str | Path, n_photos: int = 1, resolution: int = 64, device: str = "cpu",
+             max_identities: int | None = None, personalize: bool | None = None) -> EvalResult:
+    from .data.evalset import read_evalset
+
+    model = model.to(device).eval()
+    groups = _group_by_identity(read_evalset(root))
+    if not groups:
+        raise ValueError(f"{root}: no evaluation samples found (see docs/data.md for the format)")
+    names = sorted(groups)[:max_identities]
+    sides, mads, ssims = [], [], []
+    fov = model.cfg.renderer.fov_deg
+    if personalize is None:
+        personalize = True
+    for ident in names:
+        samples = groups[ident]
+        photos = torch.stack([_to_tensor(s.image) for s in samples]).to(device)
+        for t in range(len(samples)):
+            idx = [(t + k) % len(samples) for k in range(min(n_photos, len(samples)))]
+            out = model(photos[idx][None], target_index=0, resolution=resolution, personalize=personalize,
+                        render_set=False)
+            gt = torch.from_numpy(samples[t].depth.astype(np.float32))[None]
+            size = gt.shape[-1]
+            pred = out.target_view_depth
+            pred_mask = out.target_mask
+            if pred.shape[-1] != size:
+                pred = F.interpolate(pred[:, None], size=(size, size), mode="bilinear", align_corners=True)[:, 0]
+                pred_mask = F.interpolate(pred_mask[:, None].float(), size=(size, size), mode="nearest")[:, 0] > 0.5
+            mask = metrics.evaluation_mask(gt, pred_mask.cpu())
+            if not bool(mask.any()):
+                continue
+            sides.append(float(metrics.side(pred.cpu(), gt, mask)[0]) / metrics.SIDE_TABLE_UNIT)
+            mads.append(float(metrics.mad(pred.cpu(), gt, mask, fov)[0]))
+            recon = F.interpolate(out.target_recon, size=(size, size), mode="bilinear", align_corners=False)
+            photo = torch.from_numpy(samples[t].image.astype(np.float32)).permute(2, 0, 1)[None]
+            face = torch.isfinite(gt) & pred_mask.cpu()
+            ssims.append(float(metrics.ssim((recon.cpu() / 2 + 0.5).clamp(0, 1), photo, face)[0]))
+    if not sides:
+        raise ValueError(f"{root}: no photo had a usable evaluation mask")
+    return EvalResult(len(sides), metrics.summarize(sides), metrics.summarize(mads), metrics.summarize(ssims))
+
+
+def main(argv=None) -> int:
+    """``lap-eval DATASET [--weights FILE] [--photos K]``: SIDE (x1e-2), MAD (deg) and SSIM, mean and std."""
+    import argparse
+
+    from .errors import LapError
+
+    p = argparse.ArgumentParser(prog="lap-eval", description=main.__doc__)
+    p.add_argument("dataset", help="a folder in the evaluation format: <set>/<identity>/<name>.png + .depth.npy")
+    p.add_argument("--weights", default=None, help="a weights file (default: the shipped model)")
+    p.add_argument("--photos", type=int, default=1, help="photos aggregated per target (1 = single image)")
+    p.add_argument("--resolution", type=int, default=64)
+    p.add_argument("--no-personalize", action="store_true", help="use d_c instead of the refined d_t")
+    p.add_argument("--max-identities", type=int, default=None)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    args = p.parse_args(argv)
+    try:
+        from .reconstruct import load_model
+
+        loaded = load_model(args.weights, device=args.device)
+        model = loaded.model if hasattr(loaded, "model") else loaded
+        res = evaluate(model, args.dataset, n_photos=args.photos, resolution=args.resolution, device=args.device,
+                       max_identities=args.max_identities, personalize=not args.no_personalize)
+    except (LapError, ValueError) as exc:
+        print(f"lap-eval: {exc}", file=sys.stderr)
+        return 2
+    print(f"photos={args.photos} n={res.count}  SIDE(x1e-2) {res.side[0]:.3f} ± {res.side[1]:.3f}  "
+          f"MAD(deg) {res.mad[0]:.2f} ± {res.mad[1]:.2f}  SSIM {res.ssim[0]:.3f} ± {res.ssim[1]:.3f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(res.as_dict(), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
