@@ -193,14 +193,16 @@ def personalization_loss(out, target, cfg: LossConfig):
     return _weighted_sum(terms, cfg), terms
 
 
-def depth_supervision(out, gt_canonical_depth: torch.Tensor) -> torch.Tensor:
-    """Documented deviation: L1 between d_c and the synthetic ground-truth canonical depth where it is finite.
+def depth_supervision(out, gt_canonical_depth: torch.Tensor, half_range: float = 0.1) -> torch.Tensor:
+    """Documented deviation: L1 between d_c and the synthetic ground-truth canonical depth where it is
+    finite, in normalised units (divided by half the depth range, so 1 = the whole half-range).
 
     gt (B, S, S) with NaN outside the face.
     """
     finite = torch.isfinite(gt_canonical_depth)
     gt = torch.nan_to_num(gt_canonical_depth, nan=0.0)
-    return ((out.canon_depth - gt).abs() * finite).sum() / finite.sum().clamp_min(1)
+    err = (out.canon_depth - gt).abs() / half_range
+    return (err * finite).sum() / finite.sum().clamp_min(1)
 
 
 def unsupervised_loss(out, photos, target, loss_cfg: LossConfig, set_mask=None, regions=None, stage="joint"):

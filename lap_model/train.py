@@ -89,7 +89,8 @@ def stage_losses(model, batch: dict, stage: StageConfig, cfg: Config, ds_weight:
         total = total + per
         logs.update({f"per_{k}": float(v) for k, v in terms.items()})
     if ds_weight > 0 and "canonical_depth" in batch:
-        ds = depth_supervision(out, batch["canonical_depth"])
+        r = cfg.model.renderer
+        ds = depth_supervision(out, batch["canonical_depth"], 0.5 * (r.max_depth - r.min_depth))
         total = total + ds_weight * ds
         logs["depth_sup"] = float(ds)
     logs["total"] = float(total)
