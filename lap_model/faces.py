@@ -25,9 +25,13 @@ CROP_OFFSET = (0.0, 0.06)  # (x, y) in units of the Haar box width; +y moves the
 
 # The Haar detector is run on a copy resized into this range: faster on big photos, and able to
 # see a face that fills a small, already-cropped photo (its smallest window is 24 px).
-DETECT_MAX_SIDE = 800
+DETECT_MAX_SIDE = 640
 DETECT_MIN_SIDE = 240
 MIN_FACE_FRACTION = 0.08  # ignore detections narrower than this fraction of the photo's short side
+# A detection backed by fewer overlapping hits than this share of the best one's is dropped: on the
+# test photos true faces gather 14-47 hits, the cascade's false faces (often *larger* than the real
+# face, which "largest" would pick) 4-9.
+MIN_RELATIVE_HITS = 0.25
 SMALL_FACE_PX = 48  # a face narrower than this (original pixels) gets a "blurry result" warning
 
 
@@ -39,6 +43,7 @@ class FaceBox(NamedTuple):
     w: float
     h: float
     kind: str  # "frontal" | "profile"
+    hits: int = 0  # overlapping raw detections merged into this box (the cascade's confidence)
 
     @property
     def area(self) -> float:
@@ -63,8 +68,16 @@ def detect_faces(image: np.ndarray) -> list[FaceBox]:
         mirrored = _run_cascade("haarcascade_profileface.xml", grey[:, ::-1].copy(), "profile")
         width = grey.shape[1]
         boxes += [b._replace(x=width - b.x - b.w) for b in mirrored]
-    boxes = [FaceBox(b.x / scale, b.y / scale, b.w / scale, b.h / scale, b.kind) for b in boxes]
+    boxes = _drop_weak(boxes)
+    boxes = [FaceBox(b.x / scale, b.y / scale, b.w / scale, b.h / scale, b.kind, b.hits) for b in boxes]
     return sorted(boxes, key=lambda b: b.area, reverse=True)
+
+
+def _drop_weak(boxes: list[FaceBox]) -> list[FaceBox]:
+    if not boxes:
+        return boxes
+    best = max(b.hits for b in boxes)
+    return [b for b in boxes if b.hits >= MIN_RELATIVE_HITS * best]
 
 
 def _detector_input(image: np.ndarray) -> tuple[np.ndarray, float]:
@@ -83,12 +96,14 @@ def _detector_input(image: np.ndarray) -> tuple[np.ndarray, float]:
 
 def _run_cascade(name: str, grey: np.ndarray, kind: str) -> list[FaceBox]:
     min_side = max(24, int(MIN_FACE_FRACTION * min(grey.shape)))
-    found = _cascade(name).detectMultiScale(
+    found, hits = _cascade(name).detectMultiScale2(
         grey, scaleFactor=1.1, minNeighbors=5, minSize=(min_side, min_side)
     )
+    rects = np.asarray(found).reshape(-1, 4)
+    counts = np.asarray(hits).reshape(-1)
     return [
-        FaceBox(float(x), float(y), float(w), float(h), kind)
-        for (x, y, w, h) in np.asarray(found).reshape(-1, 4)
+        FaceBox(float(x), float(y), float(w), float(h), kind, int(n))
+        for (x, y, w, h), n in zip(rects, counts, strict=True)
     ]
 
 

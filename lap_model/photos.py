@@ -139,6 +139,8 @@ def _array_to_rgb(array: np.ndarray, name: str) -> np.ndarray:
 
 
 def _array_to_unit_float(array: np.ndarray, name: str) -> np.ndarray:
+    if array.dtype == np.bool_:
+        return array.astype(np.float32)
     if array.dtype == np.uint8:
         return array.astype(np.float32) / 255.0
     if array.dtype == np.uint16:
@@ -151,4 +153,4 @@ def _array_to_unit_float(array: np.ndarray, name: str) -> np.ndarray:
         if low < -1e-3 or high > 1.0 + 1e-3:
             raise PhotoError(name, f"a float image array must lie in [0, 1], not [{low:.3g}, {high:.3g}]")
         return np.clip(values, 0.0, 1.0)
-    raise PhotoError(name, f"an image array must be uint8, uint16 or float, not {array.dtype}")
+    raise PhotoError(name, f"an image array must be bool, uint8, uint16 or float, not {array.dtype}")

@@ -72,7 +72,7 @@ def test_arrays_of_each_dtype():
         (np.zeros((64, 64, 2), np.uint8), "must be (H, W)"),
         (np.full((64, 64, 3), 2.0), "must lie in [0, 1]"),
         (np.full((64, 64, 3), np.nan), "NaN"),
-        (np.zeros((64, 64, 3), np.int32), "uint8, uint16 or float"),
+        (np.zeros((64, 64, 3), np.int32), "bool, uint8, uint16 or float"),
     ],
 )
 def test_bad_arrays_are_refused(array, phrase):
