@@ -1,0 +1,73 @@
+"""Unsup3D's reprojection Pi: a canonical (frontal) image and depth seen from another viewpoint."""
+
+from __future__ import annotations
+
+import torch.nn.functional as F
+from torch import Tensor
+
+from ..config import RendererConfig
+from .camera import (
+    depth_to_points,
+    inverse_transform_points,
+    pixels_to_grid_sample_coords,
+    project,
+    transform_points,
+    view_to_rt,
+)
+from .rasterize import background_depth, rasterize_depth
+
+INSIDE_TOLERANCE_PX = 1e-2  # canonical grid border pixels land on its edge up to rounding; keep them
+
+
+def clamp_view_depth(depth: Tensor, cfg: RendererConfig) -> Tensor:
+    """Unsup3D keeps the warped depth within [min - margin, max + margin], margin = (max - min) / 2."""
+    margin = (cfg.max_depth - cfg.min_depth) / 2
+    return depth.clamp(cfg.min_depth - margin, cfg.max_depth + margin)
+
+
+def canonical_sampling_grid(view_depth: Tensor, R: Tensor, T: Tensor, cfg: RendererConfig, canon_size: int):
+    """Where each photo pixel comes from in the canonical image.
+
+    view_depth: [B, So, So].  Returns (uv [B, So, So, 2] canonical pixel coordinates, z [B, So, So]).
+    """
+    points_view = depth_to_points(view_depth, cfg.fov_deg)
+    points_canon = inverse_transform_points(points_view, R, T, cfg.rot_center_depth)
+    return project(points_canon, cfg.fov_deg, canon_size)
+
+
+def warp_canonical(
+    canon_image: Tensor, canon_depth: Tensor, view: Tensor, cfg: RendererConfig, out_size: int | None = None
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Render the canonical image from the viewpoint ``view`` (Unsup3D's Pi, eq. 1 of the paper).
+
+    canon_image: [B, C, H, W]; canon_depth: [B, H, W] (H == W); view: [B, 6] raw tanh viewpoint.
+    out_size: side So of the output (default H); the camera keeps the same field of view.
+    Returns (recon [B, C, So, So], mask [B, So, So] bool, view_depth [B, So, So]).
+
+    The canonical mesh is transformed by the view and rasterised, giving the depth seen in the photo; each
+    photo pixel is back-projected with that depth, moved back to the canonical frame and projected into the
+    canonical camera, where the image is sampled (bilinear, align_corners=True).  ``mask`` is True where the
+    mesh covers the pixel and the sample lies inside the canonical image; ``recon`` is 0 elsewhere.
+    ``view_depth`` is clamped like Unsup3D's and is 1.2 (``background_depth``) where nothing is hit.
+    """
+    batch, _, height, width = canon_image.shape
+    if canon_depth.shape != (batch, height, width):
+        raise ValueError(
+            f"canonical depth {tuple(canon_depth.shape)} does not match image {tuple(canon_image.shape)}"
+        )
+    out_size = height if out_size is None else out_size
+    R, T = view_to_rt(view, cfg)
+
+    points_view = transform_points(depth_to_points(canon_depth, cfg.fov_deg), R, T, cfg.rot_center_depth)
+    view_depth, hit = rasterize_depth(points_view, cfg.fov_deg, out_size, background=background_depth(cfg))
+    view_depth = clamp_view_depth(view_depth, cfg)
+
+    uv, _ = canonical_sampling_grid(view_depth, R, T, cfg, height)
+    lo, hi = -INSIDE_TOLERANCE_PX, height - 1 + INSIDE_TOLERANCE_PX
+    inside = ((uv >= lo) & (uv <= hi)).all(dim=-1)
+    mask = hit & inside
+    # Clamping keeps in-tolerance border samples from blending with grid_sample's zero padding.
+    grid = pixels_to_grid_sample_coords(uv, height).clamp(-1.0, 1.0)
+    recon = F.grid_sample(canon_image, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+    recon = recon * mask.unsqueeze(1).to(recon.dtype)
+    return recon, mask, view_depth
