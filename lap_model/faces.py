@@ -20,8 +20,8 @@ from .results import Crop
 # Crop rule: side = CROP_SCALE * haar_width, centre = haar_centre + CROP_OFFSET * haar_width.
 # Calibrated so that the face oval spans ~80% of the crop width, centred, eyes a little above the
 # middle: the framing of the synthetic training faces (docs/data.md) and of Unsup3D's CelebA crops.
-CROP_SCALE = 1.25
-CROP_OFFSET = (0.0, 0.06)  # (x, y) in units of the Haar box width; +y moves the crop down
+CROP_SCALE = 1.35
+CROP_OFFSET = (0.0, 0.025)  # (x, y) in units of the Haar box width; +y moves the crop down
 
 # The Haar detector is run on a copy resized into this range: faster on big photos, and able to
 # see a face that fills a small, already-cropped photo (its smallest window is 24 px).

@@ -7,7 +7,7 @@ camera centre so the face is about ``face_width`` units (metres) across:
     scale = face_width / (FACE_FRACTION * frame_width(median depth))
     frame_width(z) = 2 * z * tan(fov / 2)   (the span of the pixel centres at depth z)
 
-``FACE_FRACTION`` (0.8) is the share of the crop width the face oval takes under the crop rule of
+``FACE_FRACTION`` (0.75) is the share of the crop width the face oval takes under the crop rule of
 docs/reconstruct.md, so the rule depends neither on the mask nor on the predicted shape.  The scaling
 is about the camera centre, so the scaled mesh still projects exactly onto the photo.
 """
@@ -21,7 +21,7 @@ import numpy as np
 from .errors import LapError
 from .results import MeshArrays
 
-FACE_FRACTION = 0.8  # the face oval spans this share of the crop width (docs/reconstruct.md)
+FACE_FRACTION = 0.75  # the face oval spans this share of the crop width (docs/reconstruct.md)
 
 
 def focal_length(size: int, fov_deg: float) -> float:

@@ -1,0 +1,184 @@
+"""Command-line entry points.  Each ``<name>_main(argv=None) -> int`` is one console script and
+imports what it needs inside itself, so ``lap-reconstruct --help`` never pays for another command's
+imports.  ``python -m lap_model.cli <name> ...`` dispatches to ``<name>_main``.
+
+Errors reach the user as one line, ``error: <file>: <problem>``, never as a traceback (set
+``LAP_DEBUG=1`` to see one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+class ProgressBar:
+    """A plain text bar on stderr: redrawn in place on a terminal; on a pipe or log, one line per 10%."""
+
+    WIDTH = 30
+
+    def __init__(self, stream=None, enabled: bool = True):
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.interactive = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.last_decile = -1
+        self.started = time.perf_counter()
+
+    def __call__(self, fraction: float, message: str) -> None:
+        if not self.enabled:
+            return
+        filled = int(round(fraction * self.WIDTH))
+        bar = "#" * filled + "." * (self.WIDTH - filled)
+        line = f"[{bar}] {fraction * 100:3.0f}% {message} ({time.perf_counter() - self.started:.1f}s)"
+        if self.interactive:
+            end = "\n" if fraction >= 1.0 else ""
+            self.stream.write(f"\r{line[:110]:110s}{end}")
+        elif int(fraction * 10) > self.last_decile:
+            self.last_decile = int(fraction * 10)
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def _error(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+
+
+def _run_guarded(run, args) -> int:
+    """Run a command, turning every failure into one line on stderr and an exit status."""
+    from .errors import LapError
+
+    try:
+        return run(args)
+    except LapError as exc:
+        _error(str(exc))
+    except KeyboardInterrupt:
+        _error("interrupted")
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the user gets one line, not a traceback
+        if os.environ.get("LAP_DEBUG"):
+            raise
+        _error(f"internal error ({type(exc).__name__}: {exc}); rerun with LAP_DEBUG=1 for the traceback")
+    return EXIT_USAGE
+
+
+# ---------------------------------------------------------------------------------------------------
+# lap-reconstruct
+
+
+def _reconstruct_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="lap-reconstruct",
+        description="Reconstruct a textured 3D face from photos of one person. All photos form one "
+        "collection (aggregated into one face); each is then the target in turn and gets its own "
+        "folder DIR/<photo stem>/ with mesh.obj, mesh.mtl, albedo.png, normal.png, depth.png, "
+        "depth_view.npy, depth_canonical.npy and params.json.",
+    )
+    parser.add_argument("photos", nargs="+", metavar="PHOTO", help="photos of the same person")
+    parser.add_argument("--output", "-o", required=True, metavar="DIR", help="folder for the results")
+    parser.add_argument("--resolution", "-r", type=int, default=128, choices=(64, 128, 256))
+    parser.add_argument(
+        "--no-detect", action="store_true", help="the photos are already face crops: use their centre square"
+    )
+    parser.add_argument(
+        "--refine-steps", type=int, default=0, metavar="K", help="fine-tune on these photos for K steps first"
+    )
+    parser.add_argument("--overwrite", action="store_true", help="replace existing result files")
+    parser.add_argument("--weights", metavar="PATH", help="a weights file (default: the shipped model)")
+    parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
+    parser.add_argument("--face-width", type=float, default=0.2, help="mesh width of the face in metres")
+    parser.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    return parser
+
+
+def _reconstruct_run(args) -> int:
+    from pathlib import Path
+
+    from .errors import LapError
+    from .export import asset_folder_names, existing_outputs, write_asset
+    from .reconstruct import load_model, prepare_photo, reconstruct_all
+
+    if args.refine_steps < 0:
+        raise LapError(f"--refine-steps must be 0 or more, not {args.refine_steps}")
+    if args.face_width <= 0:
+        raise LapError(f"--face-width must be positive, not {args.face_width}")
+    output = Path(args.output)
+    if output.exists() and not output.is_dir():
+        raise LapError(f"{output}: exists and is not a folder")
+    folders = [output / name for name in asset_folder_names(args.photos)]
+
+    failed: set[int] = set()
+    writable = []
+    for i, folder in enumerate(folders):
+        clashes = existing_outputs(folder)
+        if clashes and not args.overwrite:
+            _error(f"{clashes[0]}: already exists (use --overwrite to replace); skipping {args.photos[i]}")
+            failed.add(i)
+        else:
+            writable.append(i)
+
+    bar = ProgressBar(enabled=not args.quiet)
+    bar(0.0, "loading the model")
+    loaded = load_model(args.weights, device=args.device)
+
+    prepared, kept = [], []  # kept[j] = the argument index of prepared[j]
+    for i, photo in enumerate(args.photos):
+        try:
+            prepared.append(prepare_photo(photo, args.resolution, detect=not args.no_detect, index=i))
+            kept.append(i)
+        except LapError as exc:
+            _error(str(exc))
+            failed.add(i)
+    targets = [j for j, i in enumerate(kept) if i in writable]
+    if not targets:
+        _error("no photo could be reconstructed")
+        return EXIT_SOME_FAILED
+
+    results = reconstruct_all(
+        prepared, resolution=args.resolution, detect=not args.no_detect, refine_steps=args.refine_steps,
+        model=loaded, device=args.device, progress=bar, targets=targets,
+    )  # fmt: skip
+    for rec in results:
+        i = kept[rec.target_index]
+        for warning in rec.crops[rec.target_index].warnings:
+            print(f"warning: {warning}", file=sys.stderr)
+        try:
+            write_asset(rec, folders[i], overwrite=args.overwrite, face_width=args.face_width)
+            print(f"{args.photos[i]} -> {folders[i]}/")
+        except (LapError, OSError) as exc:
+            _error(str(exc))
+            failed.add(i)
+    return EXIT_OK if not failed else EXIT_SOME_FAILED
+
+
+def reconstruct_main(argv: list[str] | None = None) -> int:
+    """``lap-reconstruct PHOTO... --output DIR [--resolution R] [--no-detect] [--refine-steps K]
+    [--overwrite] [--weights PATH]``.  Exit status 0 only when every photo succeeded."""
+    args = _reconstruct_parser().parse_args(argv)
+    return _run_guarded(_reconstruct_run, args)
+
+
+# ---------------------------------------------------------------------------------------------------
+# python -m lap_model.cli <command> ...
+
+
+def _commands() -> dict:
+    return {
+        name[: -len("_main")]: fn for name, fn in globals().items() if name.endswith("_main") and callable(fn)
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    commands = _commands()
+    if not argv or argv[0] not in commands:
+        print(f"usage: python -m lap_model.cli {{{','.join(sorted(commands))}}} ...", file=sys.stderr)
+        return EXIT_USAGE
+    return commands[argv[0]](argv[1:])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,374 @@
+"""The public API: photos of one person in, a :class:`~lap_model.results.Reconstruction` out.
+
+    from lap_model.reconstruct import load_model, reconstruct
+    model = load_model()                      # the shipped weights (or load_model("my.safetensors"))
+    rec = reconstruct(["a.jpg", "b.jpg"], target=0, resolution=128, model=model)
+
+Every photo of the call is one collection (the same person): the model aggregates them into one
+ID-consistent face, then personalises it to the target photo.  ``reconstruct_all`` takes each photo
+as the target in turn.  Errors are :mod:`lap_model.errors` types whose message names the file.
+"""
+
+from __future__ import annotations
+
+import copy
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from .config import ModelConfig, from_dict
+from .errors import CancelledError, ConfigError, LapError, WeightsError
+from .faces import detect_and_crop
+from .photos import load_photo
+from .results import Crop, Light, Reconstruction, View
+
+ProgressCallback = Callable[[float, str], None]
+
+DEFAULT_REFINE_LR = 1e-4  # the training learning rate: larger steps wreck the prior in a few steps
+
+
+@dataclass(frozen=True)
+class LoadedModel:
+    """A ready-to-run model and what identifies it."""
+
+    model: torch.nn.Module  # a LAPModel in eval mode
+    config: ModelConfig
+    model_id: str
+    version: str  # the LAP Face version that wrote the weights, and the first 12 hex of their sha256
+    path: str  # the weights file ("" for a model built in memory)
+
+
+@dataclass(frozen=True)
+class PreparedPhoto:
+    """One photo loaded, oriented and cropped: what the model sees of it."""
+
+    crop: np.ndarray  # (R, R, 3) float32 in [0, 1] at the reconstruction's resolution
+    info: Crop
+
+
+# ---------------------------------------------------------------------------------------------------
+# Weights
+
+
+def _default_weights() -> tuple[dict, object]:
+    from .weights import (
+        DEFAULT_MODEL_ID,
+        DEFAULT_WEIGHTS_PATH,
+        REGISTRY_PATH,
+        load_model_file,
+        load_registered,
+    )
+
+    if REGISTRY_PATH.is_file():
+        # Checks the whole file against the registry's sha256 (the registry path passed explicitly so
+        # that it is read at call time, not bound when lap_model.weights was imported).
+        return load_registered(DEFAULT_MODEL_ID, REGISTRY_PATH)
+    if DEFAULT_WEIGHTS_PATH.is_file():
+        return load_model_file(DEFAULT_WEIGHTS_PATH)
+    raise WeightsError(
+        f"{DEFAULT_WEIGHTS_PATH}: the shipped weights are not installed; pass a weights file "
+        f"(--weights PATH) or train one with lap-train"
+    )
+
+
+def load_model(path: str | Path | None = None, device: str = "cpu") -> LoadedModel:
+    """Load a weights file (default: the shipped model), verified by :mod:`lap_model.weights`.
+
+    Raises :class:`WeightsError` naming the file when it is missing, corrupt, fails its sha256, is of
+    another format version, or does not fit the architecture its config describes.
+    """
+    from .model import LAPModel
+    from .weights import DEFAULT_WEIGHTS_PATH, load_model_file
+
+    state, meta = load_model_file(path) if path is not None else _default_weights()
+    shown = str(path if path is not None else DEFAULT_WEIGHTS_PATH)
+    try:
+        config = from_dict(meta.config, ModelConfig)
+    except ConfigError as exc:
+        raise WeightsError(
+            f"{shown}: its model config is not one this LAP Face understands ({exc})"
+        ) from None
+    model = LAPModel(config)
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise WeightsError(
+            f"{shown}: the tensors do not fit the model its config describes ({first})"
+        ) from None
+    model.eval().to(device)
+    version = f"{meta.package_version}+{meta.file_sha256[:12]}"
+    return LoadedModel(model, config, meta.model_id, version, shown)
+
+
+def wrap_model(model: torch.nn.Module, model_id: str = "in-memory", version: str = "unsaved") -> LoadedModel:
+    """A :class:`LoadedModel` around a LAPModel built in memory (training, tests)."""
+    return LoadedModel(model.eval(), model.cfg, model_id, version, "")
+
+
+# ---------------------------------------------------------------------------------------------------
+# Photos
+
+
+def _photo_name(source, index: int) -> str:
+    return str(source) if isinstance(source, (str, Path)) else f"<array {index}>"
+
+
+def prepare_photo(source, resolution: int, detect: bool = True, index: int = 0) -> PreparedPhoto:
+    """Load, orient and crop one photo (path or array) to (resolution, resolution).
+
+    Raises :class:`PhotoError` / :class:`NoFaceError` naming it.
+    """
+    if isinstance(source, PreparedPhoto):
+        return source
+    name = _photo_name(source, index)
+    image = load_photo(source, name=name)
+    crop, info = detect_and_crop(image, resolution, path=name, detect=detect)
+    return PreparedPhoto(crop, info)
+
+
+def _as_list(photos) -> list:
+    if isinstance(photos, (str, Path, np.ndarray, PreparedPhoto)):
+        return [photos]
+    photos = list(photos)
+    if not photos:
+        raise ConfigError("no photos given: a reconstruction needs at least one photo")
+    return photos
+
+
+def _photo_tensor(prepared: Sequence[PreparedPhoto], size: int, device) -> torch.Tensor:
+    """(1, N, 3, size, size) in [-1, 1]: every crop resized (area filter) to the networks' input."""
+    small = [
+        p.crop if p.crop.shape[0] == size else cv2.resize(p.crop, (size, size), interpolation=cv2.INTER_AREA)
+        for p in prepared
+    ]
+    array = np.stack(small).transpose(0, 3, 1, 2)[None]
+    return torch.from_numpy(np.ascontiguousarray(array)).to(device) * 2 - 1
+
+
+def _target_tensor(prepared: PreparedPhoto, device) -> torch.Tensor:
+    """(1, 3, R, R) in [-1, 1]."""
+    return torch.from_numpy(np.ascontiguousarray(prepared.crop.transpose(2, 0, 1)))[None].to(device) * 2 - 1
+
+
+# ---------------------------------------------------------------------------------------------------
+# Progress and cancellation
+
+
+class _Steps:
+    """Reports progress through the caller's callback and honours the cancel event between steps."""
+
+    def __init__(self, progress: ProgressCallback | None, cancel: threading.Event | None):
+        self.progress, self.cancel = progress, cancel
+
+    def check(self) -> None:
+        if self.cancel is not None and self.cancel.is_set():
+            raise CancelledError("reconstruction cancelled")
+
+    def report(self, fraction: float, message: str) -> None:
+        self.check()
+        if self.progress is not None:
+            self.progress(float(min(max(fraction, 0.0), 1.0)), message)
+
+
+# ---------------------------------------------------------------------------------------------------
+# Per-subject refinement
+
+
+def refine_model(
+    loaded: LoadedModel,
+    photos: torch.Tensor,
+    targets: Sequence[torch.Tensor],
+    steps: int,
+    resolution: int,
+    lr: float = DEFAULT_REFINE_LR,
+    steps_report: _Steps | None = None,
+    span: tuple[float, float] = (0.0, 1.0),
+) -> LoadedModel:
+    """A copy of the model fine-tuned on these photos for ``steps`` Adam steps of the unsupervised loss.
+
+    Step k takes photo k mod N as the target, so every photo is personalised against.  The
+    original model is left untouched.
+    """
+    from .losses import unsupervised_loss
+
+    model = copy.deepcopy(loaded.model).train()
+    optimiser = torch.optim.Adam(model.parameters(), lr=lr)
+    count = photos.shape[1]
+    for step in range(steps):
+        if steps_report is not None:
+            fraction = span[0] + (span[1] - span[0]) * step / steps
+            steps_report.report(fraction, f"refining on the photos: step {step + 1}/{steps}")
+        index = step % count
+        out = model(photos, target=targets[index], target_index=index, resolution=resolution, render_set=True)
+        loss = unsupervised_loss(out, photos, targets[index], loaded.config.loss, stage="joint")
+        if not torch.isfinite(loss):
+            raise LapError(f"per-subject refinement diverged at step {step + 1} (loss {float(loss)})")
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+    model.eval()
+    return LoadedModel(model, loaded.config, loaded.model_id, f"{loaded.version}+refined{steps}", loaded.path)
+
+
+# ---------------------------------------------------------------------------------------------------
+# Output conversion
+
+
+def _image(tensor: torch.Tensor) -> np.ndarray:
+    """(3, H, W) in [-1, 1] -> (H, W, 3) float32 in [0, 1]."""
+    return np.ascontiguousarray(
+        (tensor.detach().float().clamp(-1, 1) / 2 + 0.5).permute(1, 2, 0).cpu().numpy()
+    )
+
+
+def _numpy(tensor: torch.Tensor) -> np.ndarray:
+    return np.ascontiguousarray(tensor.detach().float().cpu().numpy())
+
+
+def _light(raw: torch.Tensor, config: ModelConfig) -> Light:
+    from .renderer import light_from_raw
+
+    ambient, diffuse, direction = light_from_raw(raw[None].float(), config.renderer)
+    return Light(float(ambient[0, 0]), float(diffuse[0, 0]), tuple(float(v) for v in direction[0]))
+
+
+def _view(raw: torch.Tensor, config: ModelConfig) -> View:
+    r = config.renderer
+    raw = raw.detach().float().cpu()
+    rotation = tuple(float(v) * r.xyz_rotation_range_deg for v in raw[:3])
+    translation = (
+        float(raw[3]) * r.xy_translation_range,
+        float(raw[4]) * r.xy_translation_range,
+        float(raw[5]) * r.z_translation_range,
+    )
+    return View(rotation, translation)
+
+
+def _to_reconstruction(
+    out, prepared: Sequence[PreparedPhoto], target: int, resolution: int, loaded: LoadedModel
+) -> Reconstruction:
+    mask = _numpy(out.target_mask[0]).astype(bool)
+    depth_view = _numpy(out.target_view_depth[0])
+    depth_view[~mask] = np.nan
+    crops = tuple(p.info for p in prepared)
+    warnings = tuple(w for c in crops for w in c.warnings)
+    return Reconstruction(
+        resolution=resolution,
+        canonical_depth=_numpy(out.canon_depth[0]),
+        canonical_albedo=_image(out.canon_albedo[0]),
+        depth=_numpy(out.target_depth[0]),
+        albedo=_image(out.target_albedo[0]),
+        normal=_numpy(out.target_normal[0]),
+        confidence=_numpy(out.target_conf[0, 0]),
+        light=_light(out.target_light[0], loaded.config),
+        view=_view(out.target_view[0], loaded.config),
+        depth_view=depth_view.astype(np.float32),
+        mask_view=mask,
+        rerender=_image(out.target_recon[0]),
+        shading=_numpy(out.target_shading[0, 0]),
+        image=prepared[target].crop,
+        photo_weights=_numpy(out.photo_weights[0]),
+        target_index=target,
+        crops=crops,
+        fov_deg=float(loaded.config.renderer.fov_deg),
+        rot_center_depth=float(loaded.config.renderer.rot_center_depth),
+        model_id=loaded.model_id,
+        model_version=loaded.version,
+        warnings=warnings,
+    )
+
+
+# ---------------------------------------------------------------------------------------------------
+# Public entry points
+
+
+def _check_resolution(loaded: LoadedModel, resolution: int) -> None:
+    sizes = loaded.config.network.target_sizes
+    if resolution not in sizes:
+        raise ConfigError(
+            f"resolution {resolution} is not supported by this model; choose from {sorted(sizes)}"
+        )
+
+
+def _prepare_all(photos, resolution: int, detect: bool, steps: _Steps, span: float) -> list[PreparedPhoto]:
+    sources = _as_list(photos)
+    prepared = []
+    for i, source in enumerate(sources):
+        steps.report(span * i / len(sources), f"finding the face in photo {i + 1}/{len(sources)}")
+        prepared.append(prepare_photo(source, resolution, detect, index=i))
+    return prepared
+
+
+def _predict(loaded: LoadedModel, photo_tensor: torch.Tensor, target: int, resolution: int):
+    with torch.inference_mode():
+        return loaded.model(photo_tensor, target_index=target, resolution=resolution, render_set=False)
+
+
+def reconstruct_all(
+    photos,
+    resolution: int = 128,
+    detect: bool = True,
+    refine_steps: int = 0,
+    model: LoadedModel | None = None,
+    device: str = "cpu",
+    progress: ProgressCallback | None = None,
+    cancel: threading.Event | None = None,
+    targets: Sequence[int] | None = None,
+    refine_lr: float = DEFAULT_REFINE_LR,
+) -> list[Reconstruction]:
+    """One :class:`Reconstruction` per photo of the collection, each photo the target in turn
+    (or only those in ``targets``).  Photos are loaded, cropped (and the model refined) once."""
+    steps = _Steps(progress, cancel)
+    steps.check()
+    loaded = model if model is not None else load_model(device=device)
+    loaded.model.to(device)
+    _check_resolution(loaded, resolution)
+    if refine_steps < 0:
+        raise ConfigError(f"refine_steps must be >= 0, not {refine_steps}")
+    prepared = _prepare_all(photos, resolution, detect, steps, span=0.2)
+    targets = list(range(len(prepared))) if targets is None else list(targets)
+    for t in targets:
+        if not 0 <= t < len(prepared):
+            raise ConfigError(f"target {t} is not a photo index; the collection has {len(prepared)} photo(s)")
+    photo_tensor = _photo_tensor(prepared, loaded.config.network.image_size, device)
+    if refine_steps > 0:
+        target_tensors = [_target_tensor(p, device) for p in prepared]
+        loaded = refine_model(
+            loaded, photo_tensor, target_tensors, refine_steps, resolution, refine_lr, steps, span=(0.2, 0.8)
+        )
+    start = 0.8 if refine_steps > 0 else 0.2
+    results = []
+    for k, t in enumerate(targets):
+        steps.report(start + (1 - start) * k / len(targets), f"reconstructing photo {t + 1}/{len(prepared)}")
+        out = _predict(loaded, photo_tensor, t, resolution)
+        results.append(_to_reconstruction(out, prepared, t, resolution, loaded))
+    steps.report(1.0, "done")
+    return results
+
+
+def reconstruct(
+    photos,
+    target: int = 0,
+    resolution: int = 128,
+    detect: bool = True,
+    refine_steps: int = 0,
+    model: LoadedModel | None = None,
+    device: str = "cpu",
+    progress: ProgressCallback | None = None,
+    cancel: threading.Event | None = None,
+    refine_lr: float = DEFAULT_REFINE_LR,
+) -> Reconstruction:
+    """Reconstruct the face of photo ``target`` of a collection of photos of one person (N >= 1).
+
+    ``photos``: one path or (H, W, 3) array, or a list of them.  ``progress(fraction, message)`` is
+    called between steps; setting ``cancel`` stops at the next step with :class:`CancelledError`.
+    """
+    return reconstruct_all(
+        photos, resolution, detect, refine_steps, model, device, progress, cancel, [target], refine_lr
+    )[0]
