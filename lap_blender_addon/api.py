@@ -1,0 +1,188 @@
+"""The Python API of the add-on: photos -> a reconstruction -> a new collection in a scene.
+
+Two halves, so that the model can run on a worker thread while only the main thread touches Blender:
+
+* :func:`compute` (no bpy data touched): loads the model (cached), calls
+  ``lap_model.reconstruct.reconstruct`` and ``lap_model.mesh.depth_to_mesh``;
+* :func:`build` (main thread): hands the arrays to :mod:`.scene`.
+
+:func:`reconstruct_photos` does both in one call; the ``lap.reconstruct`` operator does the same two
+steps through :mod:`.jobs`.  ``lap_model`` is imported lazily so that enabling the add-on does not load
+PyTorch.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import geometry
+
+DEFAULT_NAME = "LAP Face"
+
+
+@dataclass(frozen=True)
+class Request:
+    """Everything one reconstruction needs, as plain values (safe to hand to a worker thread)."""
+
+    photos: tuple[str, ...]
+    target: int = 0
+    resolution: int = 128
+    detect: bool = True
+    refine_steps: int = 0
+    step: int = 1  # mesh density: every step-th depth row/column
+    depth_scale: float = 1.0
+    device: str = "cpu"
+    weights_path: str | None = None  # None: lap_model's default (shipped) weights
+    normal_map: bool = False
+    set_camera: bool = True
+    set_world: bool = True
+    name: str = DEFAULT_NAME
+
+
+@dataclass
+class Computed:
+    """What :func:`compute` hands to :func:`build`."""
+
+    request: Request
+    reconstruction: object  # lap_model.results.Reconstruction
+    mesh: object  # lap_model.results.MeshArrays
+    mask: np.ndarray  # (R, R) bool, canonical pixels kept in the mesh
+    scale: float  # mesh units per model unit
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+_model_lock = threading.Lock()
+_models: dict[tuple[str, str], object] = {}
+
+
+def get_model(weights_path: str | None, device: str):
+    """The model for these weights on this device, loaded once per Blender session."""
+    from lap_model.reconstruct import load_model
+
+    key = (weights_path or "", device)
+    with _model_lock:
+        model = _models.get(key)
+        if model is None:
+            model = load_model(weights_path, device=device)
+            _models[key] = model
+        return model
+
+
+def clear_model_cache() -> None:
+    with _model_lock:
+        _models.clear()
+
+
+def _scaled(progress, lo: float, hi: float):
+    """A progress callback mapping [0, 1] onto [lo, hi] of ``progress``."""
+    if progress is None:
+        return None
+    return lambda fraction, message: progress(lo + (hi - lo) * float(fraction), str(message))
+
+
+def compute(request: Request, progress=None, cancel: threading.Event | None = None) -> Computed:
+    """Run the model and make the mesh arrays.  Touches no Blender data (worker-thread safe).
+
+    ``progress(fraction, message)`` is called from this thread; ``cancel`` is a threading.Event.
+    Raises lap_model.errors.LapError subclasses (PhotoError, NoFaceError, WeightsError, CancelledError,
+    ConfigError).  ``timings`` gets seconds per stage: load model, load photos, detect, model, mesh.
+    """
+    from lap_model.errors import CancelledError
+    from lap_model.faces import detect_and_crop
+    from lap_model.mesh import depth_to_mesh
+    from lap_model.photos import load_photo
+    from lap_model.reconstruct import PreparedPhoto, reconstruct
+
+    def step(fraction, message):
+        if cancel is not None and cancel.is_set():
+            raise CancelledError("reconstruction cancelled")
+        if progress is not None:
+            progress(fraction, message)
+
+    timings = {"load model": 0.0, "load photos": 0.0, "detect": 0.0}
+    t = time.perf_counter()
+    step(0.0, "Loading the model")
+    model = get_model(request.weights_path, request.device)
+    timings["load model"] = time.perf_counter() - t
+
+    # Load and crop each photo here (the same steps as lap_model.reconstruct.prepare_photo), so that
+    # loading and detection are timed apart from the model.
+    prepared = []
+    n = len(request.photos)
+    for i, path in enumerate(request.photos):
+        step(0.05 + 0.25 * i / n, f"Finding the face in photo {i + 1}/{n}")
+        t = time.perf_counter()
+        image = load_photo(path)
+        t2 = time.perf_counter()
+        crop, info = detect_and_crop(image, request.resolution, path=str(path), detect=request.detect)
+        timings["load photos"] += t2 - t
+        timings["detect"] += time.perf_counter() - t2
+        prepared.append(PreparedPhoto(crop, info))
+
+    step(0.3, "Running the model")
+    t = time.perf_counter()
+    lo, hi = 0.3, 0.9
+    rec = reconstruct(
+        prepared,
+        target=request.target,
+        resolution=request.resolution,
+        detect=request.detect,
+        refine_steps=request.refine_steps,
+        model=model,
+        device=request.device,
+        progress=_scaled(progress, lo, hi),
+        cancel=cancel,
+    )
+    timings["model"] = time.perf_counter() - t
+
+    step(0.92, "Building the mesh")
+    t = time.perf_counter()
+    mask = face_mask(rec)
+    depth = geometry.scale_relief(rec.depth, mask, request.depth_scale)
+    mesh = depth_to_mesh(depth, rec.fov_deg, mask=mask, step=request.step)
+    scale = mesh_scale(mesh, depth)
+    timings["mesh"] = time.perf_counter() - t
+    step(0.97, "Building the scene")
+    return Computed(request, rec, mesh, mask, scale, timings)
+
+
+def face_mask(rec) -> np.ndarray:
+    """Canonical pixels of the face: those the predicted view sends into the target's face region."""
+    v = rec.view
+    return geometry.canonical_mask(
+        rec.depth, rec.mask_view, v.rotation_deg, v.translation, rec.rot_center_depth, rec.fov_deg
+    )
+
+
+def mesh_scale(mesh, depth: np.ndarray) -> float:
+    """Mesh units per model unit: depth_to_mesh scales the back-projected depth about the camera."""
+    z_model = np.asarray(depth, dtype=np.float64).ravel()[mesh.grid_index]
+    return float(np.median(mesh.vertices[:, 2].astype(np.float64) / z_model))
+
+
+def build(computed: Computed, scene=None):
+    """Turn ``computed`` into a new collection of ``scene`` (main thread only).  Returns the collection."""
+    import bpy
+
+    from . import scene as scene_mod
+
+    scene = scene or bpy.context.scene
+    t = time.perf_counter()
+    collection = scene_mod.build_reconstruction(scene, computed)
+    computed.timings["scene build"] = time.perf_counter() - t
+    return collection
+
+
+def reconstruct_photos(photos, scene=None, progress=None, cancel=None, **settings):
+    """Photos (paths) -> a new collection in ``scene`` holding the face mesh, its material, sun, world
+    and camera.  ``settings`` are :class:`Request` fields (target, resolution, detect, refine_steps, step,
+    depth_scale, device, weights_path, normal_map, set_camera, set_world, name).
+
+    Returns ``(collection, computed)``; raises lap_model.errors.LapError subclasses on bad input."""
+    request = Request(photos=tuple(str(p) for p in photos), **settings)
+    computed = compute(request, progress=progress, cancel=cancel)
+    return build(computed, scene), computed

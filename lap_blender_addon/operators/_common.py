@@ -1,0 +1,92 @@
+"""Helpers shared by the operators (not an operator module)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import bpy
+
+from .. import scene as scene_mod
+from ..api import DEFAULT_NAME, Request
+from ..preferences import get_prefs
+from ..properties import DENSITY_STEPS
+
+
+class SettingsError(Exception):
+    """The panel's settings cannot run: the message says what to change."""
+
+
+def request_from_settings(context, scene=None) -> Request:
+    """A :class:`Request` from ``scene.lap`` and the preferences, or SettingsError saying what to fix."""
+    scene = scene or context.scene
+    s = scene.lap
+    if len(s.photos) == 0:
+        raise SettingsError("Add at least one photo of the face first (Add Photos in the LAP panel)")
+    paths = []
+    missing = []
+    for photo in s.photos:
+        path = bpy.path.abspath(photo.filepath)
+        if not path or not os.path.isfile(path):
+            missing.append(photo.name or photo.filepath)
+        paths.append(path)
+    if missing:
+        raise SettingsError(f"Photo file(s) not found: {', '.join(missing)}; remove them or fix their paths")
+    if not 0 <= s.target_index < len(paths):
+        raise SettingsError(
+            f"The target photo (number {s.target_index + 1}) is not in the list of {len(paths)}; "
+            f"tick the target of one photo"
+        )
+    prefs = get_prefs(context)
+    device = prefs.default_device if s.device == "DEFAULT" else s.device
+    check_device(device)
+    if prefs.weights_path and not os.path.isfile(prefs.weights_path):
+        raise SettingsError(
+            f"The weights file set in the preferences does not exist: {prefs.weights_path}; "
+            f"fix it or clear it to use the shipped model"
+        )
+    target_stem = Path(paths[s.target_index]).stem
+    return Request(
+        photos=tuple(paths),
+        target=s.target_index,
+        resolution=int(s.resolution),
+        detect=s.detect,
+        refine_steps=s.refine_steps,
+        step=DENSITY_STEPS[s.mesh_density],
+        depth_scale=s.depth_scale,
+        device=device,
+        weights_path=prefs.weights_path,
+        normal_map=s.normal_map,
+        set_camera=s.set_camera,
+        set_world=s.set_world,
+        name=f"{DEFAULT_NAME} {target_stem}"[:60],
+    )
+
+
+def check_device(device: str) -> None:
+    """SettingsError unless PyTorch can run on ``device``."""
+    if device == "cpu":
+        return
+    import torch
+
+    if device == "cuda" and not torch.cuda.is_available():
+        raise SettingsError("No CUDA GPU is usable by this Blender's PyTorch; set Device to CPU")
+    if device == "mps" and not (getattr(torch.backends, "mps", None) and torch.backends.mps.is_available()):
+        raise SettingsError("The Apple GPU (MPS) is not available here; set Device to CPU")
+
+
+def target_collection(context, name: str = "") -> bpy.types.Collection | None:
+    """The LAP collection an operator acts on: ``name``, else the active object's, else the last built."""
+    if name:
+        coll = bpy.data.collections.get(name)
+        return coll if coll is not None and coll.get(scene_mod.MARKER) else None
+    obj = context.active_object
+    if obj is not None:
+        for coll in obj.users_collection:
+            if coll.get(scene_mod.MARKER):
+                return coll
+    last = bpy.data.collections.get(context.scene.lap.last_collection)
+    if last is not None and last.get(scene_mod.MARKER):
+        return last
+    colls = scene_mod.lap_collections(context.scene)
+    return colls[-1] if colls else None

@@ -1,0 +1,114 @@
+"""The LAP tab of the 3D Viewport sidebar (N panel): photos, settings, progress, results."""
+
+from __future__ import annotations
+
+import bpy
+
+from . import jobs
+from .operators._common import target_collection
+
+
+class LAP_UL_photos(bpy.types.UIList):
+    """The photo list: name, target toggle, and the aggregation weight once reconstructed."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
+        row = layout.row(align=True)
+        row.prop(item, "is_target", text="", icon="SOLO_ON" if item.is_target else "SOLO_OFF", emboss=False)
+        row.label(text=item.name or bpy.path.basename(item.filepath), icon="IMAGE_DATA")
+        if item.has_result:
+            sub = row.row()
+            sub.alignment = "RIGHT"
+            sub.label(text=f"{item.weight:.2f}", icon="ERROR" if item.warnings else "NONE")
+
+
+class LAP_PT_reconstruct(bpy.types.Panel):
+    bl_idname = "LAP_PT_reconstruct"
+    bl_label = "Reconstruct from photos"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "LAP"
+
+    def draw(self, context):
+        layout = self.layout
+        s = context.scene.lap
+
+        layout.label(text="Photos of one person (star: the target)")
+        row = layout.row()
+        row.template_list("LAP_UL_photos", "", s, "photos", s, "active_photo_index", rows=3)
+        col = row.column(align=True)
+        col.operator("lap.add_photos", icon="ADD", text="")
+        col.operator("lap.remove_photo", icon="REMOVE", text="")
+        col.separator()
+        col.operator("lap.clear_photos", icon="X", text="")
+
+        if 0 <= s.active_photo_index < len(s.photos):
+            photo = s.photos[s.active_photo_index]
+            if photo.has_result:
+                box = layout.box()
+                box.label(text=f"Aggregation weight: {photo.weight:.3f}")
+                x0, y0, x1, y1 = photo.crop_box
+                box.label(
+                    text=f"Crop: ({x0}, {y0}) to ({x1}, {y1})" + ("" if photo.detected else " (not detected)")
+                )
+                if photo.warnings:
+                    for text in photo.warnings.split("; "):
+                        box.label(text=text, icon="ERROR")
+
+        col = layout.column()
+        col.use_property_split = True
+        col.use_property_decorate = False
+        col.prop(s, "resolution")
+        col.prop(s, "mesh_density")
+        col.prop(s, "depth_scale")
+        col.prop(s, "refine_steps")
+        col.prop(s, "device")
+        col.prop(s, "detect")
+        col.prop(s, "normal_map")
+        col.prop(s, "set_camera")
+        col.prop(s, "set_world")
+
+        job = jobs.current()
+        if job is not None:
+            layout.progress(factor=job.fraction, type="BAR", text=job.status)
+            layout.operator("lap.cancel", icon="CANCEL")
+        else:
+            row = layout.row()
+            row.scale_y = 1.5
+            row.enabled = len(s.photos) > 0
+            row.operator("lap.reconstruct", icon="USER")
+            last = jobs.last()
+            if last is not None and last.message:
+                icon = {jobs.DONE: "CHECKMARK", jobs.CANCELLED: "CANCEL"}.get(last.state, "ERROR")
+                layout.label(text=last.message, icon=icon)
+
+
+class LAP_PT_result(bpy.types.Panel):
+    bl_idname = "LAP_PT_result"
+    bl_label = "Result"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "LAP"
+    bl_parent_id = "LAP_PT_reconstruct"
+
+    def draw(self, context):
+        layout = self.layout
+        coll = target_collection(context)
+        if coll is None:
+            layout.label(text="No reconstruction yet", icon="INFO")
+            return
+        layout.label(text=coll.name, icon="OUTLINER_COLLECTION")
+        layout.label(text=f"Model: {coll.get('lap_model_id', '?')} {coll.get('lap_model_version', '')}")
+        if "lap_check_ssim" in coll:
+            layout.label(
+                text=f"Check: SSIM {coll['lap_check_ssim']:.3f}, PSNR {coll['lap_check_psnr']:.1f} dB"
+            )
+        warnings = context.scene.lap.warnings
+        if warnings and coll.name == context.scene.lap.last_collection:
+            for text in warnings.split("; "):
+                layout.label(text=text, icon="ERROR")
+        row = layout.row(align=True)
+        row.operator("lap.render_check", icon="RENDER_STILL").collection = coll.name
+        row.operator("lap.export_asset", icon="EXPORT").collection = coll.name
+
+
+classes = (LAP_UL_photos, LAP_PT_reconstruct, LAP_PT_result)

@@ -1,0 +1,169 @@
+"""Settings of LAP Face, stored on each scene as ``scene.lap`` (saved with the .blend).
+
+Inputs: the photo list and its target, the output resolution, mesh density, depth scale, refinement
+steps and device.  Outputs of the last finished reconstruction (aggregation weight, crop and warnings
+of each photo) are stored here too and shown read-only by the panel; only a finished job writes them.
+"""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    IntProperty,
+    IntVectorProperty,
+    PointerProperty,
+    StringProperty,
+)
+
+RESOLUTION_ITEMS = (
+    ("64", "64 px", "64 x 64 maps: fastest"),
+    ("128", "128 px", "128 x 128 maps: the default"),
+    ("256", "256 px", "256 x 256 maps: most detail, slowest"),
+)
+
+# Every n-th row and column of the depth map becomes a vertex row / column.
+DENSITY_STEPS = {"FULL": 1, "HALF": 2, "QUARTER": 4}
+DENSITY_ITEMS = (
+    ("FULL", "Full", "One vertex per depth pixel"),
+    ("HALF", "Half", "One vertex per 2 x 2 depth pixels"),
+    ("QUARTER", "Quarter", "One vertex per 4 x 4 depth pixels"),
+)
+
+DEVICE_ITEMS = (
+    ("DEFAULT", "Preferences Default", "Use the device chosen in the add-on preferences"),
+    ("cpu", "CPU", "Run the model on the CPU (always available)"),
+    ("cuda", "CUDA GPU", "Run the model on an NVIDIA GPU (needs a CUDA build of PyTorch)"),
+    ("mps", "Apple GPU", "Run the model on Apple silicon (Metal)"),
+)
+
+
+def _photo_index(photo) -> int:
+    """Index of a LAP_PG_photo inside ``scene.lap.photos`` (from its RNA path ``lap.photos[i]``)."""
+    path = photo.path_from_id()
+    return int(path[path.rindex("[") + 1 : path.rindex("]")])
+
+
+def _get_is_target(self) -> bool:
+    return self.id_data.lap.target_index == _photo_index(self)
+
+
+def _set_is_target(self, value: bool) -> None:
+    # A radio button: turning one photo on moves the target to it; turning it off is ignored,
+    # because a reconstruction always has exactly one target photo.
+    if value:
+        self.id_data.lap.target_index = _photo_index(self)
+
+
+class LAP_PG_photo(bpy.types.PropertyGroup):
+    """One photo of the collection (``name`` is its file name, shown in the list)."""
+
+    filepath: StringProperty(name="File", description="Path of the photo", subtype="FILE_PATH")
+    is_target: BoolProperty(
+        name="Target",
+        description="Reconstruct this photo's personalised face (the others only help the aggregation)",
+        get=_get_is_target,
+        set=_set_is_target,
+    )
+    # Results of the last finished reconstruction (read-only in the UI).
+    has_result: BoolProperty(name="Has Result", default=False)
+    weight: FloatProperty(
+        name="Weight",
+        description="Mean aggregation weight the model gave this photo (all sum to 1)",
+        default=0.0,
+        min=0.0,
+        max=1.0,
+        subtype="FACTOR",
+    )
+    crop_box: IntVectorProperty(
+        name="Crop",
+        description="Face crop (x0, y0, x1, y1) in the photo's pixels",
+        size=4,
+        default=(0, 0, 0, 0),
+    )
+    detected: BoolProperty(name="Detected", description="The face detector found the face", default=False)
+    warnings: StringProperty(name="Warnings", description="What the model noticed about this photo")
+
+
+class LAP_PG_settings(bpy.types.PropertyGroup):
+    photos: CollectionProperty(type=LAP_PG_photo, name="Photos")
+    active_photo_index: IntProperty(name="Active Photo", default=0, min=0)
+    target_index: IntProperty(
+        name="Target Photo", description="Index of the photo whose face is reconstructed", default=0, min=0
+    )
+    resolution: EnumProperty(
+        name="Resolution",
+        description="Size of the depth and albedo maps",
+        items=RESOLUTION_ITEMS,
+        default="128",
+    )
+    mesh_density: EnumProperty(
+        name="Mesh Density",
+        description="How many depth pixels become vertices",
+        items=DENSITY_ITEMS,
+        default="FULL",
+    )
+    depth_scale: FloatProperty(
+        name="Depth Scale",
+        description="Exaggerate (> 1) or flatten (< 1) the relief around the face's "
+        "median depth; 1 keeps the model's shape",
+        default=1.0,
+        min=0.0,
+        soft_min=0.25,
+        soft_max=3.0,
+        max=10.0,
+    )
+    refine_steps: IntProperty(
+        name="Refinement Steps",
+        description="Optimiser steps fitting the model to these photos "
+        "(0 = feed-forward only; each step costs about one model evaluation)",
+        default=0,
+        min=0,
+        soft_max=100,
+        max=1000,
+    )
+    detect: BoolProperty(
+        name="Detect Face",
+        description="Find and crop the face; off: the photo is already a square face crop",
+        default=True,
+    )
+    device: EnumProperty(
+        name="Device", description="Where the model runs", items=DEVICE_ITEMS, default="DEFAULT"
+    )
+    normal_map: BoolProperty(
+        name="Normal Map",
+        description="Add a tangent-space normal map of the model's normals to the material "
+        "(restores detail on Half / Quarter density meshes)",
+        default=False,
+    )
+    set_camera: BoolProperty(
+        name="Make Camera Active",
+        description="Make the new camera the scene camera and give the render a "
+        "square resolution, so rendering reproduces the photo's framing",
+        default=True,
+    )
+    set_world: BoolProperty(
+        name="Set World",
+        description="Give the scene a new world whose light is the model's ambient term "
+        "(the previous world is kept in the file)",
+        default=True,
+    )
+    # Results of the last finished reconstruction.
+    last_collection: StringProperty(
+        name="Last Result", description="Collection built by the last reconstruction"
+    )
+    warnings: StringProperty(name="Warnings", description="Warnings of the last reconstruction")
+
+
+classes = (LAP_PG_photo, LAP_PG_settings)
+
+
+def register_properties() -> None:
+    bpy.types.Scene.lap = PointerProperty(type=LAP_PG_settings, name="LAP Face")
+
+
+def unregister_properties() -> None:
+    del bpy.types.Scene.lap

@@ -1,0 +1,306 @@
+"""Re-render check: does the Blender scene reproduce what the model saw?
+
+The collection's camera renders the face with Cycles (CPU) into a temporary scene, so the artist's
+scene, objects and settings are never changed:
+
+* the face mesh and camera are new objects that share the collection's mesh and camera data, the sun
+  is a copy of the collection's sun without cast shadows, the world is the collection's world;
+* every surface gets a Lambertian (diffuse-only) material whose colour is the albedo image read as
+  raw values (a non-colour copy), and there are no light bounces, so Cycles computes
+  ``albedo * (ambient + diffuse * max(0, n . l))``, the model's own image formation;
+* the Standard view transform writes a 16-bit PNG; undoing its sRGB curve gives the model's values.
+
+The render is compared in the face region (the model's ``mask_view``) with the model's own
+re-rendering (``Reconstruction.rerender``) and with the photo crop the model saw, by SSIM and PSNR
+(``lap_model.metrics`` when available, else the same formulas in numpy).
+
+``SSIM_THRESHOLD``: see docs/blender.md for why 0.8 against the model's re-rendering.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+
+from . import scene as scene_mod
+from .paths import user_dir
+
+SSIM_THRESHOLD = 0.8  # against the model's own re-rendering, face region (docs/blender.md)
+DEFAULT_SAMPLES = 16
+
+
+class RenderCheckError(Exception):
+    """The collection cannot be checked (something it needs was deleted); the message says what."""
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    ssim_rerender: float
+    psnr_rerender: float
+    ssim_photo: float
+    psnr_photo: float
+    render: np.ndarray  # (R, R, 3) in the model's value space
+    render_path: str
+    mask_pixels: int
+    seconds: float
+    threshold: float = SSIM_THRESHOLD
+
+    @property
+    def passed(self) -> bool:
+        return self.ssim_rerender >= self.threshold
+
+    def summary(self) -> str:
+        verdict = "matches" if self.passed else "does NOT match"
+        return (
+            f"Blender render {verdict} the model: SSIM {self.ssim_rerender:.3f} "
+            f"(needs {self.threshold:.2f}), "
+            f"PSNR {self.psnr_rerender:.1f} dB against the model's re-rendering; SSIM {self.ssim_photo:.3f}, "
+            f"PSNR {self.psnr_photo:.1f} dB against the photo (face region, {self.mask_pixels} px)"
+        )
+
+
+# -- metrics ----------------------------------------------------------------------------------------
+
+
+def _gauss_filter(x: np.ndarray, sigma: float = 1.5, window: int = 11) -> np.ndarray:
+    r = (window - 1) // 2
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    k /= k.sum()
+    x = np.pad(x, ((r, r), (r, r)), mode="symmetric")
+    x = np.apply_along_axis(lambda row: np.convolve(row, k, mode="valid"), 1, x)
+    return np.apply_along_axis(lambda col: np.convolve(col, k, mode="valid"), 0, x)
+
+
+def _ssim_numpy(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
+    c1, c2 = 0.01**2, 0.03**2
+    maps = []
+    for ch in range(a.shape[2]):
+        x, y = a[..., ch].astype(np.float64), b[..., ch].astype(np.float64)
+        mx, my = _gauss_filter(x), _gauss_filter(y)
+        vx, vy = _gauss_filter(x * x) - mx**2, _gauss_filter(y * y) - my**2
+        vxy = _gauss_filter(x * y) - mx * my
+        maps.append(((2 * mx * my + c1) * (2 * vxy + c2)) / ((mx**2 + my**2 + c1) * (vx + vy + c2)))
+    s = np.mean(maps, axis=0)
+    region = np.zeros_like(mask)
+    region[5:-5, 5:-5] = True
+    region &= mask
+    return float(s[region].mean())
+
+
+def _psnr_numpy(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
+    mse = float(((a.astype(np.float64) - b) ** 2).mean(-1)[mask].mean())
+    return math.inf if mse == 0 else 10.0 * math.log10(1.0 / mse)
+
+
+def image_metrics(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
+    """(SSIM, PSNR) of two (H, W, 3) images in [0, 1] over ``mask`` (lap_model.metrics when present)."""
+    try:
+        import torch
+
+        from lap_model import metrics
+    except ImportError:
+        return _ssim_numpy(a, b, mask), _psnr_numpy(a, b, mask)
+    ta = torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32)).permute(2, 0, 1)[None]
+    tb = torch.from_numpy(np.ascontiguousarray(b, dtype=np.float32)).permute(2, 0, 1)[None]
+    tm = torch.from_numpy(np.ascontiguousarray(mask))[None]
+    return float(metrics.ssim(ta, tb, tm)[0]), float(metrics.psnr(ta, tb, tm)[0])
+
+
+def erode(mask: np.ndarray, pixels: int = 1) -> np.ndarray:
+    """Binary erosion by a (2p+1)^2 square, outside the image counting as background."""
+    m = np.pad(np.asarray(mask, dtype=bool), pixels, constant_values=False)
+    out = np.ones(mask.shape, dtype=bool)
+    k = 2 * pixels + 1
+    for dy in range(k):
+        for dx in range(k):
+            out &= m[dy : dy + mask.shape[0], dx : dx + mask.shape[1]]
+    return out
+
+
+def srgb_to_linear(x: np.ndarray) -> np.ndarray:
+    """Inverse of the sRGB curve the Standard view transform applies (IEC 61966-2-1)."""
+    x = np.asarray(x, dtype=np.float64)
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+
+# -- the render -------------------------------------------------------------------------------------
+
+
+def _require(coll, key: str):
+    value = coll.get(key)
+    if value is None:
+        raise RenderCheckError(
+            f"'{coll.name}' has lost its {key[4:].replace('_', ' ')}; the check needs it, "
+            f"reconstruct again to get a complete collection"
+        )
+    return value
+
+
+def _lambertian_material(albedo_raw: bpy.types.Image, normals: bpy.types.Image | None, ambient: float):
+    """albedo * (ambient + diffuse * max(0, n . l)): a Diffuse BSDF lit by the sun plus an unoccluded
+    ambient term (an emission of albedo * ambient that lights nothing else), like the model's shading;
+    with the model's normals (object space) as shading normals when available."""
+    mat = bpy.data.materials.new("LAP check Lambertian")
+    if mat.node_tree is None:
+        mat.use_nodes = True
+    mat.cycles.emission_sampling = "NONE"  # the ambient emission must not light other parts of the face
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    nodes.clear()
+    out = nodes.new("ShaderNodeOutputMaterial")
+    diffuse = nodes.new("ShaderNodeBsdfDiffuse")
+    diffuse.inputs["Roughness"].default_value = 0.0  # pure Lambert
+    tex = nodes.new("ShaderNodeTexImage")
+    tex.image = albedo_raw
+    tex.interpolation = "Linear"
+    links.new(tex.outputs["Color"], diffuse.inputs["Color"])
+    if normals is not None:
+        ntex = nodes.new("ShaderNodeTexImage")
+        ntex.image = normals
+        ntex.interpolation = "Linear"
+        nmap = nodes.new("ShaderNodeNormalMap")
+        nmap.space = "OBJECT"
+        links.new(ntex.outputs["Color"], nmap.inputs["Color"])
+        links.new(nmap.outputs["Normal"], diffuse.inputs["Normal"])
+    emission = nodes.new("ShaderNodeEmission")
+    emission.inputs["Strength"].default_value = float(ambient)
+    links.new(tex.outputs["Color"], emission.inputs["Color"])
+    add = nodes.new("ShaderNodeAddShader")
+    links.new(diffuse.outputs["BSDF"], add.inputs[0])
+    links.new(emission.outputs["Emission"], add.inputs[1])
+    links.new(add.outputs["Shader"], out.inputs["Surface"])
+    return mat
+
+
+def world_ambient(world: bpy.types.World) -> float:
+    """The ambient term a LAP world carries: its background strength times its (grey) colour."""
+    if world.node_tree is not None:
+        for node in world.node_tree.nodes:
+            if node.type == "BACKGROUND":
+                color = node.inputs["Color"].default_value
+                return float(node.inputs["Strength"].default_value) * float(sum(color[:3]) / 3.0)
+    return float(sum(world.color) / 3.0)
+
+
+def render_collection(
+    coll, samples: int = DEFAULT_SAMPLES, out_path: str | None = None
+) -> tuple[np.ndarray, str]:
+    """Render ``coll``'s face from its camera as the model would shade it.  Returns ((R, R, 3) array in
+    the model's value space, path of the PNG).  Leaves every existing datablock as it was."""
+    face, cam, sun = (
+        _require(coll, "lap_face_object"),
+        _require(coll, "lap_camera"),
+        _require(coll, "lap_sun"),
+    )
+    world, albedo = _require(coll, "lap_world"), _require(coll, "lap_albedo")
+    size = int(coll.get("lap_resolution", 128))
+    out_path = out_path or os.path.join(user_dir("render_check"), f"{bpy.path.clean_name(coll.name)}.png")
+    temp: list = []
+    try:
+        tmp_scene = bpy.data.scenes.new("LAP render check")
+        temp.append(tmp_scene)
+        face_copy = bpy.data.objects.new("LAP check face", face.data)
+        face_copy.matrix_world = face.matrix_world.copy()
+        cam_copy = bpy.data.objects.new("LAP check camera", cam.data)
+        cam_copy.matrix_world = cam.matrix_world.copy()
+        sun_data = sun.data.copy()
+        sun_data.use_shadow = False  # the model's shading has no cast shadows
+        sun_copy = bpy.data.objects.new("LAP check sun", sun_data)
+        sun_copy.matrix_world = sun.matrix_world.copy()
+        temp += [face_copy, cam_copy, sun_copy, sun_data]
+        for ob in (face_copy, cam_copy, sun_copy):
+            tmp_scene.collection.objects.link(ob)
+        albedo_raw = albedo.copy()
+        temp.append(albedo_raw)
+        albedo_raw.colorspace_settings.name = "Non-Color"  # the model multiplies the raw albedo values
+        mat = _lambertian_material(albedo_raw, coll.get("lap_normal_object"), world_ambient(world))
+        temp.append(mat)
+
+        tmp_scene.camera = cam_copy
+        tmp_scene.world = None  # the ambient term is in the material; nothing else lights the face
+        tmp_scene.view_layers[0].material_override = mat
+        r = tmp_scene.render
+        r.engine = "CYCLES"
+        r.resolution_x = r.resolution_y = size
+        r.resolution_percentage = 100
+        r.film_transparent = False
+        r.use_persistent_data = False
+        r.image_settings.file_format = "PNG"
+        r.image_settings.color_mode = "RGB"
+        r.image_settings.color_depth = "16"
+        r.filepath = out_path
+        c = tmp_scene.cycles
+        c.device = "CPU"
+        c.samples = samples
+        c.use_adaptive_sampling = False
+        c.use_denoising = False
+        c.max_bounces = 0  # the model has no inter-reflections
+        c.filter_width = 1.0
+        c.seed = 0
+        vs = tmp_scene.view_settings
+        vs.view_transform = "Standard"
+        vs.look = "None"
+        vs.exposure = 0.0
+        vs.gamma = 1.0
+        tmp_scene.display_settings.display_device = "sRGB"
+        bpy.ops.render.render(write_still=True, scene=tmp_scene.name)
+        image = _read_png16(out_path)
+    finally:
+        for datablock in temp:
+            _remove(datablock)
+    return srgb_to_linear(image).astype(np.float32), out_path
+
+
+def _remove(datablock) -> None:
+    kinds = (
+        (bpy.types.Scene, bpy.data.scenes),
+        (bpy.types.Object, bpy.data.objects),
+        (bpy.types.Light, bpy.data.lights),
+        (bpy.types.Image, bpy.data.images),
+        (bpy.types.Material, bpy.data.materials),
+    )
+    for kind, coll in kinds:
+        if isinstance(datablock, kind):
+            try:
+                coll.remove(datablock)
+            except ReferenceError:
+                pass
+            return
+
+
+def _read_png16(path: str) -> np.ndarray:
+    import cv2
+
+    raw = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise RenderCheckError(f"{path}: the check render was not written; is the folder writable?")
+    rgb = raw[..., :3][..., ::-1].astype(np.float64)
+    return rgb / (65535.0 if raw.dtype == np.uint16 else 255.0)
+
+
+def check(coll, samples: int = DEFAULT_SAMPLES, out_path: str | None = None) -> CheckResult:
+    """Render ``coll`` and compare it with the model's re-rendering and the photo crop (face region)."""
+    if not coll.get(scene_mod.MARKER):
+        raise RenderCheckError(
+            f"'{coll.name}' is not a LAP Face collection; select the face of a reconstruction"
+        )
+    t = time.perf_counter()
+    rerender = scene_mod.image_to_array(_require(coll, "lap_rerender"))
+    photo = scene_mod.image_to_array(_require(coll, "lap_photo_crop"))
+    # The face region, less its outline: a pixel on the mesh's edge is part face, part background in a
+    # render that integrates over the pixel, but all face for the model, which samples its centre.
+    mask = erode(scene_mod.image_to_array(_require(coll, "lap_mask_view"))[..., 0] > 0.5, 1)
+    if mask.sum() < 16:
+        raise RenderCheckError(
+            f"'{coll.name}': the face region is nearly empty ({int(mask.sum())} px); nothing to compare"
+        )
+    render, path = render_collection(coll, samples=samples, out_path=out_path)
+    if render.shape != rerender.shape:
+        raise RenderCheckError(f"render {render.shape} and model maps {rerender.shape} differ in size")
+    s_r, p_r = image_metrics(render, rerender, mask)
+    s_p, p_p = image_metrics(render, photo, mask)
+    return CheckResult(s_r, p_r, s_p, p_p, render, path, int(mask.sum()), time.perf_counter() - t)
