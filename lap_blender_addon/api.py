@@ -84,12 +84,15 @@ def _scaled(progress, lo: float, hi: float):
     return lambda fraction, message: progress(lo + (hi - lo) * float(fraction), str(message))
 
 
-def compute(request: Request, progress=None, cancel: threading.Event | None = None) -> Computed:
+def compute(
+    request: Request, progress=None, cancel: threading.Event | None = None, timings: dict | None = None
+) -> Computed:
     """Run the model and make the mesh arrays.  Touches no Blender data (worker-thread safe).
 
     ``progress(fraction, message)`` is called from this thread; ``cancel`` is a threading.Event.
     Raises lap_model.errors.LapError subclasses (PhotoError, NoFaceError, WeightsError, CancelledError,
-    ConfigError).  ``timings`` gets seconds per stage: load model, load photos, detect, model, mesh.
+    ConfigError).  ``timings`` (filled as the stages run, so it survives an error) gets seconds per
+    stage: load model, load photos, detect, model, mesh.
     """
     from lap_model.errors import CancelledError
     from lap_model.faces import detect_and_crop
@@ -103,7 +106,8 @@ def compute(request: Request, progress=None, cancel: threading.Event | None = No
         if progress is not None:
             progress(fraction, message)
 
-    timings = {"load model": 0.0, "load photos": 0.0, "detect": 0.0}
+    timings = timings if timings is not None else {}
+    timings.update({"load model": 0.0, "load photos": 0.0, "detect": 0.0})
     t = time.perf_counter()
     step(0.0, "Loading the model")
     model = get_model(request.weights_path, request.device)
@@ -116,11 +120,15 @@ def compute(request: Request, progress=None, cancel: threading.Event | None = No
     for i, path in enumerate(request.photos):
         step(0.05 + 0.25 * i / n, f"Finding the face in photo {i + 1}/{n}")
         t = time.perf_counter()
-        image = load_photo(path)
-        t2 = time.perf_counter()
-        crop, info = detect_and_crop(image, request.resolution, path=str(path), detect=request.detect)
-        timings["load photos"] += t2 - t
-        timings["detect"] += time.perf_counter() - t2
+        try:
+            image = load_photo(path)
+        finally:
+            t2 = time.perf_counter()
+            timings["load photos"] += t2 - t
+        try:
+            crop, info = detect_and_crop(image, request.resolution, path=str(path), detect=request.detect)
+        finally:
+            timings["detect"] += time.perf_counter() - t2
         prepared.append(PreparedPhoto(crop, info))
 
     step(0.3, "Running the model")

@@ -84,10 +84,18 @@ class _TexturesOnDisk:
 
 
 def export_collection(
-    coll, folder, formats=FORMATS, stem: str | None = None, overwrite: bool = False
+    coll,
+    folder,
+    formats=FORMATS,
+    stem: str | None = None,
+    overwrite: bool = False,
+    blend_whole_file: bool = False,
 ) -> dict:
     """Export ``coll`` (a LAP Face collection) into ``folder``.  Returns {format: [paths]} and the time per
-    format under the key "timings".  Raises ExportError before writing anything if a target exists."""
+    format under the key "timings".  Raises ExportError before writing anything if a target exists.
+
+    ``blend_whole_file`` saves the whole current file as the .blend (the batch, whose file holds just this
+    reconstruction); otherwise the .blend holds the collection and what it uses, ready to append."""
     if not coll.get(scene_mod.MARKER):
         raise ExportError(f"'{coll.name}' is not a LAP Face collection; select the face of a reconstruction")
     face = coll.get("lap_face_object")
@@ -117,7 +125,12 @@ def export_collection(
         t = time.perf_counter()
         path = folder / f"{stem}{EXTENSIONS[fmt]}"
         if fmt == "BLEND":
-            _write_blend(coll, path)
+            if blend_whole_file:
+                bpy.ops.wm.save_as_mainfile(
+                    filepath=str(path), copy=True, compress=True, check_existing=False
+                )
+            else:
+                _write_blend(coll, path)
             written[fmt] = [path]
         elif fmt == "GLB":
             bpy.ops.export_scene.gltf(

@@ -1,0 +1,294 @@
+"""Batch: a folder of photos -> per person a .blend (packed), .glb, .obj + .mtl + textures, .fbx, a report.
+
+One entry, the same in both hosts:
+
+    python -m lap_blender_addon.batch PHOTOS OUT [options]            (Python with the bpy module)
+    blender -b --python-expr "import sys; sys.path.insert(0, '/path/to/lap-face'); \
+        import lap_blender_addon.batch as b; b.main(['PHOTOS', 'OUT'])"                  (a checkout)
+    blender -b --python-expr "import bl_ext.user_default.lap_face.batch as b; b.main(['PHOTOS', 'OUT'])"
+                                                                        (the installed extension)
+
+PHOTOS holds one sub-folder per person (all its photos are one collection, the first in name order is
+the target) and/or loose photos, each a person of its own.  OUT gets ``OUT/<person>/<person>.*`` and
+``OUT/report.json`` + ``OUT/report.csv`` (per person: status, photos, errors, warnings, seconds per
+stage).  A bad photo is reported and left out; a person with no usable photo fails; the run goes on.
+Nothing is overwritten without ``--overwrite``: every output is checked before the first is written.
+Exit status: 0 when every photo of every person succeeded, 1 when something failed, 2 for bad usage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+STAGES = (
+    "load model",
+    "load photos",
+    "detect",
+    "model",
+    "mesh",
+    "scene build",
+    "export BLEND",
+    "export GLB",
+    "export OBJ",
+    "export FBX",
+)
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+def _is_photo(path: Path) -> bool:
+    return path.is_file() and path.suffix.lower() in IMAGE_EXTENSIONS and not path.name.startswith(".")
+
+
+def find_people(folder: Path) -> list[tuple[str, list[Path]]]:
+    """[(person, photos)] in name order: each sub-folder with photos, then each loose photo."""
+    people = []
+    for sub in sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        photos = sorted(p for p in sub.iterdir() if _is_photo(p))
+        if photos:
+            people.append((sub.name, photos))
+    taken = {name for name, _ in people}
+    for photo in sorted(p for p in folder.iterdir() if _is_photo(p)):
+        name = photo.stem
+        while name in taken:
+            name += "_"
+        taken.add(name)
+        people.append((name, [photo]))
+    return people
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m lap_blender_addon.batch",
+        description="Reconstruct a folder of photos (one sub-folder per person, or loose single photos) "
+        "into Blender scenes and face assets.",
+    )
+    p.add_argument("photos", help="folder of photos: one sub-folder per person and/or loose photos")
+    p.add_argument("output", help="folder for the results (created)")
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.add_argument("--formats", default="blend,glb,obj,fbx", help="comma-separated: blend,glb,obj,fbx")
+    p.add_argument("--resolution", type=int, default=128, choices=(64, 128, 256))
+    p.add_argument("--density", default="FULL", choices=("FULL", "HALF", "QUARTER"))
+    p.add_argument("--depth-scale", type=float, default=1.0)
+    p.add_argument("--refine-steps", type=int, default=0)
+    p.add_argument("--no-detect", action="store_true", help="photos are already square face crops")
+    p.add_argument("--normal-map", action="store_true", help="add a tangent-space normal map")
+    p.add_argument(
+        "--weights", default=None, help="a LAP Face .safetensors file (default: the shipped model)"
+    )
+    p.add_argument("--device", default="cpu", help="cpu, cuda or mps")
+    return p
+
+
+def _outputs(out: Path, person: str, formats: list[str], normal_map: bool) -> list[Path]:
+    from .export import planned_files
+
+    return planned_files(out / person, person, formats, has_normal=normal_map)
+
+
+def run(argv: list[str] | None = None) -> int:
+    """Run a batch; returns the exit status (see the module docstring)."""
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # argparse exits on bad usage / --help
+        return EXIT_OK if e.code in (0, None) else EXIT_USAGE
+    src, out = Path(args.photos), Path(args.output)
+    formats = [f.strip().upper() for f in args.formats.split(",") if f.strip()]
+    bad = [f for f in formats if f not in ("BLEND", "GLB", "OBJ", "FBX")]
+    if bad or not formats:
+        print(f"error: --formats takes blend, glb, obj, fbx; got {args.formats!r}", file=sys.stderr)
+        return EXIT_USAGE
+    if not src.is_dir():
+        print(f"error: {src} is not a folder of photos", file=sys.stderr)
+        return EXIT_USAGE
+    people = find_people(src)
+    if not people:
+        print(
+            f"error: no photos ({', '.join(IMAGE_EXTENSIONS)}) in {src} or its sub-folders", file=sys.stderr
+        )
+        return EXIT_USAGE
+    reports = [out / "report.json", out / "report.csv"]
+    planned = [p for person, _ in people for p in _outputs(out, person, formats, args.normal_map)] + reports
+    existing = [str(p) for p in planned if p.exists()]
+    if existing and not args.overwrite:
+        print(
+            f"error: not overwriting {len(existing)} existing file(s), e.g. {existing[0]}; "
+            f"pass --overwrite or choose another output folder",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+
+    import bpy
+
+    from . import api, export
+    from .properties import DENSITY_STEPS
+
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    t_run = time.perf_counter()
+    for person, photos in people:
+        print(f"[lap batch] {person}: {len(photos)} photo(s)", flush=True)
+        row = _person(bpy, api, export, person, photos, out, formats, args, DENSITY_STEPS[args.density])
+        rows.append(row)
+        print(
+            f"[lap batch] {person}: {row['status']}"
+            + (f" ({'; '.join(row['errors'])})" if row["errors"] else ""),
+            flush=True,
+        )
+    summary = {
+        "input": str(src),
+        "output": str(out),
+        "people": len(rows),
+        "succeeded": sum(r["status"] == "ok" for r in rows),
+        "partial": sum(r["status"] == "partial" for r in rows),
+        "failed": sum(r["status"] == "failed" for r in rows),
+        "seconds": time.perf_counter() - t_run,
+        "settings": {k: v for k, v in vars(args).items() if k not in ("photos", "output")},
+        "results": rows,
+    }
+    _write_reports(out, summary, rows)
+    print(
+        f"[lap batch] {summary['succeeded']} ok, {summary['partial']} partial, {summary['failed']} failed; "
+        f"report: {out / 'report.json'}",
+        flush=True,
+    )
+    return EXIT_OK if summary["succeeded"] == len(rows) else EXIT_FAILED
+
+
+def _person(bpy, api, export, person, photos, out, formats, args, step) -> dict:
+    from lap_model.errors import LapError, PhotoError
+
+    row = {
+        "person": person,
+        "photos": [str(p) for p in photos],
+        "used_photos": [],
+        "status": "failed",
+        "errors": [],
+        "warnings": [],
+        "weights": {},
+        "outputs": [],
+        "timings": {},
+    }
+    remaining = [str(p) for p in photos]
+    computed = None
+    spent: dict[str, float] = {}  # seconds per stage over every attempt
+    while remaining:
+        request = api.Request(
+            photos=tuple(remaining),
+            target=0,
+            resolution=args.resolution,
+            detect=not args.no_detect,
+            refine_steps=args.refine_steps,
+            step=step,
+            depth_scale=args.depth_scale,
+            device=args.device,
+            weights_path=args.weights,
+            normal_map=args.normal_map,
+            set_camera=True,
+            set_world=True,
+            name=person,
+        )
+        attempt: dict[str, float] = {}
+        try:
+            computed = api.compute(request, timings=attempt)
+            break
+        except PhotoError as e:  # drop the bad photo, try the others
+            row["errors"].append(str(e))
+            bad = os.path.abspath(e.path)
+            kept = [p for p in remaining if os.path.abspath(p) != bad]
+            if len(kept) == len(remaining):  # the error names no photo of ours: give up on this person
+                break
+            remaining = kept
+        except LapError as e:
+            row["errors"].append(str(e))
+            break
+        except Exception as e:  # keep going with the other people
+            row["errors"].append(f"internal error: {type(e).__name__}: {e}")
+            break
+        finally:
+            for k, v in attempt.items():
+                spent[k] = spent.get(k, 0.0) + v
+    row["timings"] = {k: round(v, 4) for k, v in spent.items()}
+    if computed is None:
+        return row
+    try:
+        bpy.ops.wm.read_homefile(use_empty=True)
+        scene = bpy.context.scene
+        scene.render.engine = "CYCLES"
+        coll = api.build(computed, scene)
+        written = export.export_collection(
+            coll, out / person, formats, stem=person, overwrite=args.overwrite, blend_whole_file=True
+        )
+    except Exception as e:
+        row["errors"].append(f"{type(e).__name__}: {e}")
+        return row
+    timings = dict(spent)
+    timings["scene build"] = computed.timings.get("scene build", 0.0)
+    timings.update({f"export {k}": v for k, v in written["timings"].items()})
+    rec = computed.reconstruction
+    row.update(
+        used_photos=list(computed.request.photos),
+        status="ok" if not row["errors"] else "partial",
+        warnings=list(rec.warnings),
+        weights={
+            p: round(float(w), 4) for p, w in zip(computed.request.photos, rec.photo_weights, strict=False)
+        },
+        outputs=sorted({str(p) for k, v in written.items() if k != "timings" for p in v}),
+        timings={k: round(v, 4) for k, v in timings.items()},
+        model=f"{rec.model_id} {rec.model_version}",
+    )
+    return row
+
+
+def _write_reports(out: Path, summary: dict, rows: list[dict]) -> None:
+    tmp = out / ".report.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2))
+    os.replace(tmp, out / "report.json")
+    tmp = out / ".report.csv.tmp"
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(
+            [
+                "person",
+                "status",
+                "photos",
+                "used_photos",
+                "errors",
+                "warnings",
+                *[f"{s} (s)" for s in STAGES],
+                "total (s)",
+            ]
+        )
+        for r in rows:
+            t = r["timings"]
+            w.writerow(
+                [
+                    r["person"],
+                    r["status"],
+                    len(r["photos"]),
+                    len(r["used_photos"]),
+                    " | ".join(r["errors"]),
+                    " | ".join(r["warnings"]),
+                    *[t.get(s, "") for s in STAGES],
+                    round(sum(t.values()), 4),
+                ]
+            )
+    os.replace(tmp, out / "report.csv")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run and exit with the batch's status (what ``blender -b --python-expr`` and ``python -m`` need)."""
+    code = run(argv)
+    sys.stdout.flush()
+    sys.exit(code)
+
+
+if __name__ == "__main__":
+    main()
