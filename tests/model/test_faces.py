@@ -127,3 +127,22 @@ def test_crop_matrix_and_cut_square_agree_on_a_dot():
 
 def test_crop_scale_is_a_sane_constant():
     assert 1.0 < CROP_SCALE < 2.0
+
+
+def test_haar_finds_synthetic_faces_and_the_crop_holds_them():
+    synthetic = pytest.importorskip("lap_model.data.synthetic")
+    from lap_model.config import SyntheticConfig
+
+    faces = synthetic.SyntheticFaces(SyntheticConfig(image_size=128), seed=0)
+    photo = faces.render_photo(faces.heldout_index(0), 0, 0.0)
+    # Give the cascade context around the tightly framed render, as a real photo would.
+    padded = cv2.copyMakeBorder(photo.image, 64, 64, 64, 64, cv2.BORDER_REPLICATE)
+    _, info = detect_and_crop(padded, 128)
+    rows, cols = np.nonzero(photo.mask)
+    x0, y0, x1, y1 = info.box
+    assert (
+        x0 <= cols.min() + 64
+        and cols.max() + 64 < x1
+        and y0 <= rows.min() + 64 + 8
+        and rows.max() + 64 < y1 + 8
+    )

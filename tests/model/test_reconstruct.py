@@ -210,3 +210,23 @@ def test_bad_requests_are_refused(model):
     wall = np.tile(np.linspace(0, 1, 200, dtype=np.float32), (200, 1))
     with pytest.raises(NoFaceError, match=r"^<array 1>: no face found"):
         reconstruct([data.astronaut(), np.dstack([wall] * 3)], resolution=64, model=model)
+
+
+def test_synthetic_collection_lines_up_with_its_ground_truth(model):
+    synthetic = pytest.importorskip("lap_model.data.synthetic")
+    from lap_model.config import SyntheticConfig
+    from lap_model.metrics import evaluation_mask, mad, side
+
+    faces = synthetic.SyntheticFaces(SyntheticConfig(image_size=64), seed=0)
+    collection = faces.render_collection(faces.heldout_index(1), 3, difficulty=0.3)
+    recs = reconstruct_all(list(collection.images), resolution=64, detect=False, model=model)
+    for rec, image, gt in zip(recs, collection.images, collection.depth_view, strict=True):
+        assert np.allclose(rec.image, image, atol=1e-6)  # already framed: the crop is the render
+        assert rec.crops[rec.target_index].box == (0, 0, 64, 64)
+        gt_mask = np.isfinite(gt)
+        assert (rec.mask_view & gt_mask).sum() > 0.9 * gt_mask.sum()  # the model's view covers the face
+        pred = torch.from_numpy(np.where(rec.mask_view, rec.depth_view, 1.0))[None]
+        mask = evaluation_mask(torch.from_numpy(gt)[None], torch.from_numpy(rec.mask_view)[None])
+        error = side(pred, torch.from_numpy(gt)[None], mask)
+        angle = mad(pred, torch.from_numpy(gt)[None], mask, rec.fov_deg)
+        assert torch.isfinite(error).all() and 0 <= float(angle) <= 180
