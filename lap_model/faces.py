@@ -24,7 +24,10 @@ CROP_SCALE = 1.35
 CROP_OFFSET = (0.0, 0.025)  # (x, y) in units of the Haar box width; +y moves the crop down
 
 # The Haar detector is run on a copy resized into this range: faster on big photos, and able to
-# see a face that fills a small, already-cropped photo (its smallest window is 24 px).
+# see a face that fills a small, already-cropped photo (its smallest window is 24 px).  A coarser
+# copy (320-400 px) halves the time but costs reliability: hit counts drop and, on the astronaut
+# beside a smaller copy of herself, a false face gathers a third of the true one's hits and,
+# being larger, wins.  So one pass at 640.
 DETECT_MAX_SIDE = 640
 DETECT_MIN_SIDE = 240
 MIN_FACE_FRACTION = 0.08  # ignore detections narrower than this fraction of the photo's short side
