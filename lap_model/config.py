@@ -88,6 +88,7 @@ class SyntheticConfig:
     image_size: int = 64
     num_identities: int = 100000  # identity indices are seeds; held-out sets use a disjoint range
     heldout_offset: int = 10_000_000
+    supersample: int = 2  # anti-aliasing: photos are rendered on an n x n sample grid per pixel
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,8 @@ class TrainConfig:
     checkpoint_every: int = 200
     curriculum: bool = True
     single_image: bool = False  # Unsup3D-re: no aggregation across photos, no personalisation
+    pool_new_per_step: int = 1  # synthetic identities rendered per step into the growing pool
+    pool_initial: int = 24
     stages: tuple[StageConfig, ...] = (
         StageConfig("aggregate", 3000, 1e-4, 0.0, 1.0, 64),
         StageConfig("personalize", 1000, 1e-4, 0.5, 1.0, 64),

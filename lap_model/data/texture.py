@@ -1,0 +1,418 @@
+"""Procedural albedo for a synthetic identity: skin, lips, brows, eyes, mouth, hair.
+
+Three textures per identity, one per material of :mod:`head` (same size T x T, stacked):
+
+* skin atlas: the cylindrical map of the whole head.  Each texel knows the template-space point it
+  covers (:func:`atlas_positions`), so regions such as the hairline or a beard are defined in 3D
+  ("above y = 8 cm at the front") rather than by hand in texture space.
+* eye: sclera, iris and pupil; u across the eye opening, v from the upper to the lower lid.
+* mouth: the cavity and teeth seen when the jaw opens; v = 0 at the upper lip, 1 at the lower.
+
+Each texture comes with a region-label texture (``REGION_*``) and a gloss texture (how much
+specular light a texel reflects).  Colours are display values in [0, 1], as the image is formed
+(albedo x shading, no gamma), matching the model's image formation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import cv2
+import numpy as np
+
+from . import landmarks as lm
+from .head import MATERIAL_EYE, MATERIAL_MOUTH, MATERIAL_SKIN, NUM_MATERIALS, head_template
+from .raster import interpolate, rasterize
+
+REGION_BACKGROUND, REGION_SKIN, REGION_EYES, REGION_BROWS, REGION_MOUTH = 0, 1, 2, 3, 4
+
+SKIN_TONES = np.array(
+    [
+        [0.94, 0.80, 0.71],
+        [0.87, 0.68, 0.56],
+        [0.76, 0.56, 0.42],
+        [0.62, 0.43, 0.30],
+        [0.45, 0.30, 0.21],
+        [0.30, 0.19, 0.13],
+    ]
+)
+HAIR_COLOURS = np.array(
+    [
+        [0.06, 0.05, 0.05],  # black
+        [0.16, 0.10, 0.07],  # dark brown
+        [0.30, 0.19, 0.12],  # brown
+        [0.48, 0.34, 0.20],  # light brown
+        [0.72, 0.58, 0.37],  # blond
+        [0.46, 0.21, 0.10],  # auburn
+        [0.52, 0.51, 0.50],  # grey
+        [0.78, 0.77, 0.75],  # white
+    ]
+)
+HAIR_WEIGHTS = np.array([0.3, 0.22, 0.16, 0.1, 0.08, 0.05, 0.06, 0.03])
+IRIS_COLOURS = np.array(
+    [
+        [0.18, 0.11, 0.07],
+        [0.33, 0.19, 0.10],
+        [0.40, 0.31, 0.16],
+        [0.30, 0.40, 0.26],
+        [0.33, 0.46, 0.60],
+        [0.45, 0.49, 0.52],
+    ]
+)
+IRIS_WEIGHTS = np.array([0.4, 0.25, 0.1, 0.08, 0.12, 0.05])
+
+
+@dataclass(frozen=True)
+class Appearance:
+    """The colours and style choices of one identity (reported in contact sheets and docs)."""
+
+    skin: np.ndarray  # (3,)
+    hair: np.ndarray
+    brow: np.ndarray
+    iris: np.ndarray
+    lip: np.ndarray
+    hairline_y: float  # template cm; lower = more hair on the forehead
+    bald: bool
+    long_hair: bool
+    beard: float  # 0 none .. 1 full beard
+    freckles: bool
+    hair_volume: float  # cm the hair stands off the scalp
+
+
+@dataclass(frozen=True)
+class Textures:
+    albedo: np.ndarray  # (NUM_MATERIALS, T, T, 3) float32
+    labels: np.ndarray  # (NUM_MATERIALS, T, T) uint8, REGION_*
+    gloss: np.ndarray  # (NUM_MATERIALS, T, T) float32 in [0, 1]
+    appearance: Appearance
+
+
+# ---------------------------------------------------------------------------------------------
+# Noise
+
+
+def value_noise(rng: np.random.Generator, size: int, cells: int, aspect: float = 1.0) -> np.ndarray:
+    """Smooth noise in [-1, 1]: a random ``cells`` x ``cells * aspect`` grid, bicubically enlarged."""
+    grid = rng.uniform(-1, 1, (max(2, cells), max(2, int(round(cells * aspect)))))
+    return np.clip(cv2.resize(grid.astype(np.float32), (size, size), interpolation=cv2.INTER_CUBIC), -1, 1)
+
+
+def fractal_noise(
+    rng: np.random.Generator, size: int, base_cells: int, octaves: int, aspect=1.0
+) -> np.ndarray:
+    out = np.zeros((size, size), np.float32)
+    amplitude, total = 1.0, 0.0
+    for k in range(octaves):
+        out += amplitude * value_noise(rng, size, base_cells * 2**k, aspect)
+        total += amplitude
+        amplitude *= 0.5
+    return out / total
+
+
+# ---------------------------------------------------------------------------------------------
+# Where every skin texel lies on the template head
+
+
+@dataclass(frozen=True)
+class AtlasGeometry:
+    positions: np.ndarray  # (T, T, 3) template point of each texel (nearest covered texel if none)
+    on_face: np.ndarray  # (T, T) bool, the texel belongs to the face proper (MediaPipe's mesh)
+    on_neck: np.ndarray  # (T, T) bool
+    landmark_uv: np.ndarray  # (468, 2) texel coordinates (x, y) of the face vertices
+
+
+@cache
+def atlas_geometry(size: int) -> AtlasGeometry:
+    t = head_template()
+    skin = np.flatnonzero(t.material == MATERIAL_SKIN)
+    tris = t.triangles[skin]
+    uv_px = t.uv * (size - 1)
+    # Triangles across the seam at the back of the head would smear over the whole atlas.
+    span = np.ptp(t.uv[tris][:, :, 0], axis=1)
+    tris, skin = tris[span < 0.5], skin[span < 0.5]
+    fragments = rasterize(uv_px, np.ones(len(uv_px)), tris, size, perspective=False, cull=0)
+    positions = interpolate(fragments, tris, t.positions[t.render_source])
+    covered = fragments.covered
+    positions = _fill_from_nearest(positions, covered)
+    tri_face = np.zeros(len(tris), bool)
+    tri_face[:] = t.is_face[skin]
+    on_face = covered & tri_face[np.maximum(fragments.triangle, 0)]
+    neck_set = np.zeros(t.num_geometry, bool)
+    neck_set[t.neck_vertices] = True
+    on_neck = covered & neck_set[t.render_source[tris[np.maximum(fragments.triangle, 0), 0]]]
+    return AtlasGeometry(positions, on_face, on_neck, uv_px[: lm.NUM_VERTICES])
+
+
+def _fill_from_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Give uncovered texels the value of the nearest covered one (bilinear lookups at edges stay sane)."""
+    _, labels = cv2.distanceTransformWithLabels(
+        (~valid).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    ys, xs = np.nonzero(valid)
+    lookup = np.zeros(labels.max() + 1, np.int64)
+    lookup[labels[valid]] = np.arange(len(ys))
+    nearest = lookup[labels]
+    return values[ys[nearest], xs[nearest]]
+
+
+# ---------------------------------------------------------------------------------------------
+# Appearance
+
+
+def sample_appearance(rng: np.random.Generator) -> Appearance:
+    tone = rng.uniform(0, len(SKIN_TONES) - 1)
+    lo = int(np.floor(tone))
+    hi = min(lo + 1, len(SKIN_TONES) - 1)
+    skin = SKIN_TONES[lo] + (tone - lo) * (SKIN_TONES[hi] - SKIN_TONES[lo])
+    undertone = rng.uniform(-1, 1) * 0.04
+    skin = np.clip(skin * np.array([1 + undertone, 1.0, 1 - undertone]) * rng.uniform(0.95, 1.05), 0, 1)
+    darkness = tone / (len(SKIN_TONES) - 1)
+    hair_weights = HAIR_WEIGHTS.copy()
+    hair_weights[:2] *= 1 + 4 * darkness  # darker skin, darker hair, more often
+    hair = HAIR_COLOURS[rng.choice(len(HAIR_COLOURS), p=hair_weights / hair_weights.sum())]
+    hair = np.clip(hair * rng.uniform(0.85, 1.15), 0, 1)
+    brow = np.clip(np.minimum(hair * 0.8, skin * 0.45) + 0.02, 0, 1)
+    iris_weights = IRIS_WEIGHTS.copy()
+    iris_weights[:2] *= 1 + 6 * darkness
+    iris = IRIS_COLOURS[rng.choice(len(IRIS_COLOURS), p=iris_weights / iris_weights.sum())]
+    lip = skin * np.array([0.86, 0.58, 0.58]) + np.array([0.05, 0.0, 0.01])
+    if rng.random() < 0.1:  # lipstick
+        lip = np.array([rng.uniform(0.5, 0.75), rng.uniform(0.08, 0.25), rng.uniform(0.12, 0.3)])
+    long_hair = rng.random() < 0.35
+    return Appearance(
+        skin=skin,
+        hair=hair,
+        brow=brow,
+        iris=iris,
+        lip=np.clip(lip, 0, 1),
+        hairline_y=rng.uniform(4.6, 6.0) if rng.random() < 0.15 else rng.uniform(6.8, 9.8),
+        bald=(not long_hair) and rng.random() < 0.07,
+        long_hair=long_hair,
+        beard=0.0 if long_hair or rng.random() > 0.3 else rng.uniform(0.25, 1.0),
+        freckles=rng.random() < 0.15,
+        hair_volume=rng.uniform(1.0, 2.2) if long_hair else rng.uniform(0.2, 1.0),
+    )
+
+
+def build_textures(rng: np.random.Generator, size: int) -> Textures:
+    app = sample_appearance(rng)
+    albedo = np.zeros((NUM_MATERIALS, size, size, 3), np.float32)
+    labels = np.zeros((NUM_MATERIALS, size, size), np.uint8)
+    gloss = np.zeros((NUM_MATERIALS, size, size), np.float32)
+    albedo[MATERIAL_SKIN], labels[MATERIAL_SKIN], gloss[MATERIAL_SKIN] = _skin_atlas(app, rng, size)
+    albedo[MATERIAL_EYE], gloss[MATERIAL_EYE] = _eye_texture(app, rng, size)
+    labels[MATERIAL_EYE] = REGION_EYES
+    albedo[MATERIAL_MOUTH], gloss[MATERIAL_MOUTH] = _mouth_texture(app, rng, size)
+    labels[MATERIAL_MOUTH] = REGION_MOUTH
+    return Textures(np.clip(albedo, 0, 1), labels, gloss, app)
+
+
+# ---------------------------------------------------------------------------------------------
+# The skin atlas
+
+
+def _polygon_mask(size: int, points_px: np.ndarray, blur: float = 0.0) -> np.ndarray:
+    canvas = np.zeros((size, size), np.uint8)
+    cv2.fillPoly(canvas, [np.round(points_px * 4).astype(np.int32)], 255, lineType=cv2.LINE_AA, shift=2)
+    mask = canvas.astype(np.float32) / 255
+    if blur > 0:
+        mask = cv2.GaussianBlur(mask, (0, 0), blur)
+    return mask
+
+
+def _gauss_at(size: int, centre_px, sigma_px: float) -> np.ndarray:
+    ys, xs = np.mgrid[0:size, 0:size].astype(np.float32)
+    return np.exp(-((xs - centre_px[0]) ** 2 + (ys - centre_px[1]) ** 2) / (2 * sigma_px**2))
+
+
+def _skin_atlas(app: Appearance, rng: np.random.Generator, size: int):
+    geo = atlas_geometry(size)
+    p = geo.positions
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    lmuv = geo.landmark_uv
+    texel = size / 256.0  # feature sizes below are in texels of a 256 atlas
+
+    # Skin: tone, blotches, pores, redness on cheeks and nose, shading-free darker neck.
+    blotch = fractal_noise(rng, size, 6, 3)
+    pores = value_noise(rng, size, size // 3)
+    skin = app.skin[None, None, :] * (1 + 0.07 * blotch[..., None] + 0.012 * pores[..., None])
+    redness = rng.uniform(0.3, 1.0)
+    red = sum(_gauss_at(size, lmuv[i], 9 * texel) for i in (50, 280)) * 0.8 + _gauss_at(
+        size, lmuv[4], 4 * texel
+    )
+    skin += (redness * red)[..., None] * np.array([0.05, -0.02, -0.015])
+    skin *= (
+        1
+        - 0.06 * sum(_gauss_at(size, _eye_bottom(lmuv, e), 3.5 * texel) for e in (lm.RIGHT_EYE, lm.LEFT_EYE))
+    )[..., None]
+    skin[geo.on_neck] *= 0.9
+    if app.freckles:
+        skin = _freckles(skin, rng, lmuv, size, app)
+    skin = _moles(skin, rng, lmuv, size)
+    labels = np.where(geo.on_face, REGION_SKIN, REGION_BACKGROUND).astype(np.uint8)
+    gloss = (
+        0.25
+        + 0.3 * ((y > 3.0) & (np.abs(x) < 4.0) & (z > 0))
+        + 0.3 * ((np.abs(x) < 1.6) & (y > -2) & (y < 3))
+    )
+
+    if app.beard > 0:
+        skin = _beard(skin, rng, p, app, size, ~geo.on_neck)
+    lips = _polygon_mask(size, lmuv[list(lm.LIPS_OUTER)], blur=0.8 * texel)
+    skin = skin * (1 - lips[..., None]) + lips[..., None] * (app.lip * (1 + 0.04 * pores[..., None]))
+    labels[lips > 0.5] = REGION_MOUTH
+    gloss = gloss + 0.25 * lips
+
+    lashes = _eyelash_lines(size, lmuv, texel)
+    skin *= (1 - 0.75 * lashes)[..., None]
+    brows, brow_label = _brows(size, lmuv, rng, texel)
+    skin = skin * (1 - brows[..., None]) + brows[..., None] * app.brow
+    labels[brow_label & geo.on_face] = REGION_BROWS
+
+    hair = _hair_mask(p, app, rng, size)
+    strands = fractal_noise(rng, size, 3, 3, aspect=10.0)
+    hair_colour = (
+        app.hair * (1 + 0.3 * strands[..., None]) * (0.85 + 0.15 * _smoothstep((y + 10) / 20))[..., None]
+    )
+    skin = skin * (1 - hair[..., None]) + hair[..., None] * hair_colour
+    labels[(hair > 0.5) & geo.on_face] = REGION_BACKGROUND
+    gloss = gloss * (1 - hair) + 0.15 * hair
+    return np.clip(skin, 0, 1), labels, np.clip(gloss, 0, 1).astype(np.float32)
+
+
+def _smoothstep(x):
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def _eye_bottom(lmuv: np.ndarray, loop_ids) -> np.ndarray:
+    pts = lmuv[list(loop_ids)]
+    return np.array([pts[:, 0].mean(), pts[:, 1].max() + 3.0])
+
+
+def _eyelash_lines(size: int, lmuv: np.ndarray, texel: float) -> np.ndarray:
+    canvas = np.zeros((size, size), np.uint8)
+    for upper in (lm.RIGHT_EYE_UPPER, lm.LEFT_EYE_UPPER):
+        pts = np.round(lmuv[list(upper)] * 4).astype(np.int32)
+        cv2.polylines(canvas, [pts], False, 255, max(1, int(round(1.5 * texel))), cv2.LINE_AA, shift=2)
+    return cv2.GaussianBlur(canvas.astype(np.float32) / 255, (0, 0), 0.6 * texel)
+
+
+def _brows(size: int, lmuv: np.ndarray, rng: np.random.Generator, texel: float):
+    """Brow density (0..1) and the brow label mask: polygons between the upper and lower brow lines."""
+    thickness = rng.uniform(0.7, 1.2)
+    density = rng.uniform(0.65, 0.95)
+    total = np.zeros((size, size), np.float32)
+    for upper, lower in (
+        (lm.RIGHT_BROW_UPPER, lm.RIGHT_BROW_LOWER),
+        (lm.LEFT_BROW_UPPER, lm.LEFT_BROW_LOWER),
+    ):
+        up, low = lmuv[list(upper)], lmuv[list(lower)]
+        mid = (up + low) / 2
+        up, low = mid + (up - mid) * thickness, mid + (low - mid) * thickness
+        # Thinner toward the temple end (the first point of each line).
+        taper = np.linspace(0.55, 1.0, len(up))[:, None]
+        up, low = mid + (up - mid) * taper, mid + (low - mid) * taper
+        total = np.maximum(total, _polygon_mask(size, np.concatenate([up, low[::-1]]), blur=0.7 * texel))
+    hairs = 0.75 + 0.25 * value_noise(rng, size, size // 4)
+    return np.clip(total * density * hairs, 0, 1), total > 0.5
+
+
+def hair_coverage(p: np.ndarray, app: Appearance, edge_noise: np.ndarray | float = 0.0) -> np.ndarray:
+    """Where the scalp carries hair (0..1) at template points ``p`` (..., 3).
+
+    Above a hairline that runs from ``app.hairline_y`` on the forehead over the temples (just above
+    the ears) to the nape; long hair also covers the sides of the head down past the jaw.
+    """
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    azimuth = np.abs(np.arctan2(x, z + 4.5))  # 0 = front, pi = back
+    front_line = app.hairline_y + 0.6 * (np.abs(x) / 4.0) ** 2  # recedes a little at the temples
+    side_line = 1.5 if not app.long_hair else -12.0
+    back_line = -7.0 if not app.long_hair else -16.0
+    to_side = _smoothstep((azimuth - 0.9) / 0.5)
+    to_back = _smoothstep((azimuth - 1.8) / 0.6)
+    line = front_line * (1 - to_side) + side_line * to_side
+    line = line * (1 - to_back) + back_line * to_back
+    mask = _smoothstep((y - (line + edge_noise)) / 0.6 + 0.5)
+    if app.bald:
+        mask = mask * _smoothstep((azimuth - 1.2) / 0.4) * _smoothstep((6.0 - y) / 2.0)
+    return mask
+
+
+def _hair_mask(p: np.ndarray, app: Appearance, rng: np.random.Generator, size: int) -> np.ndarray:
+    return hair_coverage(p, app, 0.5 * fractal_noise(rng, size, 16, 2)).astype(np.float32)
+
+
+def _beard(skin, rng, p, app: Appearance, size: int, on_head: np.ndarray):
+    """Stubble or a beard: moustache, chin and jaw, thinning up the cheeks toward the ears."""
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    moustache = np.exp(-0.5 * ((x / 2.3) ** 2 + ((y + 3.2) / 0.55) ** 2)) * (z > 2.0)
+    chin = _smoothstep((-4.0 - y) / 1.6) * _smoothstep((7.4 - np.abs(x)) / 1.2)
+    jaw_height = -4.0 + 4.5 * _smoothstep((np.abs(x) - 3.5) / 3.5)  # the beard line rises to the ears
+    jaw = _smoothstep((jaw_height - y) / 1.5) * _smoothstep((np.abs(x) - 2.5) / 2.0) * 0.8
+    region = np.maximum(np.maximum(moustache, chin), jaw) * _smoothstep((z + 3.5) / 2.0)
+    region *= on_head * _smoothstep((y + 11.0) / 1.5)
+    grain = 0.8 + 0.2 * value_noise(rng, size, size // 6)
+    amount = (app.beard * region * grain)[..., None]
+    stubble = app.hair * 0.6 + skin * 0.25
+    return skin * (1 - 0.85 * amount) + 0.85 * amount * stubble
+
+
+def _freckles(skin, rng, lmuv, size, app: Appearance):
+    centre = lmuv[4]
+    for _ in range(rng.integers(20, 60)):
+        at = centre + rng.normal(0, size * 0.06, 2) * np.array([1.4, 0.7])
+        r = rng.uniform(0.5, 1.3) * size / 256
+        spot = _gauss_at(size, at, r)
+        skin = skin * (1 - 0.25 * spot[..., None]) + 0.25 * spot[..., None] * app.skin * np.array(
+            [0.75, 0.55, 0.4]
+        )
+    return skin
+
+
+def _moles(skin, rng, lmuv, size):
+    face = lmuv[list(lm.FACE_OVAL)]
+    lo, hi = face.min(axis=0), face.max(axis=0)
+    for _ in range(rng.integers(0, 3)):
+        at = rng.uniform(lo + 0.15 * (hi - lo), hi - 0.15 * (hi - lo))
+        spot = _gauss_at(size, at, rng.uniform(0.7, 1.4) * size / 256)
+        skin = skin * (1 - 0.6 * spot[..., None])
+    return skin
+
+
+# ---------------------------------------------------------------------------------------------
+# Eyes and mouth
+
+
+def _eye_texture(app: Appearance, rng: np.random.Generator, size: int):
+    vs, us = (np.mgrid[0:size, 0:size].astype(np.float32) + 0.5) / size
+    sclera = np.array([0.78, 0.74, 0.70]) * rng.uniform(0.8, 1.0)
+    # Pink toward the corners, shadowed by the upper lid and the lashes.
+    corner = np.minimum(us, 1 - us)
+    tex = sclera * (1 - 0.2 * _smoothstep((0.25 - corner) / 0.25))[..., None] * np.array([1.0, 0.9, 0.88])
+    # The iris is round on the eyeball: in this texture (eye ~2.6 cm wide, ~0.7 cm tall) an ellipse.
+    du, dv = (us - 0.5) / 0.24, (vs - 0.45) / 0.9
+    r = np.sqrt(du**2 + dv**2)
+    iris_noise = 1 + 0.25 * value_noise(rng, size, 24)
+    iris = app.iris * iris_noise[..., None] * (1 - 0.45 * _smoothstep((r - 0.75) / 0.25))[..., None]
+    tex = np.where((r < 1.0)[..., None], iris, tex)
+    tex = np.where((r < 0.42)[..., None], np.array([0.03, 0.03, 0.03]), tex)
+    tex *= (0.35 + 0.65 * _smoothstep(vs / 0.5))[..., None]
+    gloss = np.full((size, size), 1.0, np.float32)
+    return tex.astype(np.float32), gloss
+
+
+def _mouth_texture(app: Appearance, rng: np.random.Generator, size: int):
+    vs, us = (np.mgrid[0:size, 0:size].astype(np.float32) + 0.5) / size
+    cavity = np.array([0.16, 0.05, 0.05])
+    tex = np.broadcast_to(cavity, (size, size, 3)).copy()
+    teeth = np.array([0.86, 0.83, 0.74]) * rng.uniform(0.8, 1.0)
+    gaps = 1 - 0.25 * (np.abs(np.sin(us * np.pi * 10)) < 0.12)
+    upper_teeth = (vs < 0.2) & (np.abs(us - 0.5) < 0.38)
+    tex[upper_teeth] = (teeth * gaps[..., None])[upper_teeth]
+    tongue = ((us - 0.5) / 0.3) ** 2 + ((vs - 0.8) / 0.2) ** 2 < 1
+    tex[tongue] = app.lip * 0.7
+    tex *= (0.6 + 0.4 * _smoothstep(np.abs(vs - 0.5) / 0.5))[..., None]  # darker deep inside
+    gloss = np.full((size, size), 0.3, np.float32)
+    return tex.astype(np.float32), gloss
