@@ -146,10 +146,13 @@ def build_reconstruction(scene: bpy.types.Scene, computed) -> bpy.types.Collecti
         scene.render.resolution_y,
         scene.render.resolution_percentage,
     )
+    world_fake_user = scene.world.use_fake_user if scene.world is not None else None
     try:
         return _build(scene, computed, created)
     except BaseException:
         scene.camera, scene.world = previous[0], previous[1]
+        if previous[1] is not None:
+            previous[1].use_fake_user = world_fake_user
         (scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage) = previous[
             2:
         ]
@@ -159,20 +162,23 @@ def build_reconstruction(scene: bpy.types.Scene, computed) -> bpy.types.Collecti
 
 
 def _remove(datablock) -> None:
-    try:
-        collection = {
-            bpy.types.Object: bpy.data.objects,
-            bpy.types.Mesh: bpy.data.meshes,
-            bpy.types.Material: bpy.data.materials,
-            bpy.types.Image: bpy.data.images,
-            bpy.types.Light: bpy.data.lights,
-            bpy.types.Camera: bpy.data.cameras,
-            bpy.types.World: bpy.data.worlds,
-            bpy.types.Collection: bpy.data.collections,
-        }[type(datablock)]
-        collection.remove(datablock)
-    except (KeyError, ReferenceError, RuntimeError):
-        pass
+    kinds = (
+        (bpy.types.Object, bpy.data.objects),
+        (bpy.types.Mesh, bpy.data.meshes),
+        (bpy.types.Material, bpy.data.materials),
+        (bpy.types.Image, bpy.data.images),
+        (bpy.types.Light, bpy.data.lights),
+        (bpy.types.Camera, bpy.data.cameras),
+        (bpy.types.World, bpy.data.worlds),
+        (bpy.types.Collection, bpy.data.collections),
+    )
+    for kind, collection in kinds:  # isinstance: a sun's data is a SunLight, a subclass of Light
+        if isinstance(datablock, kind):
+            try:
+                collection.remove(datablock)
+            except (ReferenceError, RuntimeError):
+                pass
+            return
 
 
 def _build(scene, computed, created: list) -> bpy.types.Collection:
