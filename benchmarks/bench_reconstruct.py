@@ -13,6 +13,11 @@ anything, pessimistic).
 Photos: scikit-image's astronaut (NASA, public domain) and matplotlib's grace_hopper.jpg (US Navy,
 public domain), plus mirrored and re-exposed copies to make a collection of 6.
 
+Per-subject refinement on held-out synthetic identities (needs trained weights):
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_reconstruct.py --refine-eval run/model.safetensors \\
+        --identities 8 --photos 4 --steps 10 30
+
 Targets (docs/reconstruct.md): one photo to mesh arrays at 128 px <= 0.3 s; mesh arrays at 256 px
 <= 30 ms; a folder of single photos >= 3 photos/s.
 """
@@ -30,6 +35,8 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # run as a script from a checkout, installed or not
+    sys.path.insert(0, str(REPO))
 WIDTHS = {
     "default": {},  # NetworkConfig defaults: nf=16, zdim=128, agg_channels=128
     "official": {"nf": 64, "zdim": 512, "agg_channels": 512},  # the official LAP code's width
@@ -132,6 +139,46 @@ def child_folder(width: str, resolution: int, count: int) -> dict:
             "photos_per_s": count / elapsed, "peak_rss_mb": _rss_mb()}  # fmt: skip
 
 
+def refine_eval(
+    weights: str, identities: int, photos: int, steps: list[int], difficulty: float, lr: float
+) -> dict:
+    """SIDE and MAD of the view depth on held-out synthetic identities, before and after per-subject
+    refinement of K steps (Unsup3D's protocol: masks eroded by one pixel, SIDE in units of 1e-2)."""
+    import numpy as np
+    import torch
+
+    from lap_model.config import SyntheticConfig
+    from lap_model.data.synthetic import SyntheticFaces
+    from lap_model.metrics import SIDE_TABLE_UNIT, evaluation_mask, mad, side
+    from lap_model.reconstruct import load_model, reconstruct_all
+
+    loaded = load_model(weights)
+    faces = SyntheticFaces(SyntheticConfig(image_size=64), seed=0)
+    results = {k: {"side": [], "mad": [], "seconds": 0.0} for k in [0, *steps]}
+    for i in range(identities):
+        collection = faces.render_collection(faces.heldout_index(i), photos, difficulty=difficulty)
+        for k in results:
+            start = time.perf_counter()
+            recs = reconstruct_all(list(collection.images), resolution=64, detect=False, refine_steps=k,
+                                   model=loaded, refine_lr=lr)  # fmt: skip
+            results[k]["seconds"] += time.perf_counter() - start
+            for rec, gt in zip(recs, collection.depth_view, strict=True):
+                gt_t = torch.from_numpy(gt)[None]
+                pred = torch.from_numpy(np.where(rec.mask_view, rec.depth_view, 1.0))[None]
+                mask = evaluation_mask(gt_t, torch.from_numpy(rec.mask_view)[None])
+                if mask.sum() == 0:
+                    continue
+                results[k]["side"].append(float(side(pred, gt_t, mask)) / SIDE_TABLE_UNIT)
+                results[k]["mad"].append(float(mad(pred, gt_t, mask, rec.fov_deg)))
+    summary = {
+        k: {"side_1e-2": float(np.mean(v["side"])), "mad_deg": float(np.mean(v["mad"])),
+            "seconds_per_collection": v["seconds"] / identities, "targets": len(v["side"])}
+        for k, v in results.items()
+    }  # fmt: skip
+    return {"weights": weights, "identities": identities, "photos": photos, "difficulty": difficulty,
+            "lr": lr, "by_steps": summary}  # fmt: skip
+
+
 def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux reports KiB
 
@@ -191,7 +238,26 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="default width only, one repeat")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--json", type=Path, help="also write the rows here")
+    parser.add_argument("--refine-eval", metavar="WEIGHTS", help="measure per-subject refinement instead")
+    parser.add_argument("--identities", type=int, default=8, help="held-out identities (--refine-eval)")
+    parser.add_argument("--photos", type=int, default=4, help="photos per collection (--refine-eval)")
+    parser.add_argument(
+        "--steps", type=int, nargs="+", default=[10, 30], help="refinement steps (--refine-eval)"
+    )
+    parser.add_argument("--difficulty", type=float, default=0.5, help="synthetic difficulty (--refine-eval)")
+    parser.add_argument("--lr", type=float, default=1e-4, help="refinement learning rate (--refine-eval)")
     args = parser.parse_args()
+    if args.refine_eval:
+        result = refine_eval(
+            args.refine_eval, args.identities, args.photos, args.steps, args.difficulty, args.lr
+        )
+        print("| refine steps | SIDE (x1e-2) | MAD (deg) | s per collection |")
+        print("|---|---|---|---|")
+        for k, v in result["by_steps"].items():
+            print(f"| {k} | {v['side_1e-2']:.3f} | {v['mad_deg']:.2f} | {v['seconds_per_collection']:.1f} |")
+        if args.json:
+            args.json.write_text(json.dumps(result, indent=2))
+        return
     if args.child:
         kind, *rest = args.child
         if kind == "config":
