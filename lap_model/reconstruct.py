@@ -296,13 +296,22 @@ def _check_resolution(loaded: LoadedModel, resolution: int) -> None:
         )
 
 
-def _prepare_all(photos, resolution: int, detect: bool, steps: _Steps, span: float) -> list[PreparedPhoto]:
-    sources = _as_list(photos)
+def _prepare_all(
+    sources: list, resolution: int, detect: bool, steps: _Steps, span: float
+) -> list[PreparedPhoto]:
     prepared = []
     for i, source in enumerate(sources):
         steps.report(span * i / len(sources), f"finding the face in photo {i + 1}/{len(sources)}")
         prepared.append(prepare_photo(source, resolution, detect, index=i))
     return prepared
+
+
+def _valid(targets: Sequence[int], count: int) -> Sequence[int]:
+    """``targets`` when each is an index into a collection of ``count`` photos; else ConfigError."""
+    for t in targets:
+        if isinstance(t, bool) or not isinstance(t, (int, np.integer)) or not 0 <= t < count:
+            raise ConfigError(f"target {t!r} is not a photo index; the collection has {count} photo(s)")
+    return targets
 
 
 def _predict(loaded: LoadedModel, photo_tensor: torch.Tensor, target: int, resolution: int):
@@ -331,11 +340,11 @@ def reconstruct_all(
     _check_resolution(loaded, resolution)
     if refine_steps < 0:
         raise ConfigError(f"refine_steps must be >= 0, not {refine_steps}")
-    prepared = _prepare_all(photos, resolution, detect, steps, span=0.2)
-    targets = list(range(len(prepared))) if targets is None else list(targets)
-    for t in targets:
-        if not 0 <= t < len(prepared):
-            raise ConfigError(f"target {t} is not a photo index; the collection has {len(prepared)} photo(s)")
+    sources = _as_list(photos)
+    targets = (
+        list(range(len(sources))) if targets is None else [int(t) for t in _valid(targets, len(sources))]
+    )
+    prepared = _prepare_all(sources, resolution, detect, steps, span=0.2)
     photo_tensor = _photo_tensor(prepared, loaded.config.network.image_size, device)
     if refine_steps > 0:
         target_tensors = [_target_tensor(p, device) for p in prepared]

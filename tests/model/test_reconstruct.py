@@ -203,8 +203,10 @@ def test_refinement_fine_tunes_a_copy(model):
 def test_bad_requests_are_refused(model):
     with pytest.raises(ConfigError, match="resolution 256 is not supported"):
         reconstruct(data.astronaut(), resolution=256, model=model)
-    with pytest.raises(ConfigError, match="target 3 is not a photo index"):
+    with pytest.raises(ConfigError, match="target 3 is not a photo index; the collection has 1 photo"):
         reconstruct(data.astronaut(), target=3, resolution=64, model=model)
+    with pytest.raises(ConfigError, match="target 2 is not a photo index"):  # checked before any loading
+        reconstruct(["/nowhere/a.jpg", "/nowhere/b.jpg"], target=2, resolution=64, model=model)
     with pytest.raises(ConfigError, match="no photos given"):
         reconstruct([], model=model)
     wall = np.tile(np.linspace(0, 1, 200, dtype=np.float32), (200, 1))
