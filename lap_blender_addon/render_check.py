@@ -247,7 +247,10 @@ def render_collection(
         vs.exposure = 0.0
         vs.gamma = 1.0
         tmp_scene.display_settings.display_device = "sRGB"
+        had_result = "Render Result" in bpy.data.images
         bpy.ops.render.render(write_still=True, scene=tmp_scene.name)
+        if not had_result and "Render Result" in bpy.data.images:
+            temp.append(bpy.data.images["Render Result"])
         image = _read_png16(out_path)
     finally:
         for datablock in temp:

@@ -53,6 +53,7 @@ def weights_path(tmp_path_factory):
     except WeightsError:
         pass
     import torch
+
     from lap_model.config import ModelConfig, to_dict
     from lap_model.model import LAPModel
     from lap_model.weights import save_model_file
@@ -60,8 +61,13 @@ def weights_path(tmp_path_factory):
     torch.manual_seed(0)
     cfg = ModelConfig()
     path = tmp_path_factory.mktemp("weights") / "random_init.safetensors"
-    save_model_file(path, LAPModel(cfg).state_dict(), to_dict(cfg), recipe={"kind": "random init for tests"},
-                    model_id="random-init-test")
+    save_model_file(
+        path,
+        LAPModel(cfg).state_dict(),
+        to_dict(cfg),
+        recipe={"kind": "random init for tests"},
+        model_id="random-init-test",
+    )
     return str(path)
 
 

@@ -17,5 +17,15 @@ def add_photo(path: str, scene=None):
 
 def datablock_names() -> dict[str, set[str]]:
     """Names of every datablock kind a reconstruction could create or change."""
-    kinds = ("collections", "objects", "meshes", "materials", "images", "lights", "cameras", "worlds", "scenes")
+    kinds = (
+        "collections",
+        "objects",
+        "meshes",
+        "materials",
+        "images",
+        "lights",
+        "cameras",
+        "worlds",
+        "scenes",
+    )
     return {k: {d.name for d in getattr(bpy.data, k)} for k in kinds}

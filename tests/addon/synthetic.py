@@ -9,6 +9,7 @@ model's shading does (normals from central differences of the back-projected poi
 from __future__ import annotations
 
 import numpy as np
+
 from lap_model.results import Crop, Light, Reconstruction, View
 
 FOV = 10.0
@@ -45,11 +46,20 @@ def face_depth(size: int) -> np.ndarray:
 
 def pattern_albedo(size: int) -> np.ndarray:
     v, u = np.mgrid[0:size, 0:size].astype(np.float64) / size
-    return np.stack([0.35 + 0.3 * u, 0.3 + 0.4 * v, 0.5 + 0.2 * np.sin(6 * u) * np.cos(5 * v)], -1).astype(np.float32)
+    return np.stack([0.35 + 0.3 * u, 0.3 + 0.4 * v, 0.5 + 0.2 * np.sin(6 * u) * np.cos(5 * v)], -1).astype(
+        np.float32
+    )
 
 
-def make_reconstruction(size=64, light_dir=(-0.3, -0.4, -0.866), ambient=0.4, diffuse=0.6,
-                        rotation=(0.0, 0.0, 0.0), translation=(0.0, 0.0, 0.0), n_photos=2) -> Reconstruction:
+def make_reconstruction(
+    size=64,
+    light_dir=(-0.3, -0.4, -0.866),
+    ambient=0.4,
+    diffuse=0.6,
+    rotation=(0.0, 0.0, 0.0),
+    translation=(0.0, 0.0, 0.0),
+    n_photos=2,
+) -> Reconstruction:
     depth = face_depth(size)
     albedo = pattern_albedo(size)
     normal = normals_of(depth)
@@ -59,17 +69,38 @@ def make_reconstruction(size=64, light_dir=(-0.3, -0.4, -0.866), ambient=0.4, di
     rerender = np.clip(albedo * shading[..., None], 0, 1).astype(np.float32)
     mask = np.ones((size, size), dtype=bool)
     crops = tuple(
-        Crop(path=f"<array {i}>", box=(10 * i, 20, 10 * i + 100, 120), original_size=(200, 200),
-             crop_to_original=np.eye(3), detected=True, warnings=("small face",) if i == 1 else ())
+        Crop(
+            path=f"<array {i}>",
+            box=(10 * i, 20, 10 * i + 100, 120),
+            original_size=(200, 200),
+            crop_to_original=np.eye(3),
+            detected=True,
+            warnings=("small face",) if i == 1 else (),
+        )
         for i in range(n_photos)
     )
     weights = np.full(n_photos, 1.0 / n_photos, dtype=np.float32)
     return Reconstruction(
-        resolution=size, canonical_depth=depth, canonical_albedo=albedo, depth=depth, albedo=albedo,
-        normal=normal.astype(np.float32), confidence=np.ones((size, size), np.float32),
+        resolution=size,
+        canonical_depth=depth,
+        canonical_albedo=albedo,
+        depth=depth,
+        albedo=albedo,
+        normal=normal.astype(np.float32),
+        confidence=np.ones((size, size), np.float32),
         light=Light(ambient, diffuse, tuple(float(x) for x in L)),
         view=View(tuple(float(x) for x in rotation), tuple(float(x) for x in translation)),
-        depth_view=depth, mask_view=mask, rerender=rerender, shading=shading.astype(np.float32),
-        image=rerender, photo_weights=weights, target_index=0, crops=crops, fov_deg=FOV,
-        rot_center_depth=ROT_CENTER, model_id="synthetic", model_version="0", warnings=(),
+        depth_view=depth,
+        mask_view=mask,
+        rerender=rerender,
+        shading=shading.astype(np.float32),
+        image=rerender,
+        photo_weights=weights,
+        target_index=0,
+        crops=crops,
+        fov_deg=FOV,
+        rot_center_depth=ROT_CENTER,
+        model_id="synthetic",
+        model_version="0",
+        warnings=(),
     )

@@ -15,6 +15,7 @@ CASES = [((0, 0, 0), (0, 0, 0)), ((10, -25, 5), (0.03, -0.02, 0.0)), ((-30, 40, 
 
 def test_rotation_matches_the_model_renderer():
     import torch
+
     from lap_model.renderer.camera import euler_to_rotation
 
     for angles, _ in CASES:
@@ -49,7 +50,9 @@ def test_blender_camera_projects_like_the_model(rotation, translation):
     bpy.context.view_layer.update()
 
     rng = np.random.default_rng(0)
-    pts = np.stack([rng.uniform(-0.06, 0.06, 50), rng.uniform(-0.06, 0.06, 50), rng.uniform(0.94, 1.06, 50)], -1)
+    pts = np.stack(
+        [rng.uniform(-0.06, 0.06, 50), rng.uniform(-0.06, 0.06, 50), rng.uniform(0.94, 1.06, 50)], -1
+    )
     u, v, z = geometry.project_to_view(pts, rotation, translation, rot_center, fov, size)
     world = geometry.model_to_world(pts * scale, rot_center * scale)
     for i, p in enumerate(world):

@@ -7,8 +7,15 @@ import pytest
 import lap_blender_addon
 
 ALL_CLASSES = ("LAP_PG_settings", "LAP_PG_photo", "LAP_PT_reconstruct", "LAP_PT_result", "LAP_UL_photos")
-OPERATORS = ("add_photos", "remove_photo", "clear_photos", "reconstruct", "cancel", "render_check",
-             "export_asset")
+OPERATORS = (
+    "add_photos",
+    "remove_photo",
+    "clear_photos",
+    "reconstruct",
+    "cancel",
+    "render_check",
+    "export_asset",
+)
 
 
 def _registered() -> dict:
@@ -80,7 +87,16 @@ def test_enabling_does_not_import_torch_or_the_model():
     assert "TORCH False LAP_MODEL False" in out.stdout, out.stdout + out.stderr
 
 
-@pytest.mark.parametrize("prop,default", [("resolution", "128"), ("mesh_density", "FULL"), ("depth_scale", 1.0),
-                                          ("refine_steps", 0), ("device", "DEFAULT"), ("detect", True)])
+@pytest.mark.parametrize(
+    "prop,default",
+    [
+        ("resolution", "128"),
+        ("mesh_density", "FULL"),
+        ("depth_scale", 1.0),
+        ("refine_steps", 0),
+        ("device", "DEFAULT"),
+        ("detect", True),
+    ],
+)
 def test_settings_defaults(addon, prop, default):
     assert getattr(bpy.context.scene.lap, prop) == default

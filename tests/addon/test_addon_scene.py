@@ -6,11 +6,11 @@ import bpy
 import numpy as np
 import pytest
 from helpers import add_photo, datablock_names
-from lap_model.mesh import depth_to_mesh
 from synthetic import make_reconstruction
 
 from lap_blender_addon import api, geometry
 from lap_blender_addon import scene as scene_mod
+from lap_model.mesh import depth_to_mesh
 
 
 def _computed(rec, **request):
@@ -66,8 +66,14 @@ def test_collection_contents(addon):
 
 
 def test_light_world_and_camera(addon):
-    rec = make_reconstruction(64, light_dir=(0.5, -0.3, -0.8), ambient=0.3, diffuse=0.7,
-                              rotation=(-8, 20, 0), translation=(0.02, -0.01, 0.0))
+    rec = make_reconstruction(
+        64,
+        light_dir=(0.5, -0.3, -0.8),
+        ambient=0.3,
+        diffuse=0.7,
+        rotation=(-8, 20, 0),
+        translation=(0.02, -0.01, 0.0),
+    )
     comp = _computed(rec)
     coll = api.build(comp, bpy.context.scene)
     sun = coll["lap_sun"]
@@ -89,7 +95,9 @@ def test_light_world_and_camera(addon):
     assert bpy.context.scene.render.resolution_x == bpy.context.scene.render.resolution_y
     np.testing.assert_allclose(
         np.array(cam.matrix_world),
-        geometry.camera_matrix_world(rec.view.rotation_deg, rec.view.translation, rec.rot_center_depth, comp.scale),
+        geometry.camera_matrix_world(
+            rec.view.rotation_deg, rec.view.translation, rec.rot_center_depth, comp.scale
+        ),
         atol=1e-6,
     )
     # the camera background is the photo crop

@@ -1,0 +1,126 @@
+"""Exports (.blend, .glb, .obj + .mtl + texture, .fbx) and their re-import."""
+
+import json
+import os
+import struct
+
+import bpy
+import cv2
+import numpy as np
+import pytest
+
+from lap_blender_addon import api, export
+
+
+@pytest.fixture
+def coll(computed):
+    return api.build(computed, bpy.context.scene)
+
+
+def _world_verts(obj):
+    co = np.empty(len(obj.data.vertices) * 3, np.float32)
+    obj.data.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3).astype(np.float64)
+    mw = np.array(obj.matrix_world)
+    return co @ mw[:3, :3].T + mw[:3, 3]
+
+
+def _bbox(v):
+    return np.concatenate([v.min(0), v.max(0)])
+
+
+def parse_glb(path):
+    """A minimal GLB reader (glTF 2.0 binary container): header, JSON chunk, BIN chunk."""
+    data = open(path, "rb").read()
+    magic, version, length = struct.unpack_from("<4sII", data, 0)
+    assert magic == b"glTF" and version == 2 and length == len(data)
+    json_len, json_type = struct.unpack_from("<I4s", data, 12)
+    assert json_type == b"JSON"
+    doc = json.loads(data[20 : 20 + json_len])
+    off = 20 + json_len
+    bin_len, bin_type = struct.unpack_from("<I4s", data, off)
+    assert bin_type == b"BIN\x00"
+    return doc, data[off + 8 : off + 8 + bin_len]
+
+
+def test_export_all_formats_and_reimport(coll, computed, tmp_path):
+    face = coll["lap_face_object"]
+    n_verts = len(face.data.vertices)
+    original = _world_verts(face)
+    written = export.export_collection(coll, tmp_path, stem="face")
+    names = sorted(os.listdir(tmp_path))
+    assert names == ["face.blend", "face.fbx", "face.glb", "face.mtl", "face.obj", "face_albedo.png"]
+    assert set(written["timings"]) == {"BLEND", "GLB", "OBJ", "FBX"}
+    # the artist's image datablock is unchanged (still packed, no file path)
+    assert coll["lap_albedo"].packed_file is not None and coll["lap_albedo"].filepath_raw == ""
+
+    # .glb: a valid glTF 2.0 binary with the mesh, its UVs and the embedded texture
+    doc, binary = parse_glb(tmp_path / "face.glb")
+    assert doc["asset"]["version"] == "2.0"
+    prim = doc["meshes"][0]["primitives"][0]
+    pos = doc["accessors"][prim["attributes"]["POSITION"]]
+    assert pos["count"] == n_verts and "TEXCOORD_0" in prim["attributes"]
+    # glTF is Y up with the face towards +Z: (x, y, z)_blender -> (x, z, -y)
+    expected = np.stack([original[:, 0], original[:, 2], -original[:, 1]], -1)
+    np.testing.assert_allclose(pos["min"], expected.min(0), atol=1e-5)
+    np.testing.assert_allclose(pos["max"], expected.max(0), atol=1e-5)
+    mat = doc["materials"][prim["material"]]
+    tex = doc["textures"][mat["pbrMetallicRoughness"]["baseColorTexture"]["index"]]
+    image = doc["images"][tex["source"]]
+    view = doc["bufferViews"][image["bufferView"]]
+    png = np.frombuffer(
+        binary[view.get("byteOffset", 0) : view.get("byteOffset", 0) + view["byteLength"]], np.uint8
+    )
+    decoded = cv2.imdecode(png, cv2.IMREAD_COLOR)
+    assert decoded.shape == (128, 128, 3)
+
+    # .obj + .mtl: the texture next to it, referenced by name
+    mtl = (tmp_path / "face.mtl").read_text()
+    assert "map_Kd face_albedo.png" in mtl
+    assert cv2.imread(str(tmp_path / "face_albedo.png")).shape == (128, 128, 3)
+
+    # re-import each format into an empty file
+    for fmt, load in (
+        ("glb", lambda p: bpy.ops.import_scene.gltf(filepath=p)),
+        ("obj", lambda p: bpy.ops.wm.obj_import(filepath=p)),
+        ("fbx", lambda p: bpy.ops.import_scene.fbx(filepath=p)),
+    ):
+        bpy.ops.wm.read_homefile(use_empty=True)
+        load(str(tmp_path / f"face.{fmt}"))
+        meshes = [o for o in bpy.context.scene.objects if o.type == "MESH"]
+        assert len(meshes) == 1, fmt
+        assert len(meshes[0].data.vertices) == n_verts, fmt
+        np.testing.assert_allclose(_bbox(_world_verts(meshes[0])), _bbox(original), atol=1e-4, err_msg=fmt)
+        images = [i for i in bpy.data.images if i.size[0] == 128]
+        assert images, f"{fmt}: the texture did not come back"
+
+    # .blend: the collection with everything packed
+    bpy.ops.wm.read_homefile(use_empty=True)
+    with bpy.data.libraries.load(str(tmp_path / "face.blend")) as (src, dst):
+        dst.collections = list(src.collections)
+    (c,) = dst.collections
+    assert c["lap_face_object"] is not None and len(c["lap_face_object"].data.vertices) == n_verts
+    assert c["lap_albedo"].packed_file is not None
+
+
+def test_export_never_overwrites(coll, tmp_path):
+    (tmp_path / "face.glb").write_bytes(b"precious")
+    with pytest.raises(export.ExportError, match="not overwriting"):
+        export.export_collection(coll, tmp_path, stem="face")
+    assert (tmp_path / "face.glb").read_bytes() == b"precious"
+    assert sorted(os.listdir(tmp_path)) == ["face.glb"]  # nothing else was written either
+    mine = tmp_path / f"{bpy.path.clean_name(coll.name)}.glb"
+    mine.write_bytes(b"mine")
+    with pytest.raises(RuntimeError, match="not overwriting"):
+        bpy.ops.lap.export_asset(directory=str(tmp_path), collection=coll.name, formats={"GLB"})
+    assert mine.read_bytes() == b"mine"
+    export.export_collection(coll, tmp_path, formats=["GLB"], stem="face", overwrite=True)
+    assert (tmp_path / "face.glb").read_bytes()[:4] == b"glTF"
+
+
+def test_export_operator(coll, tmp_path):
+    assert bpy.ops.lap.export_asset(directory=str(tmp_path), formats={"OBJ", "GLB"}) == {"FINISHED"}
+    stem = bpy.path.clean_name(coll.name)
+    assert sorted(os.listdir(tmp_path)) == sorted(
+        [f"{stem}.glb", f"{stem}.obj", f"{stem}.mtl", f"{stem}_albedo.png"]
+    )

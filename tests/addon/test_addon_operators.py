@@ -1,0 +1,192 @@
+"""Operators end to end on a real photo, the Python API, cancel, errors, undo, the worker-thread path."""
+
+import math
+import os
+import shutil
+import threading
+import time
+
+import bpy
+import numpy as np
+import pytest
+from helpers import add_photo, datablock_names
+from mathutils import Vector
+
+from lap_blender_addon import api, geometry, jobs
+from lap_blender_addon.operators.reconstruct import make_job
+
+
+def _verts(obj):
+    co = np.empty(len(obj.data.vertices) * 3, np.float32)
+    obj.data.vertices.foreach_get("co", co)
+    return co.reshape(-1, 3)
+
+
+def test_reconstruct_operator_end_to_end(prefs, astronaut_png, computed):
+    add_photo(astronaut_png)
+    assert bpy.ops.lap.reconstruct() == {"FINISHED"}
+    scene = bpy.context.scene
+    coll = bpy.data.collections[scene.lap.last_collection]
+    assert coll.name == "LAP Face astronaut"
+    rec = computed.reconstruction
+
+    face = coll["lap_face_object"]
+    assert len(face.data.vertices) == len(computed.mesh.vertices) > 1000
+    img = face.active_material.node_tree.nodes["LAP Albedo"].image
+    assert tuple(img.size) == (128, 128)
+    px = np.array(img.pixels[:]).reshape(128, 128, 4)[::-1, :, :3]
+    np.testing.assert_allclose(px, rec.albedo, atol=1 / 255 + 1e-6)
+
+    sun = coll["lap_sun"]
+    shines = np.array((sun.matrix_world.to_3x3() @ Vector((0, 0, -1)))[:])
+    np.testing.assert_allclose(shines, -geometry.direction_to_world(rec.light.direction), atol=1e-5)
+    assert math.isclose(sun.data.energy, math.pi * rec.light.diffuse, rel_tol=1e-5)
+
+    cam = coll["lap_camera"]
+    assert math.isclose(cam.data.angle, geometry.blender_fov(rec.fov_deg, 128), rel_tol=1e-6)
+    assert scene.camera == cam
+
+    # per-photo results
+    photo = scene.lap.photos[0]
+    assert photo.has_result and math.isclose(photo.weight, float(rec.photo_weights[0]), rel_tol=1e-5)
+    assert tuple(photo.crop_box) == tuple(rec.crops[0].box)
+    assert photo.detected
+
+    # the Python API gives the same result as the operator
+    coll2, comp2 = api.reconstruct_photos(
+        [astronaut_png], scene=scene, weights_path=prefs.weights_path or None, name="api"
+    )
+    np.testing.assert_array_equal(_verts(coll2["lap_face_object"]), _verts(face))
+    np.testing.assert_allclose(
+        np.array(coll2["lap_camera"].matrix_world), np.array(cam.matrix_world), atol=1e-5
+    )
+    assert comp2.reconstruction.light == rec.light
+
+
+def test_finished_reconstruction_is_one_undo_step(prefs, astronaut_png):
+    add_photo(astronaut_png)
+    bpy.ops.ed.undo_push(message="before")
+    before = datablock_names()
+    bpy.ops.lap.reconstruct()
+    assert datablock_names()["collections"] == {"LAP Face astronaut"}
+    bpy.ops.ed.undo()
+    assert datablock_names()["collections"] == before["collections"] == set()
+    assert datablock_names()["objects"] == before["objects"]
+
+
+def test_errors_reach_the_artist_as_reports(prefs, astronaut_png, tmp_path):
+    with pytest.raises(RuntimeError, match="Add at least one photo"):
+        bpy.ops.lap.reconstruct()
+    add_photo(str(tmp_path / "gone.jpg"))
+    with pytest.raises(RuntimeError, match="not found: gone.jpg"):
+        bpy.ops.lap.reconstruct()
+    bpy.ops.lap.clear_photos()
+    broken = tmp_path / "broken.jpg"
+    broken.write_bytes(b"this is not a jpeg")
+    add_photo(str(broken))
+    before = datablock_names()
+    with pytest.raises(RuntimeError, match="broken.jpg: not an image"):
+        bpy.ops.lap.reconstruct()
+    assert datablock_names() == before
+    assert jobs.last().state == jobs.FAILED and "Traceback" not in jobs.last().message
+
+
+def test_cancel_leaves_the_scene_unchanged(prefs, astronaut_png):
+    add_photo(astronaut_png)
+    from lap_blender_addon.operators._common import request_from_settings
+
+    request = request_from_settings(bpy.context)
+    before = datablock_names()
+    job = make_job(request, bpy.context.scene.name)
+    inner = job.work
+
+    def work(progress, cancel):  # the artist presses Cancel as soon as the model starts
+        def spy(fraction, message):
+            if "model" in message.lower():
+                cancel.set()
+            progress(fraction, message)
+
+        return inner(spy, cancel)
+
+    job.work = work
+    jobs.run(job)
+    assert job.state == jobs.CANCELLED and "unchanged" in job.message
+    assert datablock_names() == before
+    assert not bpy.context.scene.lap.photos[0].has_result
+
+
+def test_worker_thread_path_and_cancel_operator(prefs, astronaut_png):
+    """The UI path: the worker runs on a thread, the timer function drains its queue on the main thread."""
+    add_photo(astronaut_png)
+    from lap_blender_addon.operators._common import request_from_settings
+
+    request = request_from_settings(bpy.context)
+    gate = threading.Event()
+    job = make_job(request, bpy.context.scene.name)
+    inner = job.work
+
+    def slow_start(progress, cancel):
+        gate.wait(10)
+        return inner(progress, cancel)
+
+    job.work = slow_start
+    jobs.start(job)
+    assert jobs.current() is job and not job.finished
+    assert bpy.ops.lap.reconstruct.poll() is False  # one job at a time
+    jobs._tick()
+    assert datablock_names()["collections"] == set()  # nothing built while it runs
+    gate.set()
+    deadline = time.time() + 60
+    while jobs._tick() is not None and time.time() < deadline:
+        time.sleep(0.05)
+    assert jobs.current() is None and jobs.last() is job and job.state == jobs.DONE, job.message
+    assert "LAP Face astronaut" in bpy.data.collections
+
+    # and the Cancel operator stops a running job; nothing is built
+    before = datablock_names()
+    gate.clear()
+    job2 = make_job(request, bpy.context.scene.name)
+    inner2 = job2.work
+    job2.work = lambda progress, cancel: (gate.wait(10), inner2(progress, cancel))[1]
+    jobs.start(job2)
+    assert bpy.ops.lap.cancel() == {"FINISHED"}
+    gate.set()
+    deadline = time.time() + 60
+    while jobs._tick() is not None and time.time() < deadline:
+        time.sleep(0.05)
+    assert job2.state == jobs.CANCELLED
+    assert datablock_names() == before
+
+
+def test_photo_list_operators(addon, astronaut_png, tmp_path):
+    s = bpy.context.scene.lap
+    other = tmp_path / "second.png"
+    shutil.copy(astronaut_png, other)
+    notes = tmp_path / "notes.txt"
+    notes.write_text("hello")
+    d = os.path.dirname(astronaut_png)
+    bpy.ops.lap.add_photos(directory=d, files=[{"name": "astronaut.png"}])
+    bpy.ops.lap.add_photos(directory=str(tmp_path), files=[{"name": "second.png"}, {"name": "notes.txt"}])
+    bpy.ops.lap.add_photos(directory=d, files=[{"name": "astronaut.png"}])  # a duplicate is skipped
+    assert [p.name for p in s.photos] == ["astronaut.png", "second.png"]
+    assert s.photos[0].is_target and not s.photos[1].is_target
+    s.photos[1].is_target = True
+    assert s.target_index == 1 and not s.photos[0].is_target
+    s.photos[1].is_target = False  # a target cannot be un-set, only moved
+    assert s.target_index == 1
+    bpy.ops.lap.remove_photo(index=0)
+    assert [p.name for p in s.photos] == ["second.png"] and s.target_index == 0
+    bpy.ops.lap.clear_photos()
+    assert len(s.photos) == 0
+    assert bpy.ops.lap.remove_photo.poll() is False
+
+
+def test_device_that_is_missing_is_reported(prefs, astronaut_png):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    add_photo(astronaut_png)
+    bpy.context.scene.lap.device = "cuda"
+    with pytest.raises(RuntimeError, match="set Device to CPU"):
+        bpy.ops.lap.reconstruct()
