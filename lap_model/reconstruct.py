@@ -76,6 +76,18 @@ def _default_weights() -> tuple[dict, object]:
     )
 
 
+def check_device(device: str) -> None:
+    """ConfigError unless torch can use ``device`` here (before any weights are read)."""
+    try:
+        kind = torch.device(device).type
+    except (RuntimeError, TypeError) as exc:
+        raise ConfigError(f"device {device!r} is not a torch device ({exc})") from None
+    if kind == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"device {device!r}: no CUDA GPU is available to this torch build; use 'cpu'")
+    if kind == "mps" and not torch.backends.mps.is_available():
+        raise ConfigError(f"device {device!r}: Apple MPS is not available here; use 'cpu'")
+
+
 def load_model(path: str | Path | None = None, device: str = "cpu") -> LoadedModel:
     """Load a weights file (default: the shipped model), verified by :mod:`lap_model.weights`.
 
@@ -85,6 +97,7 @@ def load_model(path: str | Path | None = None, device: str = "cpu") -> LoadedMod
     from .model import LAPModel
     from .weights import DEFAULT_WEIGHTS_PATH, load_model_file
 
+    check_device(device)
     state, meta = load_model_file(path) if path is not None else _default_weights()
     shown = str(path if path is not None else DEFAULT_WEIGHTS_PATH)
     try:

@@ -232,3 +232,11 @@ def test_synthetic_collection_lines_up_with_its_ground_truth(model):
         error = side(pred, torch.from_numpy(gt)[None], mask)
         angle = mad(pred, torch.from_numpy(gt)[None], mask, rec.fov_deg)
         assert torch.isfinite(error).all() and 0 <= float(angle) <= 180
+
+
+def test_unusable_devices_are_refused_before_loading(weights_file):
+    with pytest.raises(ConfigError, match="'banana' is not a torch device"):
+        load_model(weights_file, device="banana")
+    if not torch.cuda.is_available():
+        with pytest.raises(ConfigError, match="no CUDA GPU is available"):
+            load_model(weights_file, device="cuda")
