@@ -16,7 +16,8 @@ The package (see docs/blender.md):
   into its own site-packages, so the add-on imports ``lap_model`` as a top-level package, exactly as in
   a checkout (``lap_model`` uses absolute imports of itself, so it cannot be vendored as a sub-package);
 * with ``--bundle all`` (default) the dependency wheels for each platform: torch (CPU build, from the
-  PyTorch CPU index), its pure-Python requirements, opencv-python-headless < 5, pillow, safetensors.
+  PyTorch CPU index), its pure-Python requirements, opencv-python-headless < 4.12 (the last built
+  against numpy 1.x), pillow, safetensors.
   numpy is not bundled: Blender ships it (numpy 1.26 in Blender 4.2 to 5.0).  Wheels are for CPython
   3.11, Blender 4.2 to 5.0; the manifest then says blender_version_max = "5.1.0".
 
@@ -59,7 +60,8 @@ TORCH_REQUIREMENTS = (
     "mpmath",
     "typing-extensions",
 )
-OTHER_REQUIREMENTS = ("opencv-python-headless<5", "pillow", "safetensors")
+# opencv-python-headless 4.12+ needs numpy >= 2, but Blender 4.2 to 5.0 ship numpy 1.26.
+OTHER_REQUIREMENTS = ("opencv-python-headless>=4.8,<4.12", "pillow", "safetensors")
 REQUIRED_DISTS = ("torch", *[re.split(r"[<>=]", r)[0] for r in TORCH_REQUIREMENTS + OTHER_REQUIREMENTS])
 
 # Blender platform -> pip --platform tags (newest first is not needed: pip tries them all).

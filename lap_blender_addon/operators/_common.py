@@ -17,8 +17,31 @@ class SettingsError(Exception):
     """The panel's settings cannot run: the message says what to change."""
 
 
+MODEL_PACKAGES = {
+    "lap_model": "lap_model",
+    "torch": "PyTorch",
+    "cv2": "OpenCV",
+    "PIL": "Pillow",
+    "safetensors": "safetensors",
+    "numpy": "NumPy",
+}
+
+
+def check_model_packages() -> None:
+    """SettingsError unless lap_model and its dependencies can be imported (checked without importing)."""
+    import importlib.util
+
+    missing = [label for module, label in MODEL_PACKAGES.items() if importlib.util.find_spec(module) is None]
+    if missing:
+        raise SettingsError(
+            f"LAP Face cannot find {', '.join(missing)} in this Blender's Python; install the LAP "
+            f"Face package built for your platform (see docs/blender.md)"
+        )
+
+
 def request_from_settings(context, scene=None) -> Request:
     """A :class:`Request` from ``scene.lap`` and the preferences, or SettingsError saying what to fix."""
+    check_model_packages()
     scene = scene or context.scene
     s = scene.lap
     if len(s.photos) == 0:

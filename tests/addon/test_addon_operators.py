@@ -190,3 +190,13 @@ def test_device_that_is_missing_is_reported(prefs, astronaut_png):
     bpy.context.scene.lap.device = "cuda"
     with pytest.raises(RuntimeError, match="set Device to CPU"):
         bpy.ops.lap.reconstruct()
+
+
+def test_missing_dependencies_are_reported(prefs, astronaut_png, monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "torch" else real(name, *a))
+    add_photo(astronaut_png)
+    with pytest.raises(RuntimeError, match="cannot find PyTorch"):
+        bpy.ops.lap.reconstruct()
