@@ -88,7 +88,7 @@ class SyntheticConfig:
     image_size: int = 64
     num_identities: int = 100000  # identity indices are seeds; held-out sets use a disjoint range
     heldout_offset: int = 10_000_000
-    supersample: int = 2  # anti-aliasing: photos are rendered on an n x n sample grid per pixel
+    supersample: int = 1  # anti-aliasing: n x n samples per pixel (1: a cheaper outline blend; docs/data.md)
 
 
 @dataclass(frozen=True)

@@ -23,14 +23,13 @@ import math
 from collections import OrderedDict
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from ..config import SyntheticConfig
 from ..errors import ConfigError
 from . import landmarks as lm
 from .deform import NEUTRAL, Expression, apply_expression, sample_identity_shape
-from .head import MATERIAL_EYE, MATERIAL_MOUTH, MATERIAL_SKIN, head_template, template_to_camera
+from .head import MATERIAL_SKIN, head_template, template_to_camera
 from .render import (
     FOV_DEG,
     Lighting,
@@ -50,8 +49,6 @@ FRAMING_EYE_HEIGHT = 0.40  # eye midpoint, from the top, as a fraction of S - 1
 SUPPORTED_SIZES = (64, 128)
 CANONICAL_BORDER_DEPTH = 1.05  # what docs/data.md tells consumers to fill outside the face with
 TEXTURE_SCALE = 4  # texture side = TEXTURE_SCALE x image size
-# Prefilter blur (sigma_x, sigma_y) per material as a fraction of the texture side (see prefilter_textures).
-TEXTURE_BLUR = {MATERIAL_SKIN: (0.0035, 0.0035), MATERIAL_EYE: (0.045, 0.16), MATERIAL_MOUTH: (0.03, 0.1)}
 
 
 @dataclass(frozen=True)
@@ -159,21 +156,6 @@ def _grow_hair(positions: np.ndarray, app: Appearance) -> np.ndarray:
     return out
 
 
-def prefilter_textures(albedo: np.ndarray, gloss: np.ndarray, subsamples: int) -> np.ndarray:
-    """(3, T, T, 4) albedo + gloss, blurred to the detail one output sample can show.
-
-    A texel grid much finer than the pixels aliases into speckle.  The blur of each material is
-    about 0.4 x (texels per output sample): the skin atlas has ~2 texels per pixel; an eye is only
-    ~8 x 2 pixels at 64 px yet spans the whole eye texture.
-    """
-    size = albedo.shape[1]
-    out = np.concatenate([albedo, gloss[..., None]], axis=-1).astype(np.float32)
-    for material, (sx, sy) in TEXTURE_BLUR.items():
-        sx, sy = sx * size / subsamples, sy * size / subsamples
-        out[material] = cv2.GaussianBlur(out[material], (0, 0), sigmaX=max(sx, 0.1), sigmaY=max(sy, 0.1))
-    return out
-
-
 # ---------------------------------------------------------------------------------------------
 # Photo parameters from difficulty
 
@@ -277,11 +259,13 @@ class SyntheticFaces:
         seq = np.random.SeedSequence([self.seed, 0x1D, index])
         shape_seq, texture_seq = seq.spawn(2)
         coeffs, displacement = sample_identity_shape(np.random.default_rng(shape_seq))
-        textures = build_textures(np.random.default_rng(texture_seq), TEXTURE_SCALE * self.size)
+        textures = build_textures(
+            np.random.default_rng(texture_seq), TEXTURE_SCALE * self.size, self.cfg.supersample
+        )
         positions = _grow_hair(head_template().positions + displacement, textures.appearance)
         scale, offset = frame_identity(positions)
         look = SurfaceLook(
-            textures=prefilter_textures(textures.albedo, textures.gloss, self.cfg.supersample),
+            textures=np.concatenate([textures.albedo, textures.gloss[..., None]], axis=-1),
             labels=textures.labels,
             ambient_occlusion=ambient_occlusion(positions),
         )

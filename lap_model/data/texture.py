@@ -61,6 +61,9 @@ IRIS_COLOURS = np.array(
     ]
 )
 IRIS_WEIGHTS = np.array([0.4, 0.25, 0.1, 0.08, 0.12, 0.05])
+SMALL_TEXTURE = 32  # eye and mouth textures are drawn at this size (they cover a few pixels)
+# Prefilter blur (sigma_x, sigma_y) per material, as a fraction of the texture side (see _prefilter).
+TEXTURE_BLUR = {MATERIAL_SKIN: (0.0035, 0.0035), MATERIAL_EYE: (0.045, 0.16), MATERIAL_MOUTH: (0.03, 0.1)}
 
 
 @dataclass(frozen=True)
@@ -141,7 +144,7 @@ def atlas_geometry(size: int) -> AtlasGeometry:
     neck_set = np.zeros(t.num_geometry, bool)
     neck_set[t.neck_vertices] = True
     on_neck = covered & neck_set[t.render_source[tris[np.maximum(fragments.triangle, 0), 0]]]
-    return AtlasGeometry(positions, on_face, on_neck, uv_px[: lm.NUM_VERTICES])
+    return AtlasGeometry(positions.astype(np.float32), on_face, on_neck, uv_px[: lm.NUM_VERTICES])
 
 
 def _fill_from_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -181,11 +184,11 @@ def sample_appearance(rng: np.random.Generator) -> Appearance:
         lip = np.array([rng.uniform(0.5, 0.75), rng.uniform(0.08, 0.25), rng.uniform(0.12, 0.3)])
     long_hair = rng.random() < 0.35
     return Appearance(
-        skin=skin,
-        hair=hair,
-        brow=brow,
-        iris=iris,
-        lip=np.clip(lip, 0, 1),
+        skin=skin.astype(np.float32),
+        hair=hair.astype(np.float32),
+        brow=brow.astype(np.float32),
+        iris=iris.astype(np.float32),
+        lip=np.clip(lip, 0, 1).astype(np.float32),
         hairline_y=rng.uniform(4.6, 6.0) if rng.random() < 0.15 else rng.uniform(6.8, 9.8),
         bald=(not long_hair) and rng.random() < 0.07,
         long_hair=long_hair,
@@ -195,17 +198,39 @@ def sample_appearance(rng: np.random.Generator) -> Appearance:
     )
 
 
-def build_textures(rng: np.random.Generator, size: int) -> Textures:
+def build_textures(rng: np.random.Generator, size: int, subsamples: int = 1) -> Textures:
+    """The textures of one identity, prefiltered for ``subsamples`` samples per pixel (see
+    :func:`_prefilter`)."""
     app = sample_appearance(rng)
     albedo = np.zeros((NUM_MATERIALS, size, size, 3), np.float32)
     labels = np.zeros((NUM_MATERIALS, size, size), np.uint8)
     gloss = np.zeros((NUM_MATERIALS, size, size), np.float32)
-    albedo[MATERIAL_SKIN], labels[MATERIAL_SKIN], gloss[MATERIAL_SKIN] = _skin_atlas(app, rng, size)
-    albedo[MATERIAL_EYE], gloss[MATERIAL_EYE] = _eye_texture(app, rng, size)
+    skin, labels[MATERIAL_SKIN], skin_gloss = _skin_atlas(app, rng, size)
+    albedo[MATERIAL_SKIN] = _prefilter(skin, MATERIAL_SKIN, size, subsamples)
+    gloss[MATERIAL_SKIN] = skin_gloss
+    for material, make in ((MATERIAL_EYE, _eye_texture), (MATERIAL_MOUTH, _mouth_texture)):
+        tex, material_gloss = make(app, rng, SMALL_TEXTURE)
+        albedo[material] = _prefilter(tex, material, size, subsamples)
+        gloss[material] = material_gloss[0, 0]
     labels[MATERIAL_EYE] = REGION_EYES
-    albedo[MATERIAL_MOUTH], gloss[MATERIAL_MOUTH] = _mouth_texture(app, rng, size)
     labels[MATERIAL_MOUTH] = REGION_MOUTH
     return Textures(np.clip(albedo, 0, 1), labels, gloss, app)
+
+
+def _prefilter(texture: np.ndarray, material: int, size: int, subsamples: int) -> np.ndarray:
+    """Blur a texture to the detail one output sample can show, and bring it to ``size``.
+
+    A texel grid much finer than the pixels aliases into speckle.  The blur is about
+    0.4 x (texels per output sample): the skin atlas has ~2 texels per pixel, while an eye, only
+    ~8 x 2 pixels at 64 px, spans its whole texture (eye and mouth are made small, blurred there
+    and enlarged: the same result as blurring at full size, at a fraction of the cost).
+    """
+    side = texture.shape[0]
+    sx, sy = (s * side / subsamples for s in TEXTURE_BLUR[material])
+    out = cv2.GaussianBlur(texture.astype(np.float32), (0, 0), sigmaX=max(sx, 0.1), sigmaY=max(sy, 0.1))
+    if side != size:
+        out = cv2.resize(out, (size, size), interpolation=cv2.INTER_LINEAR)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -222,8 +247,11 @@ def _polygon_mask(size: int, points_px: np.ndarray, blur: float = 0.0) -> np.nda
 
 
 def _gauss_at(size: int, centre_px, sigma_px: float) -> np.ndarray:
-    ys, xs = np.mgrid[0:size, 0:size].astype(np.float32)
-    return np.exp(-((xs - centre_px[0]) ** 2 + (ys - centre_px[1]) ** 2) / (2 * sigma_px**2))
+    """A round Gaussian spot, built as the outer product of two 1-D Gaussians (cheap)."""
+    axis = np.arange(size, dtype=np.float32)
+    gx = np.exp(-((axis - centre_px[0]) ** 2) / (2 * sigma_px**2))
+    gy = np.exp(-((axis - centre_px[1]) ** 2) / (2 * sigma_px**2))
+    return gy[:, None] * gx[None, :]
 
 
 def _skin_atlas(app: Appearance, rng: np.random.Generator, size: int):
@@ -241,7 +269,7 @@ def _skin_atlas(app: Appearance, rng: np.random.Generator, size: int):
     red = sum(_gauss_at(size, lmuv[i], 9 * texel) for i in (50, 280)) * 0.8 + _gauss_at(
         size, lmuv[4], 4 * texel
     )
-    skin += (redness * red)[..., None] * np.array([0.05, -0.02, -0.015])
+    skin += (redness * red)[..., None] * np.array([0.05, -0.02, -0.015], np.float32)
     skin *= (
         1
         - 0.06 * sum(_gauss_at(size, _eye_bottom(lmuv, e), 3.5 * texel) for e in (lm.RIGHT_EYE, lm.LEFT_EYE))
@@ -360,15 +388,15 @@ def _beard(skin, rng, p, app: Appearance, size: int, on_head: np.ndarray):
 
 
 def _freckles(skin, rng, lmuv, size, app: Appearance):
+    """Small brown spots over the nose and cheeks."""
+    dots = np.zeros((size, size), np.float32)
     centre = lmuv[4]
     for _ in range(rng.integers(20, 60)):
         at = centre + rng.normal(0, size * 0.06, 2) * np.array([1.4, 0.7])
-        r = rng.uniform(0.5, 1.3) * size / 256
-        spot = _gauss_at(size, at, r)
-        skin = skin * (1 - 0.25 * spot[..., None]) + 0.25 * spot[..., None] * app.skin * np.array(
-            [0.75, 0.55, 0.4]
-        )
-    return skin
+        radius = max(1, int(round(rng.uniform(0.5, 1.3) * size / 256)))
+        cv2.circle(dots, (int(at[0]), int(at[1])), radius, 1.0, -1, cv2.LINE_AA)
+    spots = 0.3 * cv2.GaussianBlur(dots, (0, 0), 0.6 * size / 256)[..., None]
+    return skin * (1 - spots) + spots * app.skin * np.array([0.75, 0.55, 0.4], np.float32)
 
 
 def _moles(skin, rng, lmuv, size):
@@ -394,7 +422,7 @@ def _eye_texture(app: Appearance, rng: np.random.Generator, size: int):
     # The iris is round on the eyeball: in this texture (eye ~2.6 cm wide, ~0.7 cm tall) an ellipse.
     du, dv = (us - 0.5) / 0.24, (vs - 0.45) / 0.9
     r = np.sqrt(du**2 + dv**2)
-    iris_noise = 1 + 0.25 * value_noise(rng, size, 24)
+    iris_noise = 1 + 0.25 * value_noise(rng, size, 8)
     iris = app.iris * iris_noise[..., None] * (1 - 0.45 * _smoothstep((r - 0.75) / 0.25))[..., None]
     tex = np.where((r < 1.0)[..., None], iris, tex)
     tex = np.where((r < 0.42)[..., None], np.array([0.03, 0.03, 0.03]), tex)
