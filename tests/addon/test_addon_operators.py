@@ -196,7 +196,8 @@ def test_missing_dependencies_are_reported(prefs, astronaut_png, monkeypatch):
     import importlib.util
 
     real = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "torch" else real(name, *a))
+    hide_torch = lambda name, *a: None if name == "torch" else real(name, *a)  # noqa: E731
+    monkeypatch.setattr(importlib.util, "find_spec", hide_torch)
     add_photo(astronaut_png)
     with pytest.raises(RuntimeError, match="cannot find PyTorch"):
         bpy.ops.lap.reconstruct()
