@@ -84,6 +84,15 @@ def depth_from_raw(raw: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
     return apply_border(rescale_depth(torch.tanh(centred), cfg), cfg)
 
 
+def _scatter(values: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Put the rows computed for the valid photos (M, ...) back into a zero tensor (B*N, ...)."""
+    if bool(valid.all()):
+        return values
+    out = values.new_zeros((valid.shape[0], *values.shape[1:]))
+    out[valid] = values
+    return out
+
+
 class LAPModel(nn.Module):
     def __init__(self, cfg: ModelConfig | None = None):
         super().__init__()
@@ -132,10 +141,11 @@ class LAPModel(nn.Module):
     def aggregate(self, photos: torch.Tensor, set_mask: torch.Tensor):
         """(B, N, 3, S, S) -> a_c (B, 3, S, S), d_c (B, S, S), weights_albedo, weights_depth (B, N, c)."""
         b, n = photos.shape[:2]
-        flat = photos.flatten(0, 1)
+        valid = set_mask.flatten()
+        flat = photos.flatten(0, 1)[valid]  # padding is never encoded
         mode = self.cfg.network.aggregation
-        xa, wa = self.albedo_encoder(flat)
-        xd, wd = self.depth_encoder(flat)
+        xa, wa = (_scatter(t, valid) for t in self.albedo_encoder(flat))
+        xd, wd = (_scatter(t, valid) for t in self.depth_encoder(flat))
         code_a, weights_a = aggregate(xa.view(b, n, -1), wa.view(b, n, -1), set_mask, mode)
         code_d, weights_d = aggregate(xd.view(b, n, -1), wd.view(b, n, -1), set_mask, mode)
         albedo = torch.tanh(self.albedo_decoder(code_a))
@@ -192,23 +202,24 @@ class LAPModel(nn.Module):
             set_mask = torch.ones(b, n, dtype=torch.bool, device=device)
         if isinstance(target_index, int):
             target_index = torch.full((b,), target_index, dtype=torch.long, device=device)
-        flat = photos.flatten(0, 1)
-        view = self.view_net(flat).view(b, n, 6)
-        light = self.light_net(flat).view(b, n, 4)
-        conf, conf_struct = self.conf_net(flat)
+        valid = set_mask.flatten()
+        flat = photos.flatten(0, 1)[valid]  # padded photos cost nothing; their outputs stay zero
+        view = _scatter(self.view_net(flat), valid).view(b, n, 6)
+        light = _scatter(self.light_net(flat), valid).view(b, n, 4)
+        conf, conf_struct = (_scatter(t, valid) for t in self.conf_net(flat))
         conf = conf.view(b, n, 2, s, s)
         conf_struct = conf_struct.view(b, n, 2, s // 4, s // 4)
         albedo_c, depth_c, weights_a, weights_d = self.aggregate(photos, set_mask)
 
         recon = recon_flip = recon_mask = None
         if render_set:
-            rep = lambda x: x[:, None].expand(b, n, *x.shape[1:]).flatten(0, 1)  # noqa: E731
+            rep = lambda x: x[:, None].expand(b, n, *x.shape[1:]).flatten(0, 1)[valid]  # noqa: E731
             recon, recon_flip, recon_mask, _, _ = self._render_pair(
-                rep(albedo_c), rep(depth_c), light.flatten(0, 1), view.flatten(0, 1)
+                rep(albedo_c), rep(depth_c), light.flatten(0, 1)[valid], view.flatten(0, 1)[valid]
             )
-            recon = recon.view(b, n, 3, s, s)
-            recon_flip = recon_flip.view(b, n, 3, s, s)
-            recon_mask = recon_mask.view(b, n, s, s)
+            recon = _scatter(recon, valid).view(b, n, 3, s, s)
+            recon_flip = _scatter(recon_flip, valid).view(b, n, 3, s, s)
+            recon_mask = _scatter(recon_mask, valid).view(b, n, s, s)
 
         pick = torch.arange(b, device=device)
         target_photo = photos[pick, target_index]

@@ -97,6 +97,34 @@ def stage_losses(model, batch: dict, stage: StageConfig, cfg: Config, ds_weight:
     return total, logs, out
 
 
+def prepare_batch(batch: dict, target_size: int, device) -> dict:
+    """Move a source batch to ``device``; photos larger than 64 px give the target at ``target_size``
+    and are downsampled to 64 px for the set (the aggregation nets see 64 px)."""
+    batch = {k: (v.to(device) if torch.is_tensor(v) else v) for k, v in batch.items()}
+    photos = batch["photos"]
+    size = photos.shape[-1]
+    if size != 64 or target_size != 64:
+        b, n = photos.shape[:2]
+        target = photos[:, 0]
+        if target.shape[-1] != target_size:
+            target = torch.nn.functional.interpolate(target, size=(target_size,) * 2, mode="bilinear",
+                                                     align_corners=False, antialias=True)
+        batch["target"] = target
+        if size != 64:
+            small = torch.nn.functional.interpolate(photos.flatten(0, 1), size=(64, 64), mode="bilinear",
+                                                    align_corners=False, antialias=True)
+            batch["photos"] = small.view(b, n, 3, 64, 64)
+            for key in ("regions",):
+                if key in batch:
+                    r = batch[key].flatten(0, 1)[:, None].float()
+                    batch[key] = torch.nn.functional.interpolate(r, size=(64, 64), mode="nearest")[:, 0].to(
+                        batch[key].dtype).view(b, n, 64, 64)
+            if "canonical_depth" in batch:
+                d = batch["canonical_depth"][:, None]
+                batch["canonical_depth"] = torch.nn.functional.interpolate(d, size=(64, 64), mode="nearest")[:, 0]
+    return batch
+
+
 class CheckpointIO:
     """Weights + Adam state + progress in one safetensors file (no pickle)."""
 
@@ -237,10 +265,13 @@ def setup_distributed(device: str) -> tuple[int, int]:
     return dist.get_rank(), dist.get_world_size()
 
 
-def make_source(cfg: Config, rank: int):
+def make_source(cfg: Config, rank: int, image_size: int = 64):
+    """The synthetic pool for photos of ``image_size`` (64, or 128 for 128 px targets)."""
     from .data.synthetic import SyntheticFaces
+    from .pool import GrowingPool
 
-    return SyntheticFaces(cfg.synthetic, seed=cfg.train.seed * 1000 + rank)
+    faces = SyntheticFaces(replace(cfg.synthetic, image_size=image_size), seed=cfg.train.seed * 1000 + rank)
+    return GrowingPool(faces, new_per_step=cfg.train.pool_new_per_step, initial=cfg.train.pool_initial)
 
 
 def train(cfg: Config, out_dir: str | Path, device: str = "cpu", max_seconds: float | None = None,
@@ -262,7 +293,7 @@ def train(cfg: Config, out_dir: str | Path, device: str = "cpu", max_seconds: fl
     if ckpt_path.exists():
         state, opt_state, progress, _ = CheckpointIO.load(ckpt_path)
         model.load_state_dict(state)
-    source = source or make_source(cfg, rank)
+    sources = {}  # one pool per photo size; stages with 128 px targets render 128 px photos
     log = TrainLog(out_dir, main)
     rng = np.random.default_rng(cfg.train.seed * 7919 + rank * 104729 + progress.global_step)
     started = time.time()
@@ -286,12 +317,15 @@ def train(cfg: Config, out_dir: str | Path, device: str = "cpu", max_seconds: fl
                 _finish(ckpt_path, model, optimizer, progress, cfg, log, base_seconds, started, main)
                 return progress
             difficulty = stage_difficulty(stage, progress.step, cfg.train.curriculum)
-            batch = source.sample_batch(
+            size = 64 if stage.target_size <= 64 else 128
+            if size not in sources:
+                sources[size] = source if (source is not None and size == 64) else make_source(cfg, rank, size)
+            batch = sources[size].sample_batch(
                 cfg.train.batch_identities,
                 set_size_range=(1, 1) if cfg.train.single_image else (cfg.train.min_set, cfg.train.max_set),
-                difficulty=difficulty, rng=rng, target_size=stage.target_size,
+                difficulty=difficulty, rng=rng,
             )
-            batch = {k: (v.to(device) if torch.is_tensor(v) else v) for k, v in batch.items()}
+            batch = prepare_batch(batch, stage.target_size, device)
             ds_weight = depth_supervision_weight(cfg, progress.stage, progress.step)
             total, logs, out = stage_losses(net, batch, stage, cfg, ds_weight)
             optimizer.zero_grad(set_to_none=True)
