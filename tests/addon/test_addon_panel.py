@@ -116,3 +116,19 @@ def test_photo_list_rows(addon, astronaut_png):
     panels.LAP_UL_photos.draw_item(None, bpy.context, layout, bpy.context.scene.lap, photo, 0, None, "", 0)
     assert "is_target" in {c[1][1] for c in layout.of("prop")}
     assert "astronaut.png" in layout.labels() and "0.25" in layout.labels()
+
+
+def test_preferences_draw_and_defaults(addon):
+    prefs = bpy.context.preferences.addons["lap_blender_addon"].preferences
+    layout = FakeLayout()
+
+    class Proxy:  # the real preferences, with a stand-in layout
+        def __getattr__(self, name):
+            return layout if name == "layout" else getattr(prefs, name)
+
+    type(prefs).draw(Proxy(), bpy.context)
+    assert {c[1][1] for c in layout.of("prop")} == {"weights_path", "default_device"}
+    from lap_blender_addon.preferences import get_prefs
+
+    prefs.weights_path = ""
+    assert get_prefs().weights_path is None and get_prefs().default_device == "cpu"
