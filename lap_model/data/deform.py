@@ -20,6 +20,7 @@ from . import landmarks as lm
 from .head import HeadTemplate, head_template
 
 COEFF_CLIP = 2.5
+SHAPE_VARIATION = 1.3  # a global gain on every sigma below, set by eye on contact sheets
 ASYMMETRY_BUMPS = 4
 ASYMMETRY_SIGMA = 0.12  # cm, per bump
 JAW_HINGE = np.array([1.0, -3.0])  # (y, z) of the jaw's rotation axis (along x), near the ears
@@ -126,7 +127,7 @@ def sample_identity_shape(rng: np.random.Generator) -> tuple[np.ndarray, np.ndar
     """(coefficients (K,), displacement (G, 3)) of one identity, asymmetry included."""
     basis = identity_basis()
     coeffs = np.clip(rng.standard_normal(len(basis.names)), -COEFF_CLIP, COEFF_CLIP)
-    displacement = np.tensordot(coeffs * basis.sigma, basis.fields, axes=1)
+    displacement = np.tensordot(coeffs * basis.sigma * SHAPE_VARIATION, basis.fields, axes=1)
     return coeffs, displacement + _asymmetry(rng)
 
 
