@@ -83,17 +83,17 @@ def stage_losses(model, batch: dict, stage: StageConfig, cfg: Config, ds_weight:
         regions = batch.get("regions") if lcfg.use_relaxed and not single else None
         agg, terms = aggregation_loss(out, photos, set_mask, lcfg, regions)
         total = total + agg
-        logs.update({f"agg_{k}": float(v) for k, v in terms.items()})
+        logs.update({f"agg_{k}": float(v.detach()) for k, v in terms.items()})
     if personalize:
         per, terms = personalization_loss(out, target, lcfg)
         total = total + per
-        logs.update({f"per_{k}": float(v) for k, v in terms.items()})
+        logs.update({f"per_{k}": float(v.detach()) for k, v in terms.items()})
     if ds_weight > 0 and "canonical_depth" in batch:
         r = cfg.model.renderer
         ds = depth_supervision(out, batch["canonical_depth"], 0.5 * (r.max_depth - r.min_depth))
         total = total + ds_weight * ds
-        logs["depth_sup"] = float(ds)
-    logs["total"] = float(total)
+        logs["depth_sup"] = float(ds.detach())
+    logs["total"] = float(total.detach())
     return total, logs, out
 
 
@@ -265,13 +265,15 @@ def setup_distributed(device: str) -> tuple[int, int]:
     return dist.get_rank(), dist.get_world_size()
 
 
-def make_source(cfg: Config, rank: int, image_size: int = 64):
+def make_source(cfg: Config, rank: int, image_size: int = 64, first_index: int = 0):
     """The synthetic pool for photos of ``image_size`` (64, or 128 for 128 px targets)."""
     from .data.synthetic import SyntheticFaces
     from .pool import GrowingPool
 
     faces = SyntheticFaces(replace(cfg.synthetic, image_size=image_size), seed=cfg.train.seed * 1000 + rank)
-    return GrowingPool(faces, new_per_step=cfg.train.pool_new_per_step, initial=cfg.train.pool_initial)
+    # a resumed run starts past the identities it has already seen
+    return GrowingPool(faces, new_per_step=cfg.train.pool_new_per_step, initial=cfg.train.pool_initial,
+                       first_index=first_index)
 
 
 def train(cfg: Config, out_dir: str | Path, device: str = "cpu", max_seconds: float | None = None,
@@ -319,7 +321,8 @@ def train(cfg: Config, out_dir: str | Path, device: str = "cpu", max_seconds: fl
             difficulty = stage_difficulty(stage, progress.step, cfg.train.curriculum)
             size = 64 if stage.target_size <= 64 else 128
             if size not in sources:
-                sources[size] = source if (source is not None and size == 64) else make_source(cfg, rank, size)
+                sources[size] = source if (source is not None and size == 64) else make_source(
+                    cfg, rank, size, first_index=progress.global_step * cfg.train.pool_new_per_step)
             batch = sources[size].sample_batch(
                 cfg.train.batch_identities,
                 set_size_range=(1, 1) if cfg.train.single_image else (cfg.train.min_set, cfg.train.max_set),
