@@ -294,7 +294,11 @@ def train(cfg: Config, out_dir: str | Path, device: str = "cpu", max_seconds: fl
     progress, opt_state = Progress(), {}
     if ckpt_path.exists():
         state, opt_state, progress, _ = CheckpointIO.load(ckpt_path)
-        model.load_state_dict(state)
+        # An ablation may branch from another run's checkpoint with fewer modules (no filtered connection,
+        # no injection): extra tensors are dropped, but every tensor this model needs must be there.
+        missing, _ = model.load_state_dict(state, strict=False)
+        if missing:
+            raise ValueError(f"{ckpt_path}: checkpoint lacks {len(missing)} tensors of this model, e.g. {missing[:3]}")
     sources = {}  # one pool per photo size; stages with 128 px targets render 128 px photos
     log = TrainLog(out_dir, main)
     rng = np.random.default_rng(cfg.train.seed * 7919 + rank * 104729 + progress.global_step)
