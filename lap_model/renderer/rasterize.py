@@ -5,21 +5,32 @@ The mesh is the H x W grid of vertices, two triangles per cell with Unsup3D's di
 
 How it works, all without Python loops over triangles or pixels:
 
-1. Project the vertices into the output camera.
-2. (no grad) Enumerate each triangle's candidate pixel centres *row by row*: the rows between its top and
-   bottom vertex, and on each row the columns between the row's two edge crossings.  The work is
-   proportional to the pixels a triangle really covers; a bounding box would explode on the long thin
-   triangles of a rough depth map.  Spans are widened by ``EDGE_MARGIN_PX`` so that pixel centres lying
-   exactly on an edge or vertex (every pixel, for the identity view) are never lost to rounding.
-3. (no grad) Depth of every candidate by perspective-correct barycentric interpolation, then the winner per
-   pixel by one ``scatter_reduce(amin)`` over an int64 key (float32 depth bits << 32 | triangle index).  A
-   positive float's bit pattern orders like the float, so the key picks the nearest triangle and breaks
-   exact ties (pixels on shared edges and vertices) towards the lowest triangle index, deterministically.
-4. (with grad) Recompute the winners' depth from their vertices, so that the depth is differentiable with
-   respect to the vertex positions and the autograd graph holds one triangle per pixel, not per candidate.
+1. Project the vertices into the output camera; sort each triangle's vertices from top to bottom and cut it
+   at the middle vertex into an upper and a lower trapezoid, each bounded left and right by one edge.
+2. (no grad) Enumerate each trapezoid's candidate pixel centres *row by row*: on each of its rows, the
+   columns between the two edges.  The work is proportional to the rows and pixels a triangle really
+   covers; a bounding box would explode on the long thin triangles of a rough depth map.  Spans are widened
+   by ``EDGE_MARGIN_PX`` so that pixel centres lying exactly on an edge or vertex (every pixel, for the
+   identity view) are never lost to rounding.
+3. (no grad) Inverse depth 1/z of every candidate, interpolated linearly in screen space along the two
+   edges and then along the span.  1/z is affine in screen space on a plane, so this is perspective-correct,
+   and being a convex combination it never leaves the triangle's depth range, even at margin pixels of
+   sliver triangles.  The winner per pixel comes from one ``scatter_reduce(amax)`` over an int64 key
+   (float32 bits of 1/z << 32 | (2^31 - 1 - trapezoid index)): a positive float's bit pattern orders like
+   the float, so the key picks the nearest surface and breaks exact ties (pixels on shared edges and
+   vertices) towards the lowest index, deterministically.
+4. (with grad) Recompute the winners' depth from their vertices with the same formulas, so that the depth
+   is differentiable w.r.t. the vertex positions and the autograd graph holds one triangle per pixel, not
+   one per candidate.
+
+On a CPU, per-element work dominates, so the data is kept as contiguous columns (one tensor per vertex
+corner and quantity) and tiny reductions such as ``argmin`` over 3 elements are written out as
+elementwise comparisons: both are several times faster than their compact forms here.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import torch
 from torch import Tensor
@@ -30,7 +41,8 @@ from .camera import project
 EDGE_MARGIN_PX = 1e-3  # spans are widened by this much, in pixels, so that on-edge pixel centres count
 NEAR_DEPTH = 0.1  # triangles with a vertex nearer than this are dropped (neural_renderer's near plane)
 MIN_AREA_PX2 = 1e-10  # triangles seen edge-on (zero projected area) cannot be hit by a ray
-_NO_HIT = torch.iinfo(torch.int64).max
+_TIE_BASE = 2**31 - 1  # the z-buffer key's low word holds (this - trapezoid index)
+_TINY = 1e-12  # pixels; a flat trapezoid or a one-point span, where a fraction along it is taken as 0
 
 
 def background_depth(cfg: RendererConfig) -> float:
@@ -53,102 +65,210 @@ def grid_faces(height: int, width: int, device=None) -> Tensor:
     return torch.cat([upper, lower], dim=0)
 
 
-def _cross2(a: Tensor, b: Tensor) -> Tensor:
-    """z of the 2D cross product, [..., 2] x [..., 2] -> [...]."""
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+class Corners(NamedTuple):
+    """One quantity at the three corners of N triangles, from top to bottom (by v); each [N]."""
+
+    top: Tensor
+    mid: Tensor
+    bottom: Tensor
+
+    def take(self, index: Tensor) -> Corners:
+        return Corners(*(c.index_select(0, index) for c in self))
 
 
-def barycentric_depth(tri_uv: Tensor, tri_z: Tensor, pixel: Tensor) -> Tensor:
-    """Depth of a triangle at pixel centres, by perspective-correct interpolation (exact for a plane).
+def _sorted_corner_ids(v: Tensor, vertex_ids: Tensor) -> Corners:
+    """Each triangle's vertex indices ordered from top to bottom (stably, by v).
 
-    tri_uv: [N, 3, 2] projected vertices; tri_z: [N, 3] their depths; pixel: [N, 2] (u, v).  Returns [N].
-    Screen-space barycentric weights are clamped to >= 0 and renormalised: pixels within the edge margin
-    but outside the triangle then get the depth of its nearest edge point instead of an extrapolation,
-    which could be far off for a sliver triangle.
+    v: [V] vertex rows; vertex_ids: [N, 3].  A three-element bubble sort of compare-and-swaps.
     """
-    a, b, c = tri_uv.unbind(1)
-    area = _cross2(b - a, c - a)
-    weights = torch.stack(
-        [_cross2(b - pixel, c - pixel), _cross2(c - pixel, a - pixel), _cross2(a - pixel, b - pixel)], dim=-1
-    ) / area.unsqueeze(-1)
-    weights = weights.clamp(min=0)
-    weights = weights / weights.sum(-1, keepdim=True)
-    return 1.0 / (weights / tri_z).sum(-1)
+    ids = [vertex_ids[:, k].contiguous() for k in range(3)]
+    rows = [v.index_select(0, i) for i in ids]
+    for i, j in ((0, 1), (1, 2), (0, 1)):
+        swap = rows[i] > rows[j]
+        rows[i], rows[j] = torch.where(swap, rows[j], rows[i]), torch.where(swap, rows[i], rows[j])
+        ids[i], ids[j] = torch.where(swap, ids[j], ids[i]), torch.where(swap, ids[i], ids[j])
+    return Corners(*ids)
 
 
-def _repeat_by_count(counts: Tensor) -> tuple[Tensor, Tensor]:
-    """For counts [N], the owner index of each of the sum(counts) items and the item's rank within it."""
+def _gather_corners(values: Tensor, ids: Corners) -> Corners:
+    """values [V] at the corners ids (each [N]) -> Corners of [N]."""
+    return Corners(*(values.index_select(0, i) for i in ids))
+
+
+def _drawable(u: Corners, v: Corners, valid_vertex: Tensor, ids: Corners) -> Tensor:
+    """Mask [N] of triangles that can be hit: all corners valid (finite, in front of the near plane) and
+    not seen edge-on (zero projected area).  valid_vertex: [V] bool."""
+    area = (u.mid - u.top) * (v.bottom - v.top) - (v.mid - v.top) * (u.bottom - u.top)
+    corners_valid = _gather_corners(valid_vertex, ids)
+    return corners_valid.top & corners_valid.mid & corners_valid.bottom & (area.abs() > MIN_AREA_PX2)
+
+
+def _safe_reciprocal(x: Tensor) -> Tensor:
+    """1 / x, and 0 where |x| <= _TINY, so that a fraction along a flat or one-point range is 0.
+
+    The masked denominator keeps the backward pass finite: a clamped near-zero denominator would give
+    0 * inf = NaN gradients in float32 even where the result is unused.
+    """
+    wide = x.abs() > _TINY
+    return torch.where(wide, 1.0 / torch.where(wide, x, torch.ones_like(x)), torch.zeros_like(x))
+
+
+class Trapezoids(NamedTuple):
+    """Trapezoids as columns, each [2N]: the upper parts of N triangles (cut at their middle vertex), then
+    the lower parts, so trapezoid k belongs to triangle k % N.
+
+    Each has a first row ``y0`` and ``inv_height`` (0 if flat), and is bounded by edge A (the long edge
+    top-bottom) and edge B (the short one), given as x (``xa``, ``xb``) and 1/z (``wa``, ``wb``) at the first
+    row and their change down to the last row (``dxa``, ``dxb``, ``dwa``, ``dwb``).
+    """
+
+    y0: Tensor
+    inv_height: Tensor
+    xa: Tensor
+    dxa: Tensor
+    xb: Tensor
+    dxb: Tensor
+    wa: Tensor
+    dwa: Tensor
+    wb: Tensor
+    dwb: Tensor
+
+    def take(self, index: Tensor) -> Trapezoids:
+        return Trapezoids(*(c.index_select(0, index) for c in self))
+
+
+def _trapezoids(u: Corners, v: Corners, w: Corners) -> Trapezoids:
+    """Cut N triangles (u, v pixel coordinates and w = 1/z at their sorted corners) into 2N trapezoids."""
+    t_cut = ((v.mid - v.top) * _safe_reciprocal(v.bottom - v.top)).clamp(0.0, 1.0)
+    u_cut = u.top + (u.bottom - u.top) * t_cut  # the long edge at the middle vertex's row
+    w_cut = w.top + (w.bottom - w.top) * t_cut
+    upper = (
+        v.top,
+        v.mid - v.top,
+        u.top,
+        u_cut - u.top,
+        u.top,
+        u.mid - u.top,
+        w.top,
+        w_cut - w.top,
+        w.top,
+        w.mid - w.top,
+    )
+    lower = (
+        v.mid,
+        v.bottom - v.mid,
+        u_cut,
+        u.bottom - u_cut,
+        u.mid,
+        u.bottom - u.mid,
+        w_cut,
+        w.bottom - w_cut,
+        w.mid,
+        w.bottom - w.mid,
+    )
+    y0, height, *rest = (torch.cat(pair) for pair in zip(upper, lower, strict=True))
+    return Trapezoids(y0, _safe_reciprocal(height), *rest)
+
+
+def _row_fraction(traps: Trapezoids, row: Tensor) -> Tensor:
+    """How far down its trapezoid each row is, in [0, 1]; rows beyond it (inside the margin) are clamped.
+
+    traps: columns of [N]; row: [N] (float).  Returns [N].
+    """
+    return ((row - traps.y0) * traps.inv_height).clamp(0.0, 1.0)
+
+
+def _inverse_depth_at(traps: Trapezoids, row: Tensor, col: Tensor) -> Tensor:
+    """1/z of the trapezoids' planes at pixel centres, clamped into each row's span.
+
+    traps: columns of [N]; row, col: [N] (float).  Returns [N].
+    """
+    s = _row_fraction(traps, row)
+    xa, xb = traps.xa + traps.dxa * s, traps.xb + traps.dxb * s
+    wa, wb = traps.wa + traps.dwa * s, traps.wb + traps.dwb * s
+    # Interpolate from edge A towards edge B; the fraction is clamped so margin pixels get an end value.
+    return wa + (wb - wa) * ((col - xa) * _safe_reciprocal(xb - xa)).clamp(0.0, 1.0)
+
+
+def _ceil_index(x: Tensor, size: int) -> Tensor:
+    """ceil(x) as an integer, computed on x clamped to [-1, size] so that huge values cannot overflow."""
+    return torch.ceil(x.clamp(-1.0, float(size))).long()
+
+
+def _floor_index(x: Tensor, size: int) -> Tensor:
+    return torch.floor(x.clamp(-1.0, float(size))).long()
+
+
+def _trapezoid_rows(v: Corners, drawable: Tensor, size: int) -> tuple[Tensor, Tensor]:
+    """First row and row count [2N] of the triangles' upper and lower trapezoids, inside the image.
+
+    Every row within the margin of the triangle goes to exactly one part: to the upper one when it lies
+    above the middle vertex, else to the lower one.  Triangles that are not drawable get no rows.
+    """
+    first = _ceil_index(v.top - EDGE_MARGIN_PX, size).clamp(min=0)
+    last = _floor_index(v.bottom + EDGE_MARGIN_PX, size).clamp(max=size - 1)
+    # Rows r < v.mid are upper ones; with a flat top (mid == top) all rows, margin rows included, are lower.
+    split = torch.where(v.mid > v.top, _ceil_index(v.mid, size), first)
+    split = torch.minimum(torch.maximum(split, first), last + 1)
+    starts = torch.cat([first, split])
+    counts = torch.cat([split - first, last - split + 1]).clamp(min=0)
+    return starts, counts * drawable.repeat(2)
+
+
+def _expand_counts(counts: Tensor) -> tuple[Tensor, Tensor]:
+    """For counts [N], the owner (index into N) of each of the sum(counts) items and its rank within it."""
     owner = torch.repeat_interleave(torch.arange(counts.numel(), device=counts.device), counts)
     first = torch.cumsum(counts, 0) - counts
-    rank = torch.arange(owner.numel(), device=counts.device) - first[owner]
-    return owner, rank
+    return owner, torch.arange(owner.numel(), device=counts.device) - first.index_select(0, owner)
 
 
-def _lerp_at(y: Tensor, y0: Tensor, y1: Tensor, x0: Tensor, x1: Tensor) -> Tensor:
-    """x on the segment (x0, y0)-(x1, y1) at height y, clamped to the segment (safe for horizontal ones)."""
-    t = ((y - y0) / (y1 - y0).clamp(min=1e-30)).clamp(0.0, 1.0)
-    return x0 + (x1 - x0) * t
+def _zbuffer_winners(
+    traps: Trapezoids, starts: Tensor, counts: Tensor, trap_batch: Tensor, size: int, batch: int
+) -> Tensor:
+    """Index of the trapezoid nearest to the camera at each output pixel, or -1 where none covers it.
 
+    traps: 2N trapezoids; starts, counts: [2N] their rows (:func:`_trapezoid_rows`); trap_batch: [2N] the
+    image of each.  Returns [batch * size * size].
 
-def _pixel_index_range(low: Tensor, high: Tensor, size: int) -> tuple[Tensor, Tensor]:
-    """First integer >= low and the count of integers up to high, inside [0, size - 1]."""
-    first = torch.ceil(low.clamp(-1.0, float(size))).long().clamp(min=0)
-    last = torch.floor(high.clamp(-1.0, float(size))).long().clamp(max=size - 1)
-    return first, (last - first + 1).clamp(min=0)
-
-
-def _candidate_pixels(tri_uv: Tensor, size: int) -> tuple[Tensor, Tensor, Tensor]:
-    """Row-by-row enumeration of the pixel centres each triangle may cover.
-
-    tri_uv: [N, 3, 2] projected triangles (invalid ones already removed).  Returns (triangle [M] indices into
-    N, column [M], row [M]) for the M candidates.
+    This is the hot loop on rough depth (millions of spans and candidates), so the per-candidate step uses
+    precomputed per-span values; it computes :func:`_inverse_depth_at` up to rounding.
     """
-    v_sorted, order = tri_uv[..., 1].sort(dim=1)
-    u_sorted = tri_uv[..., 0].gather(1, order)
-    v_top, v_mid, v_bot = v_sorted.unbind(1)
-    u_top, u_mid, u_bot = u_sorted.unbind(1)
+    dtype = traps.y0.dtype
+    trap, row_rank = _expand_counts(counts)
+    row = starts.index_select(0, trap) + row_rank
 
-    first_row, row_count = _pixel_index_range(v_top - EDGE_MARGIN_PX, v_bot + EDGE_MARGIN_PX, size)
-    span_tri, row_rank = _repeat_by_count(row_count)
-    row = first_row[span_tri] + row_rank
+    # Spans: where both edges cross each row.  Count their columns first: on rough depth most rows of a long
+    # sliver hold no pixel centre, and only the spans that do are carried on.
+    y0, inv_height, xa, dxa, xb, dxb = (c.index_select(0, trap) for c in traps[:6])
+    s = ((row.to(dtype) - y0) * inv_height).clamp(0.0, 1.0)  # _row_fraction
+    xa, xb = xa + dxa * s, xb + dxb * s
+    first_col = _ceil_index(torch.minimum(xa, xb) - EDGE_MARGIN_PX, size).clamp(min=0)
+    last_col = _floor_index(torch.maximum(xa, xb) + EDGE_MARGIN_PX, size).clamp(max=size - 1)
+    col_count = (last_col - first_col + 1).clamp(min=0)
+    filled = torch.nonzero(col_count).squeeze(1)
+    trap, row, s, xa, xb, first_col, col_count = (
+        t.index_select(0, filled) for t in (trap, row, s, xa, xb, first_col, col_count)
+    )
 
-    # The row's crossings: one on the long edge top-bottom, one on top-mid (above mid) or mid-bottom.
-    # Rows inside the margin but beyond a vertex are evaluated at that vertex.
-    vt, vm, vb = v_top[span_tri], v_mid[span_tri], v_bot[span_tri]
-    ut, um, ub = u_top[span_tri], u_mid[span_tri], u_bot[span_tri]
-    y = torch.minimum(torch.maximum(row.to(tri_uv.dtype), vt), vb)
-    x_long = _lerp_at(y, vt, vb, ut, ub)
-    x_short = torch.where(y < vm, _lerp_at(y, vt, vm, ut, um), _lerp_at(y, vm, vb, um, ub))
-    left = torch.minimum(x_long, x_short) - EDGE_MARGIN_PX
-    right = torch.maximum(x_long, x_short) + EDGE_MARGIN_PX
+    # Per filled span: 1/z at both crossings, the offset and scale of the fraction along the row, and the
+    # flat index of its first pixel.
+    wa = traps.wa.index_select(0, trap) + traps.dwa.index_select(0, trap) * s
+    wb = traps.wb.index_select(0, trap) + traps.dwb.index_select(0, trap) * s
+    span_values = (first_col.to(dtype) - xa, _safe_reciprocal(xb - xa), wa, wb - wa)
+    pixel0 = (trap_batch.index_select(0, trap) * size + row) * size + first_col
 
-    first_col, col_count = _pixel_index_range(left, right, size)
-    cand_span, col_rank = _repeat_by_count(col_count)
-    return span_tri[cand_span], first_col[cand_span] + col_rank, row[cand_span]
+    # Candidates: one per (span, column).
+    span, col_rank = _expand_counts(col_count)
+    offset, inv_width, w_start, w_step = (c.index_select(0, span) for c in span_values)
+    inverse_depth = w_start + w_step * ((offset + col_rank.to(dtype)) * inv_width).clamp(0.0, 1.0)
+    pixel, c_trap = pixel0.index_select(0, span) + col_rank, trap.index_select(0, span)
 
-
-def _drawable_triangles(tri_uv: Tensor, tri_z: Tensor) -> Tensor:
-    """Mask [N] of triangles that can be hit: in front of the near plane, finite, not seen edge-on."""
-    a, b, c = tri_uv.unbind(1)
-    area = _cross2(b - a, c - a)
-    finite = torch.isfinite(tri_uv).all(dim=(1, 2)) & torch.isfinite(tri_z).all(dim=1)
-    return finite & (tri_z.min(dim=1).values > NEAR_DEPTH) & (area.abs() > MIN_AREA_PX2)
-
-
-def _zbuffer_winners(tri_uv: Tensor, tri_z: Tensor, tri_batch: Tensor, size: int, batch: int) -> Tensor:
-    """Index of the nearest triangle at each output pixel, or -1 where none covers it.
-
-    tri_uv: [N, 3, 2], tri_z: [N, 3], tri_batch: [N] image of each triangle.  Returns [batch * size * size].
-    """
-    tri, col, row = _candidate_pixels(tri_uv, size)
-    pixel_uv = torch.stack([col, row], dim=-1).to(tri_uv.dtype)
-    depth = barycentric_depth(tri_uv[tri], tri_z[tri], pixel_uv)
-    pixel = (tri_batch[tri] * size + row) * size + col
-    # Depth is > NEAR_DEPTH > 0 here, so its float32 bits order like the depth itself.
-    key = (depth.float().view(torch.int32).long() << 32) | tri
-    zbuffer = torch.full((batch * size * size,), _NO_HIT, dtype=torch.int64, device=tri_uv.device)
-    zbuffer.scatter_reduce_(0, pixel, key, reduce="amin")
-    return torch.where(zbuffer == _NO_HIT, -1, zbuffer & 0xFFFFFFFF)
+    # 1/z > 0 here, so its float32 bits order like the value: amax picks the nearest surface, and the low
+    # word (MAX - index) breaks exact ties towards the lowest index.
+    key = (inverse_depth.float().view(torch.int32).long() << 32) | (_TIE_BASE - c_trap)
+    zbuffer = torch.zeros(batch * size * size, dtype=torch.int64, device=pixel.device)
+    zbuffer.scatter_reduce_(0, pixel, key, reduce="amax")
+    return torch.where(zbuffer == 0, -1, _TIE_BASE - (zbuffer & 0xFFFFFFFF))
 
 
 def rasterize_depth(
@@ -162,25 +282,35 @@ def rasterize_depth(
     1.2 = max_depth + (max_depth - min_depth) / 2, the value Unsup3D's clamp gives them) and mask False.
     """
     batch, height, width, _ = points_view.shape
+    dtype = points_view.dtype
     uv, z = project(points_view, fov_deg, out_size)
+    u_all, v_all, w_all = uv[..., 0].reshape(-1), uv[..., 1].reshape(-1), 1.0 / z.reshape(-1)  # [V], autograd
     faces = grid_faces(height, width, points_view.device)  # [F, 3]
     # Global vertex indices of every triangle of every image: [B * F, 3].
     image_offsets = torch.arange(batch, device=faces.device).view(-1, 1, 1) * (height * width)
     vertex_ids = (faces.unsqueeze(0) + image_offsets).reshape(-1, 3)
-    uv_flat, z_flat = uv.reshape(-1, 2), z.reshape(-1)
 
     with torch.no_grad():
-        tri_uv, tri_z = uv_flat[vertex_ids], z_flat[vertex_ids]
-        drawable = torch.nonzero(_drawable_triangles(tri_uv, tri_z)).squeeze(1)
-        tri_batch = drawable // faces.shape[0]
-        winner_local = _zbuffer_winners(tri_uv[drawable], tri_z[drawable], tri_batch, out_size, batch)
-        hit = winner_local >= 0
+        ids = _sorted_corner_ids(v_all, vertex_ids)  # reused for the winners below
+        u, v, w = (_gather_corners(x, ids) for x in (u_all, v_all, w_all))
+        valid_vertex = (
+            torch.isfinite(u_all) & torch.isfinite(v_all) & (w_all > 0) & (w_all < 1.0 / NEAR_DEPTH)
+        )
+        starts, counts = _trapezoid_rows(v, _drawable(u, v, valid_vertex, ids), out_size)
+        n_tri = vertex_ids.shape[0]
+        trap_batch = (torch.arange(2 * n_tri, device=faces.device) % n_tri) // faces.shape[0]
+        winner = _zbuffer_winners(_trapezoids(u, v, w), starts, counts, trap_batch, out_size, batch)
+        hit = winner >= 0
         hit_pixels = torch.nonzero(hit).squeeze(1)
-        winners = drawable[winner_local[hit_pixels]]
+        win_trap = winner.index_select(0, hit_pixels)
+        win_ids, win_upper = ids.take(win_trap % n_tri), win_trap < n_tri
 
-    win_ids = vertex_ids[winners]  # [P, 3]
-    pixel_uv = torch.stack([hit_pixels % out_size, (hit_pixels // out_size) % out_size], dim=-1)
-    hit_depth = barycentric_depth(uv_flat[win_ids], z_flat[win_ids], pixel_uv.to(points_view.dtype))
-    depth = torch.full((batch * out_size * out_size,), background, dtype=points_view.dtype, device=z.device)
+    # The same formulas again, now with autograd, for one trapezoid per covered pixel.
+    traps = _trapezoids(*(_gather_corners(x, win_ids) for x in (u_all, v_all, w_all)))  # 2P: upper, lower
+    n_hit = hit_pixels.shape[0]
+    traps = traps.take(torch.arange(n_hit, device=hit_pixels.device) + n_hit * (~win_upper).long())
+    col, row = (hit_pixels % out_size).to(dtype), ((hit_pixels // out_size) % out_size).to(dtype)
+    hit_depth = 1.0 / _inverse_depth_at(traps, row, col)
+    depth = torch.full((batch * out_size * out_size,), background, dtype=dtype, device=points_view.device)
     depth = depth.index_put((hit_pixels,), hit_depth)
     return depth.view(batch, out_size, out_size), hit.view(batch, out_size, out_size)

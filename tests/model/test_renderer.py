@@ -467,6 +467,20 @@ def test_render_backward_reaches_every_input():
         assert torch.isfinite(grad).all() and grad.abs().sum() > 0, name
 
 
+def test_backward_is_finite_on_flat_trapezoids_of_the_identity_view():
+    """At the identity view every triangle has a horizontal edge (a zero-height trapezoid) and every pixel
+    sits on a vertex: the masked divisions must keep float32 gradients finite there."""
+    depth = smooth_depth(16).requires_grad_()
+    image = torch.rand(1, 3, 16, 16, requires_grad=True)
+    view = torch.zeros(1, 6, requires_grad=True)
+    for out_size in (16, 64):
+        recon, _, view_depth = warp_canonical(image, depth, view, CFG, out_size)
+        (recon.square().mean() + view_depth.mean()).backward()
+        for t in (depth, image, view):
+            assert torch.isfinite(t.grad).all()
+            t.grad = None
+
+
 # ---------------------------------------------------------------- dtype / device
 
 
