@@ -80,13 +80,16 @@ def _model(width: str):
     return wrap_model(net, model_id=f"bench-{width}"), params
 
 
-def _time(fn, repeats: int) -> tuple[float, object]:
-    best, value = float("inf"), None
+def _time(fn, repeats: int) -> tuple[float, float, object]:
+    """Best wall time, best CPU time of this process, and the last value.  On a shared machine the
+    CPU time (one thread) is the closer estimate of what an idle machine's wall time would be."""
+    best_wall, best_cpu, value = float("inf"), float("inf"), None
     for _ in range(repeats):
-        start = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.process_time()
         value = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, value
+        best_wall = min(best_wall, time.perf_counter() - wall)
+        best_cpu = min(best_cpu, time.process_time() - cpu)
+    return best_wall, best_cpu, value
 
 
 def child_config(width: str, resolution: int, n: int, repeats: int) -> dict:
@@ -98,21 +101,24 @@ def child_config(width: str, resolution: int, n: int, repeats: int) -> dict:
     rss_imports = _rss_mb()
     loaded, params = _model(width)
     photos = _photos(n)
-    detect_s, prepared = _time(
+    detect_s, detect_cpu, prepared = _time(
         lambda: [prepare_photo(p, resolution, index=i) for i, p in enumerate(photos)], repeats
     )
     tensor = _photo_tensor(prepared, 64, "cpu")
     _predict(loaded, tensor, 0, resolution)  # warm-up: first-call allocations
-    model_s, out = _time(lambda: _predict(loaded, tensor, 0, resolution), repeats)
-    convert_s, rec = _time(lambda: _to_reconstruction(out, prepared, 0, resolution, loaded), repeats)
-    mesh_s, mesh = _time(lambda: depth_to_mesh(rec.depth, rec.fov_deg), max(repeats, 5))
-    one_photo_s = detect_s / n + model_s + convert_s + mesh_s
+    model_s, model_cpu, out = _time(lambda: _predict(loaded, tensor, 0, resolution), repeats)
+    convert_s, convert_cpu, rec = _time(
+        lambda: _to_reconstruction(out, prepared, 0, resolution, loaded), repeats
+    )
+    mesh_s, mesh_cpu, mesh = _time(lambda: depth_to_mesh(rec.depth, rec.fov_deg), max(repeats, 5))
     return {
         "width": width, "params_m": params / 1e6, "resolution": resolution, "n": n,
         "threads": torch.get_num_threads(),
         "detect_per_photo_s": detect_s / n, "model_s": model_s, "convert_s": convert_s, "mesh_s": mesh_s,
-        "photo_to_mesh_s": one_photo_s, "vertices": len(mesh.vertices),
-        "rss_after_imports_mb": rss_imports, "peak_rss_mb": _rss_mb(),
+        "photo_to_mesh_s": detect_s / n + model_s + convert_s + mesh_s,
+        "detect_per_photo_cpu_s": detect_cpu / n, "model_cpu_s": model_cpu, "mesh_cpu_s": mesh_cpu,
+        "photo_to_mesh_cpu_s": detect_cpu / n + model_cpu + convert_cpu + mesh_cpu,
+        "vertices": len(mesh.vertices), "rss_after_imports_mb": rss_imports, "peak_rss_mb": _rss_mb(),
     }  # fmt: skip
 
 
@@ -130,13 +136,15 @@ def child_folder(width: str, resolution: int, count: int) -> dict:
             paths.append(Path(tmp) / f"photo{i}.jpg")
             Image.fromarray((photo * 255).astype("uint8")).save(paths[-1], quality=92)
         reconstruct(paths[0], resolution=resolution, model=loaded)  # warm-up
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         for path in paths:
             rec = reconstruct(path, resolution=resolution, model=loaded)
             write_asset(rec, Path(tmp) / "out" / path.stem)
-        elapsed = time.perf_counter() - start
-    return {"width": width, "resolution": resolution, "photos": count, "seconds": elapsed,
-            "photos_per_s": count / elapsed, "peak_rss_mb": _rss_mb()}  # fmt: skip
+        elapsed, cpu = time.perf_counter() - start, time.process_time() - start_cpu
+    return {
+        "width": width, "resolution": resolution, "photos": count, "seconds": elapsed, "cpu_seconds": cpu,
+        "photos_per_s": count / elapsed, "photos_per_cpu_s": count / cpu, "peak_rss_mb": _rss_mb(),
+    }  # fmt: skip
 
 
 def refine_eval(
@@ -198,13 +206,14 @@ def _run_child(args: list[str]) -> dict:
 
 
 def _print_table(rows: list[dict]) -> None:
-    print("| width | params | R | N | detect/photo | model | convert | mesh | photo->mesh | peak RSS |")
+    print("| width | params | R | N | detect/photo | model | convert | mesh | photo->mesh (CPU) | peak RSS |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['width']} | {r['params_m']:.1f} M | {r['resolution']} | {r['n']} | "
             f"{r['detect_per_photo_s'] * 1e3:.0f} ms | {r['model_s'] * 1e3:.0f} ms | "
-            f"{r['convert_s'] * 1e3:.1f} ms | {r['mesh_s'] * 1e3:.1f} ms | {r['photo_to_mesh_s']:.3f} s | "
+            f"{r['convert_s'] * 1e3:.1f} ms | {r['mesh_s'] * 1e3:.1f} ms | "
+            f"{r['photo_to_mesh_s']:.3f} s ({r['photo_to_mesh_cpu_s']:.3f} s) | "
             f"{r['peak_rss_mb']:.0f} MB |"
         )
 
@@ -214,19 +223,19 @@ def _targets(rows: list[dict], folder: dict) -> list[str]:
     lines = []
     one = pick.get(("default", 128, 1))
     if one:
-        ok = one["photo_to_mesh_s"] <= 0.3
-        lines.append(f"one photo -> mesh arrays at 128: {one['photo_to_mesh_s']:.3f} s (target <= 0.3 s) "
-                     f"{'MET' if ok else 'MISSED'}")  # fmt: skip
+        verdict = "MET" if one["photo_to_mesh_s"] <= 0.3 else "MISSED"
+        lines.append(f"one photo -> mesh arrays at 128: {one['photo_to_mesh_s']:.3f} s wall, "
+                     f"{one['photo_to_mesh_cpu_s']:.3f} s CPU (target <= 0.3 s) {verdict}")  # fmt: skip
     big = pick.get(("default", 256, 1))
     if big:
         ok = big["mesh_s"] <= 0.03
         lines.append(
             f"mesh arrays at 256: {big['mesh_s'] * 1e3:.1f} ms (target <= 30 ms) {'MET' if ok else 'MISSED'}"
         )
-    ok = folder["photos_per_s"] >= 3
-    rate = folder["photos_per_s"]
-    lines.append(f"folder of single photos at {folder['resolution']} (assets written): "
-                 f"{rate:.2f} photos/s (target >= 3) {'MET' if ok else 'MISSED'}")  # fmt: skip
+    verdict = "MET" if folder["photos_per_s"] >= 3 else "MISSED"
+    rate, cpu_rate = folder["photos_per_s"], folder["photos_per_cpu_s"]
+    lines.append(f"folder of single photos at {folder['resolution']} (assets written): {rate:.2f} "
+                 f"photos/s wall, {cpu_rate:.2f} per CPU second (target >= 3) {verdict}")  # fmt: skip
     return lines
 
 
