@@ -1,7 +1,9 @@
 """Forward + backward time of ``Renderer.render`` on this machine, for smooth and rough canonical depth.
 
 Run: ``OMP_NUM_THREADS=2 python benchmarks/bench_renderer.py [--repeats N] [--threads T]``.
-Prints one line per case: batch, canonical size -> output size, depth kind, median seconds, candidate count.
+Prints one line per case: batch, canonical size -> output size, depth kind, then the median wall time and
+the median process CPU time (all threads) of one forward + backward pass.  On a shared machine the CPU time
+is the steadier of the two.
 """
 
 from __future__ import annotations
@@ -32,22 +34,26 @@ def canonical_depth(batch: int, size: int, rough: bool, cfg: RendererConfig, gen
     return (1.05 - 0.12 * bump).expand(batch, size, size).contiguous()
 
 
-def time_case(renderer: Renderer, batch: int, size: int, out_size: int, rough: bool, repeats: int) -> float:
+def time_case(
+    renderer: Renderer, batch: int, size: int, out_size: int, rough: bool, repeats: int
+) -> tuple[float, float]:
     gen = torch.Generator().manual_seed(0)
     cfg = renderer.cfg
     depth = canonical_depth(batch, size, rough, cfg, gen).requires_grad_()
     albedo = (torch.rand(batch, 3, size, size, generator=gen) * 2 - 1).requires_grad_()
     light = (torch.rand(batch, 4, generator=gen) * 2 - 1).requires_grad_()
     view = ((torch.rand(batch, 6, generator=gen) * 2 - 1) * (30 / 60)).requires_grad_()  # up to 30 degrees
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats + 1):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = renderer.render(albedo, depth, light, view, out_size)
         loss = (result.image - 0.1).abs().mean() + result.view_depth.mean()
         loss.backward()
-        times.append(time.perf_counter() - start)
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
         assert all(math.isfinite(float(t.grad.abs().sum())) for t in (depth, albedo, light, view))
-    return statistics.median(times[1:])  # the first run warms caches and the allocator
+    # The first run warms caches and the allocator.
+    return statistics.median(wall[1:]), statistics.median(cpu[1:])
 
 
 def main() -> None:
@@ -63,9 +69,12 @@ def main() -> None:
     )
     for batch, size, out_size in CASES:
         for rough in (False, True):
-            seconds = time_case(renderer, batch, size, out_size, rough, args.repeats)
+            wall, cpu = time_case(renderer, batch, size, out_size, rough, args.repeats)
             kind = "rough " if rough else "smooth"
-            print(f"batch {batch:2d}  {size:3d} -> {out_size:3d}  {kind}  {seconds * 1000:8.1f} ms")
+            print(
+                f"batch {batch:2d}  {size:3d} -> {out_size:3d}  {kind}  "
+                f"wall {wall * 1000:7.1f} ms   cpu {cpu * 1000:7.1f} ms"
+            )
 
 
 if __name__ == "__main__":

@@ -42,6 +42,10 @@ EDGE_MARGIN_PX = 1e-3  # spans are widened by this much, in pixels, so that on-e
 NEAR_DEPTH = 0.1  # triangles with a vertex nearer than this are dropped (neural_renderer's near plane)
 MIN_AREA_PX2 = 1e-10  # triangles seen edge-on (zero projected area) cannot be hit by a ray
 _TIE_BASE = 2**31 - 1  # the z-buffer key's low word holds (this - trapezoid index)
+# Rows drawn at once (~100 bytes each).  On a CPU a chunk that stays in cache is several times faster on
+# rough depth than one big pass; on an accelerator bigger chunks mean fewer kernel launches.
+SPANS_PER_CHUNK_CPU = 1 << 17
+SPANS_PER_CHUNK_ACCELERATOR = 1 << 22
 _TINY = 1e-12  # pixels; a flat trapezoid or a one-point span, where a fraction along it is taken as 0
 
 
@@ -222,20 +226,33 @@ def _expand_counts(counts: Tensor) -> tuple[Tensor, Tensor]:
     return owner, torch.arange(owner.numel(), device=counts.device) - first.index_select(0, owner)
 
 
-def _zbuffer_winners(
-    traps: Trapezoids, starts: Tensor, counts: Tensor, trap_batch: Tensor, size: int, batch: int
-) -> Tensor:
-    """Index of the trapezoid nearest to the camera at each output pixel, or -1 where none covers it.
+def _chunk_bounds(counts: Tensor, budget: int) -> list[tuple[int, int]]:
+    """Consecutive ranges [lo, hi) of trapezoids holding about ``budget`` spans each (at most ``budget`` plus
+    one trapezoid's rows).  counts: [2N] rows per trapezoid."""
+    if counts.numel() == 0:
+        return []
+    ends = torch.cumsum(counts, 0)
+    total = int(ends[-1])
+    if total <= budget:
+        return [(0, counts.numel())]
+    marks = torch.arange(budget, total, budget, device=counts.device, dtype=ends.dtype)
+    cuts = (torch.searchsorted(ends, marks) + 1).tolist()
+    bounds = sorted({0, counts.numel(), *cuts})
+    return list(zip(bounds[:-1], bounds[1:], strict=True))
 
-    traps: 2N trapezoids; starts, counts: [2N] their rows (:func:`_trapezoid_rows`); trap_batch: [2N] the
-    image of each.  Returns [batch * size * size].
 
+def _draw_trapezoids(
+    traps: Trapezoids, lo: int, starts: Tensor, counts: Tensor, trap_batch: Tensor, size: int, zbuffer: Tensor
+) -> None:
+    """Z-buffer the trapezoids lo, lo + 1, ... into ``zbuffer`` [B * size * size] (in place, amax of keys).
+
+    starts, counts: the first row and row count of these trapezoids; traps, trap_batch: of all of them.
     This is the hot loop on rough depth (millions of spans and candidates), so the per-candidate step uses
     precomputed per-span values; it computes :func:`_inverse_depth_at` up to rounding.
     """
     dtype = traps.y0.dtype
-    trap, row_rank = _expand_counts(counts)
-    row = starts.index_select(0, trap) + row_rank
+    owner, row_rank = _expand_counts(counts)
+    trap, row = owner + lo, starts.index_select(0, owner) + row_rank
 
     # Spans: where both edges cross each row.  Count their columns first: on rough depth most rows of a long
     # sliver hold no pixel centre, and only the spans that do are carried on.
@@ -266,8 +283,23 @@ def _zbuffer_winners(
     # 1/z > 0 here, so its float32 bits order like the value: amax picks the nearest surface, and the low
     # word (MAX - index) breaks exact ties towards the lowest index.
     key = (inverse_depth.float().view(torch.int32).long() << 32) | (_TIE_BASE - c_trap)
-    zbuffer = torch.zeros(batch * size * size, dtype=torch.int64, device=pixel.device)
     zbuffer.scatter_reduce_(0, pixel, key, reduce="amax")
+
+
+def _zbuffer_winners(
+    traps: Trapezoids, starts: Tensor, counts: Tensor, trap_batch: Tensor, size: int, batch: int
+) -> Tensor:
+    """Index of the trapezoid nearest to the camera at each output pixel, or -1 where none covers it.
+
+    traps: 2N trapezoids; starts, counts: [2N] their rows (:func:`_trapezoid_rows`); trap_batch: [2N] the
+    image of each.  Returns [batch * size * size].  The trapezoids are drawn in chunks of a bounded
+    number of rows, which also bounds the memory on rough depth; amax keys combine across chunks exactly
+    as within one.
+    """
+    zbuffer = torch.zeros(batch * size * size, dtype=torch.int64, device=counts.device)
+    budget = SPANS_PER_CHUNK_CPU if counts.is_cpu else SPANS_PER_CHUNK_ACCELERATOR
+    for lo, hi in _chunk_bounds(counts, budget):
+        _draw_trapezoids(traps, lo, starts[lo:hi], counts[lo:hi], trap_batch, size, zbuffer)
     return torch.where(zbuffer == 0, -1, _TIE_BASE - (zbuffer & 0xFFFFFFFF))
 
 

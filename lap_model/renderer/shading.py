@@ -35,18 +35,21 @@ def depth_to_normals(depth: Tensor, fov_deg: float) -> Tensor:
     # Differences are taken in pixel units (points times f): at 256 px the raw metric differences are
     # ~1e-3, their cross product ~1e-7, and Unsup3D's epsilon would visibly shorten the "unit" normals.
     points = depth_to_points(depth, fov_deg) * focal_length(depth.shape[-1], fov_deg)
-    along_u = points[:, 1:-1, 2:] - points[:, 1:-1, :-2]  # towards +x (image right)
-    along_v = points[:, 2:, 1:-1] - points[:, :-2, 1:-1]  # towards +y (image down)
-    inner = torch.linalg.cross(along_v, along_u, dim=-1)  # v x u = -(u x v): faces the camera
-    # Pad x and y with 0 and z with -1, giving the frontal normal on the border.
-    normals = torch.cat(
-        [
-            F.pad(inner[..., :2], (0, 0, 1, 1, 1, 1), value=0.0),
-            F.pad(inner[..., 2:], (0, 0, 1, 1, 1, 1), value=-1.0),
-        ],
-        dim=-1,
-    )
-    return normals / (normals.square().sum(-1, keepdim=True).sqrt() + NORMAL_EPS)
+    x, y, z = points.unbind(-1)  # [B, H, W] each: plain elementwise planes are much faster than linalg.cross
+
+    def along_u(c: Tensor) -> Tensor:  # towards +x (image right)
+        return c[:, 1:-1, 2:] - c[:, 1:-1, :-2]
+
+    def along_v(c: Tensor) -> Tensor:  # towards +y (image down)
+        return c[:, 2:, 1:-1] - c[:, :-2, 1:-1]
+
+    (ux, uy, uz), (vx, vy, vz) = (along_u(c) for c in (x, y, z)), (along_v(c) for c in (x, y, z))
+    # v x u = -(u x v): the normal that faces the camera.
+    inner = (vy * uz - vz * uy, vz * ux - vx * uz, vx * uy - vy * ux)
+    # The border gets the frontal normal (0, 0, -1).
+    nx, ny, nz = (F.pad(c, (1, 1, 1, 1), value=pad) for c, pad in zip(inner, (0.0, 0.0, -1.0), strict=True))
+    length = (nx.square() + ny.square() + nz.square()).sqrt() + NORMAL_EPS
+    return torch.stack([nx / length, ny / length, nz / length], dim=-1)
 
 
 def light_from_raw(light: Tensor, cfg: RendererConfig) -> tuple[Tensor, Tensor, Tensor]:
