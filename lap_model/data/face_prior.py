@@ -1,0 +1,41 @@
+"""Where the face lies in the canonical frame: the prior the mesh uses to cut the background away.
+
+The model predicts depth for the whole canonical grid (hair, wall and all); the canonical frame is
+fixed by the training framing (docs/data.md), so the face occupies the same region of it for every
+person.  The asset is the mean face mask of synthetic identities' canonical views (frontal, neutral),
+made by :func:`build_face_prior` and shipped as ``assets/canonical_face_prior.npy``.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+ASSET = Path(__file__).parent / "assets" / "canonical_face_prior.npy"
+
+
+def build_face_prior(identities: int = 200, seed: int = 0) -> np.ndarray:
+    """Mean canonical face mask (64, 64) float32 in [0, 1] over ``identities`` synthetic people."""
+    from .synthetic import SyntheticFaces
+
+    faces = SyntheticFaces(seed=seed)
+    masks = [faces.identity(i).canonical_mask.astype(np.float32) for i in range(identities)]
+    return np.mean(masks, axis=0).astype(np.float32)
+
+
+@lru_cache(maxsize=4)
+def canonical_face_mask(size: int = 64, threshold: float = 0.5) -> np.ndarray:
+    """(size, size) bool: pixels of the canonical frame that are face for most people."""
+    prior = np.load(ASSET)
+    if size != prior.shape[0]:
+        from PIL import Image
+
+        prior = np.asarray(Image.fromarray(prior).resize((size, size), Image.BILINEAR))
+    return prior >= threshold
+
+
+if __name__ == "__main__":
+    np.save(ASSET, build_face_prior())
+    print(f"wrote {ASSET}")
