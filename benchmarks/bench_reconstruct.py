@@ -228,10 +228,9 @@ def _targets(rows: list[dict], folder: dict) -> list[str]:
                      f"{one['photo_to_mesh_cpu_s']:.3f} s CPU (target <= 0.3 s) {verdict}")  # fmt: skip
     big = pick.get(("default", 256, 1))
     if big:
-        ok = big["mesh_s"] <= 0.03
-        lines.append(
-            f"mesh arrays at 256: {big['mesh_s'] * 1e3:.1f} ms (target <= 30 ms) {'MET' if ok else 'MISSED'}"
-        )
+        verdict = "MET" if big["mesh_s"] <= 0.03 else "MISSED"
+        wall_ms, cpu_ms = big["mesh_s"] * 1e3, big["mesh_cpu_s"] * 1e3
+        lines.append(f"mesh arrays at 256: {wall_ms:.1f} ms wall, {cpu_ms:.1f} ms CPU (<= 30 ms) {verdict}")
     verdict = "MET" if folder["photos_per_s"] >= 3 else "MISSED"
     rate, cpu_rate = folder["photos_per_s"], folder["photos_per_cpu_s"]
     lines.append(f"folder of single photos at {folder['resolution']} (assets written): {rate:.2f} "
