@@ -18,7 +18,8 @@ How it works, all without Python loops over triangles or pixels:
    sliver triangles.  The winner per pixel comes from one ``scatter_reduce(amax)`` over an int64 key
    (float32 bits of 1/z << 32 | (2^31 - 1 - trapezoid index)): a positive float's bit pattern orders like
    the float, so the key picks the nearest surface and breaks exact ties (pixels on shared edges and
-   vertices) towards the lowest index, deterministically.
+   vertices) towards the lowest index, deterministically.  Trapezoids are drawn in chunks of a bounded
+   number of rows (a Python loop over chunks, not triangles) to bound memory and stay in cache.
 4. (with grad) Recompute the winners' depth from their vertices with the same formulas, so that the depth
    is differentiable w.r.t. the vertex positions and the autograd graph holds one triangle per pixel, not
    one per candidate.
@@ -314,6 +315,8 @@ def rasterize_depth(
     1.2 = max_depth + (max_depth - min_depth) / 2, the value Unsup3D's clamp gives them) and mask False.
     """
     batch, height, width, _ = points_view.shape
+    if out_size < 2 or height < 2 or width < 2:
+        raise ValueError(f"need at least 2 x 2 vertices and pixels, got {height} x {width} -> {out_size}")
     dtype = points_view.dtype
     uv, z = project(points_view, fov_deg, out_size)
     u_all, v_all, w_all = uv[..., 0].reshape(-1), uv[..., 1].reshape(-1), 1.0 / z.reshape(-1)  # [V], autograd
