@@ -161,9 +161,11 @@ def compute(
 def face_mask(rec) -> np.ndarray:
     """Canonical pixels of the face: those the predicted view sends into the target's face region."""
     v = rec.view
-    return geometry.canonical_mask(
+    visible = geometry.canonical_mask(
         rec.depth, rec.mask_view, v.rotation_deg, v.translation, rec.rot_center_depth, rec.fov_deg
     )
+    # the model's face prior cuts the hair and background margin away (see lap_model.results)
+    return visible if rec.face_mask is None else visible & rec.face_mask
 
 
 def mesh_scale(mesh, depth: np.ndarray) -> float:

@@ -148,7 +148,7 @@ def write_asset(
     folder.mkdir(parents=True, exist_ok=True)
     paths = {name: folder / name for name in ASSET_FILES}
 
-    mesh = to_asset_frame(depth_to_mesh(rec.depth, rec.fov_deg, face_width=face_width))
+    mesh = to_asset_frame(depth_to_mesh(rec.depth, rec.fov_deg, mask=rec.face_mask, face_width=face_width))
     write_obj(paths["mesh.obj"], mesh, "mesh.mtl", "albedo.png", overwrite=True)
     _write_png(paths["albedo.png"], _rgb8(rec.albedo))
     _write_png(paths["normal.png"], encode_normal_map(rec.normal))

@@ -263,12 +263,26 @@ def _view(raw: torch.Tensor, config: ModelConfig) -> View:
     return View(rotation, translation)
 
 
+def _face_masks(out, resolution: int, config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The canonical face prior at R, and the same region seen from the target's predicted view."""
+    from .data.face_prior import canonical_face_mask
+    from .renderer import warp_canonical
+
+    canonical = canonical_face_mask(resolution)
+    prior = torch.from_numpy(canonical.astype(np.float32))[None, None].to(out.target_depth)
+    with torch.no_grad():
+        warped, _, _ = warp_canonical(prior, out.target_depth[:1], out.target_view[:1], config.renderer)
+    return canonical.copy(), _numpy(warped[0, 0]) > 0.5
+
+
 def _to_reconstruction(
     out, prepared: Sequence[PreparedPhoto], target: int, resolution: int, loaded: LoadedModel
 ) -> Reconstruction:
     mask = _numpy(out.target_mask[0]).astype(bool)
+    face_mask, face_view = _face_masks(out, resolution, loaded.config)
+    face_view &= mask
     depth_view = _numpy(out.target_view_depth[0])
-    depth_view[~mask] = np.nan
+    depth_view[~face_view] = np.nan
     crops = tuple(p.info for p in prepared)
     warnings = tuple(w for c in crops for w in c.warnings)
     return Reconstruction(
@@ -294,6 +308,8 @@ def _to_reconstruction(
         model_id=loaded.model_id,
         model_version=loaded.version,
         warnings=warnings,
+        face_mask=face_mask,
+        face_mask_view=face_view,
     )
 
 

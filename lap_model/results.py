@@ -81,3 +81,8 @@ class Reconstruction:
     model_id: str
     model_version: str
     warnings: tuple[str, ...] = field(default_factory=tuple)
+    # The model predicts the whole canonical grid (hair, wall and all).  The canonical frame is fixed by
+    # the training framing, so a prior (the mean canonical face of the synthetic identities) says where
+    # the face is; the mesh keeps these pixels.
+    face_mask: np.ndarray | None = None  # (R, R) bool, canonical frame
+    face_mask_view: np.ndarray | None = None  # (R, R) bool, the face region in the target photo's view

@@ -126,7 +126,10 @@ def test_every_field_has_its_shape_and_range(astronaut_rec):
     assert np.allclose(np.linalg.norm(r.normal, axis=-1), 1, atol=1e-3)
     assert (r.confidence > 0).all()
     assert r.mask_view.dtype == bool and r.mask_view.mean() > 0.5
-    assert np.array_equal(np.isnan(r.depth_view), ~r.mask_view)
+    # depth_view is NaN off the face: the face prior warped into the view, within the rendered mask
+    assert r.face_mask.shape == (128, 128) and r.face_mask.dtype == bool and 0.3 < r.face_mask.mean() < 0.8
+    assert r.face_mask_view.shape == (128, 128) and not (r.face_mask_view & ~r.mask_view).any()
+    assert np.array_equal(np.isnan(r.depth_view), ~r.face_mask_view)
     assert r.photo_weights.shape == (1,) and r.photo_weights.sum() == pytest.approx(1, abs=1e-5)
     assert r.fov_deg == 10.0 and r.rot_center_depth == 1.0
 
@@ -227,8 +230,9 @@ def test_synthetic_collection_lines_up_with_its_ground_truth(model):
         assert rec.crops[rec.target_index].box == (0, 0, 64, 64)
         gt_mask = np.isfinite(gt)
         assert (rec.mask_view & gt_mask).sum() > 0.9 * gt_mask.sum()  # the model's view covers the face
-        pred = torch.from_numpy(np.where(rec.mask_view, rec.depth_view, 1.0))[None]
-        mask = evaluation_mask(torch.from_numpy(gt)[None], torch.from_numpy(rec.mask_view)[None])
+        face = np.isfinite(rec.depth_view)  # the face region in the view (NaN elsewhere)
+        pred = torch.from_numpy(np.where(face, rec.depth_view, 1.0))[None]
+        mask = evaluation_mask(torch.from_numpy(gt)[None], torch.from_numpy(face)[None])
         error = side(pred, torch.from_numpy(gt)[None], mask)
         angle = mad(pred, torch.from_numpy(gt)[None], mask, rec.fov_deg)
         assert torch.isfinite(error).all() and 0 <= float(angle) <= 180
