@@ -1,0 +1,64 @@
+"""Ship a trained run as the default model: float16 safetensors stamped with its config, the package
+version, the training recipe and a sha256, recorded in the weights registry.
+
+    python scripts/ship_model.py runs/ship --overwrite
+
+Float16 halves the file (about 19 MB for the default width); `load_model` casts back to float32.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from lap_model.train import CHECKPOINT_NAME, CheckpointIO  # noqa: E402
+from lap_model.weights import (  # noqa: E402
+    DEFAULT_MODEL_ID,
+    DEFAULT_WEIGHTS_PATH,
+    register_model,
+    save_model_file,
+)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run", help="a lap-train run folder")
+    p.add_argument("--out", default=str(DEFAULT_WEIGHTS_PATH))
+    p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--hardware", default=f"{platform.processor() or platform.machine()}, 2 CPU cores, no GPU")
+    args = p.parse_args()
+    run = Path(args.run)
+    state, _, progress, meta = CheckpointIO.load(run / CHECKPOINT_NAME)
+    config = json.loads(meta["config"])
+    half = {k: (v.half() if v.is_floating_point() else v) for k, v in state.items()}
+    recipe = {
+        "run_config": config["train"],
+        "synthetic": config["synthetic"],
+        "progress": progress.__dict__,
+        "train_minutes": round(progress.seconds / 60, 1),
+        "hardware": args.hardware,
+        "data": "synthetic collections from lap_model.data.synthetic (MediaPipe canonical mesh, Apache-2.0; "
+                "procedural albedo); no real photos, no BFM",
+        "stored_dtype": "float16",
+    }
+    sha = save_model_file(args.out, half, config["model"], recipe=recipe, model_id=DEFAULT_MODEL_ID,
+                          overwrite=args.overwrite)
+    entry = register_model(DEFAULT_MODEL_ID, args.out,
+                           f"LAP Face default (nf={config['model']['network']['nf']}), {progress.global_step} steps, "
+                           f"{recipe['train_minutes']} min on {args.hardware}")
+    size = Path(args.out).stat().st_size / 2**20
+    print(f"shipped {args.out} ({size:.1f} MiB, sha256 {sha[:16]}...) as {entry.model_id}")
+    return 0
+
+
+if __name__ == "__main__":
+    torch.set_num_threads(1)
+    sys.exit(main())
