@@ -244,8 +244,10 @@ def _build(scene, computed, created: list) -> bpy.types.Collection:
 
     # What the model itself saw and re-rendered, for the re-render check.
     rerender = _image_from_array(f"{name} model rerender", rec.rerender, non_color=False, created=created)
+    # the face in the photo's view: where the (face-prior-cut) mesh is, so the check compares like with like
+    face_view = rec.face_mask_view if rec.face_mask_view is not None else rec.mask_view
     mask_img = _image_from_array(
-        f"{name} face mask", np.asarray(rec.mask_view, dtype=np.float32), non_color=True, created=created
+        f"{name} face mask", np.asarray(face_view, dtype=np.float32), non_color=True, created=created
     )
 
     normal_obj = geometry.direction_to_world_many(rec.normal)
