@@ -519,7 +519,7 @@ def test_renderer_source_has_no_hard_coded_device():
         assert not re.search(r"[\"']cpu[\"']|[\"']cuda|\.cuda\(|\.cpu\(", text), path.name
 
 
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+@pytest.mark.gpu  # deselected in CI (no GPU there); run `pytest -m gpu` on a machine with CUDA
 def test_cuda_matches_cpu():
     depth = smooth_depth(32, batch=2)
     albedo = symmetric_albedo(32).repeat(2, 1, 1, 1)

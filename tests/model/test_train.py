@@ -46,11 +46,11 @@ def test_training_walks_all_stages_and_writes_its_files(tmp_path):
 
 
 def test_personalize_stage_only_changes_the_refiners(tmp_path):
-    cfg = tiny_cfg(stages=[{"name": "aggregate", "steps": 1}, {"name": "personalize", "steps": 2}])
+    cfg = tiny_cfg(stages=[{"name": "aggregate", "steps": 1}])
     train(cfg, tmp_path / "a", quiet=True, max_seconds=None)
     s1, _, _, _ = CheckpointIO.load(tmp_path / "a" / CHECKPOINT_NAME)
     cfg2 = tiny_cfg(stages=[{"name": "aggregate", "steps": 1}, {"name": "personalize", "steps": 4}])
-    # resume the same run with a longer personalize stage: aggregation weights must stay frozen
+    # resume the run with a personalize stage added: the aggregation weights must stay frozen
     train(cfg2, tmp_path / "a", quiet=True)
     s2, _, progress, _ = CheckpointIO.load(tmp_path / "a" / CHECKPOINT_NAME)
     assert progress.global_step == 5
