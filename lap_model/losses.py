@@ -184,11 +184,17 @@ def aggregation_loss(out, photos, set_mask, cfg: LossConfig, regions=None):
     return _weighted_sum(terms, cfg), terms
 
 
-def personalization_loss(out, target, cfg: LossConfig):
-    """Stage 2: eq. 3 and its flipped form on the target rebuilt from (a_t, d_t).  target (B, 3, R, R)."""
+def personalization_loss(out, target, cfg: LossConfig, face=None):
+    """Stage 2: eq. 3 and its flipped form on the target rebuilt from (a_t, d_t).  target (B, 3, R, R).
+
+    ``face`` (B, R, R) bool restricts eq. 3 to the face.  Why: stage 1 (eq. 5, M_re = 0 on the
+    background) never explains the background, and its confidence net learns sigma -> 0 there, so an
+    unmasked eq. 3 in stage 2 would be dominated by background pixels divided by that tiny sigma.
+    """
+    valid = out.target_mask if face is None else out.target_mask & face
     terms = _branch_losses(
         out.target_recon, out.target_recon_flip, target, out.target_conf, out.target_conf_struct,
-        out.target_mask, None, cfg,
+        valid, None, cfg,
     )
     return _weighted_sum(terms, cfg), terms
 
@@ -205,10 +211,13 @@ def depth_supervision(out, gt_canonical_depth: torch.Tensor, half_range: float =
     return (err * finite).sum() / finite.sum().clamp_min(1)
 
 
-def unsupervised_loss(out, photos, target, loss_cfg: LossConfig, set_mask=None, regions=None, stage="joint"):
+def unsupervised_loss(out, photos, target, loss_cfg: LossConfig, set_mask=None, regions=None, stage="joint",
+                      target_face=None):
     """The paper's unsupervised objective for a stage ("aggregate", "personalize" or "joint").
 
-    Used by training and by per-subject refinement at test time.  Returns a scalar tensor.
+    Used by training and by per-subject refinement at test time.  ``regions`` (B, N, S, S) labels
+    the set's photos (0 background, 1 face, 2-4 eyes/brows/mouth); ``target_face`` (B, R, R) bool
+    is the target's face.  Returns a scalar tensor.
     """
     if set_mask is None:
         set_mask = torch.ones(photos.shape[:2], dtype=torch.bool, device=photos.device)
@@ -216,5 +225,5 @@ def unsupervised_loss(out, photos, target, loss_cfg: LossConfig, set_mask=None, 
     if stage in ("aggregate", "joint"):
         total = total + aggregation_loss(out, photos, set_mask, loss_cfg, regions)[0]
     if stage in ("personalize", "joint"):
-        total = total + personalization_loss(out, target, loss_cfg)[0]
+        total = total + personalization_loss(out, target, loss_cfg, target_face)[0]
     return total

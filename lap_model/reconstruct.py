@@ -193,6 +193,26 @@ class _Steps:
 # Per-subject refinement
 
 
+def _prior_labels(out, config: ModelConfig, resolution: int):
+    """Face labels for unlabelled photos: the canonical face prior seen from each photo's predicted view.
+
+    Returns (regions (B, N, 64, 64) uint8 in {0, 1}, target face (B, R, R) bool); no gradient.
+    """
+    from .data.face_prior import canonical_face_mask
+    from .renderer import warp_canonical
+
+    with torch.no_grad():
+        b, n = out.view.shape[:2]
+        prior = torch.from_numpy(canonical_face_mask(64).astype(np.float32)).to(out.canon_depth)
+        depth = out.canon_depth[:, None].expand(b, n, 64, 64).flatten(0, 1)
+        seen, _, _ = warp_canonical(prior.expand(b * n, 1, 64, 64), depth, out.view.flatten(0, 1), config.renderer)
+        regions = (seen[:, 0] > 0.5).view(b, n, 64, 64).to(torch.uint8)
+        prior_r = torch.from_numpy(canonical_face_mask(resolution).astype(np.float32)).to(out.target_depth)
+        seen_t, _, _ = warp_canonical(prior_r.expand(b, 1, resolution, resolution), out.target_depth,
+                                      out.target_view, config.renderer)
+    return regions, seen_t[:, 0] > 0.5
+
+
 def refine_model(
     loaded: LoadedModel,
     photos: torch.Tensor,
@@ -219,7 +239,9 @@ def refine_model(
             steps_report.report(fraction, f"refining on the photos: step {step + 1}/{steps}")
         index = step % count
         out = model(photos, target=targets[index], target_index=index, resolution=resolution, render_set=True)
-        loss = unsupervised_loss(out, photos, targets[index], loaded.config.loss, stage="joint")
+        regions, face = _prior_labels(out, loaded.config, resolution)
+        loss = unsupervised_loss(out, photos, targets[index], loaded.config.loss, regions=regions, stage="joint",
+                                 target_face=face)
         if not torch.isfinite(loss):
             raise LapError(f"per-subject refinement diverged at step {step + 1} (loss {float(loss)})")
         optimiser.zero_grad(set_to_none=True)

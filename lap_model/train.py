@@ -67,6 +67,16 @@ def _trainable(model: LAPModel, stage: StageConfig, single_image: bool):
     raise ValueError(f"unknown stage {stage.name!r}; use 'aggregate', 'personalize' or 'joint'")
 
 
+def target_face(batch: dict, size: int):
+    """(B, R, R) bool: the target photo's face from its region labels (None without labels)."""
+    if "regions" not in batch:
+        return None
+    face = (batch["regions"][:, 0] > 0).float()[:, None]
+    if face.shape[-1] != size:
+        face = torch.nn.functional.interpolate(face, size=(size, size), mode="nearest")
+    return face[:, 0] > 0.5
+
+
 def stage_losses(model, batch: dict, stage: StageConfig, cfg: Config, ds_weight: float):
     """One forward and the stage's objective.  Returns (total, {name: float}, output)."""
     single = cfg.train.single_image
@@ -85,7 +95,7 @@ def stage_losses(model, batch: dict, stage: StageConfig, cfg: Config, ds_weight:
         total = total + agg
         logs.update({f"agg_{k}": float(v.detach()) for k, v in terms.items()})
     if personalize:
-        per, terms = personalization_loss(out, target, lcfg)
+        per, terms = personalization_loss(out, target, lcfg, target_face(batch, stage.target_size))
         total = total + per
         logs.update({f"per_{k}": float(v.detach()) for k, v in terms.items()})
     if ds_weight > 0 and "canonical_depth" in batch:
