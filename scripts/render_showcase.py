@@ -96,14 +96,14 @@ def main(argv=None) -> int:
         if clay.node_tree is None:
             clay.use_nodes = True
         bsdf = next(n for n in clay.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
-        bsdf.inputs["Base Color"].default_value = (0.7, 0.7, 0.7, 1)
+        bsdf.inputs["Base Color"].default_value = (0.22, 0.22, 0.22, 1)  # dark clay: the scene sun and world are bright
         bpy.context.view_layer.material_override = clay
         cam = coll["lap_camera"]
         turned = bpy.data.objects.new("three quarter", cam.data)
         scene.collection.objects.link(turned)
         turned.matrix_world = Matrix.Rotation(math.radians(35), 4, "Z") @ cam.matrix_world
         key = bpy.data.objects.new("key", bpy.data.lights.new("key", "SUN"))
-        key.data.energy = 3.0
+        key.data.energy = 0.8  # with the scene sun and world already lighting it; more blows the clay out
         key.rotation_euler = (Vector((-0.5, 0.8, -0.3))).to_track_quat("-Z", "Y").to_euler()
         scene.collection.objects.link(key)
         three_quarter = _render(scene, turned, s, args.samples, str(tmp / f"clay{i}.png"))
