@@ -172,8 +172,9 @@ def refine_eval(
             results[k]["seconds"] += time.perf_counter() - start
             for rec, gt in zip(recs, collection.depth_view, strict=True):
                 gt_t = torch.from_numpy(gt)[None]
-                pred = torch.from_numpy(np.where(rec.mask_view, rec.depth_view, 1.0))[None]
-                mask = evaluation_mask(gt_t, torch.from_numpy(rec.mask_view)[None])
+                face = np.isfinite(rec.depth_view)  # the face in the view (NaN elsewhere)
+                pred = torch.from_numpy(np.where(face, rec.depth_view, 1.0))[None]
+                mask = evaluation_mask(gt_t, torch.from_numpy(face)[None])
                 if mask.sum() == 0:
                     continue
                 results[k]["side"].append(float(side(pred, gt_t, mask)) / SIDE_TABLE_UNIT)
