@@ -1,0 +1,23 @@
+"""Write the held-out synthetic test set the README's numbers are measured on.
+
+    python scripts/make_testset.py runs/testset     # -> runs/testset/synthetic_heldout (30 identities x 6 photos)
+
+Identities come from the held-out index range, which training never draws (docs/data.md).
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from lap_model.data.evalset import write_synthetic_evalset  # noqa: E402
+from lap_model.data.synthetic import SyntheticFaces  # noqa: E402
+
+p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+p.add_argument("root")
+p.add_argument("--identities", type=int, default=30)
+p.add_argument("--difficulty", type=float, default=0.6)
+args = p.parse_args()
+print(write_synthetic_evalset(args.root, "synthetic_heldout", SyntheticFaces(seed=0), identities=args.identities,
+                              photos_per_identity=6, difficulty=args.difficulty))
