@@ -54,8 +54,11 @@ def child(spec: dict) -> dict:
 
         cfg = from_dict({"model": {"network": {**WIDTHS[spec["width"]], "target_sizes": [64]}}}, Config)
         b, n = spec["batch"], spec["n"]
-        batch = {"photos": torch.rand(b, n, 3, 64, 64) * 2 - 1, "set_mask": torch.ones(b, n, dtype=torch.bool),
-                 "regions": torch.ones(b, n, 64, 64, dtype=torch.uint8)}
+        batch = {
+            "photos": torch.rand(b, n, 3, 64, 64) * 2 - 1,
+            "set_mask": torch.ones(b, n, dtype=torch.bool),
+            "regions": torch.ones(b, n, 64, 64, dtype=torch.uint8),
+        }
         opt = torch.optim.Adam(model.parameters(), 1e-4)
         stage = StageConfig("joint", 10)
         times = []
@@ -87,8 +90,9 @@ def child(spec: dict) -> dict:
 
 
 def run(spec: dict) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--child", json.dumps(spec)], capture_output=True, text=True,
-                         check=True)
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", json.dumps(spec)], capture_output=True, text=True, check=True
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -107,19 +111,44 @@ def main() -> int:
     for width in WIDTHS:
         for res in (64, 128, 256):
             for n in (1, 6):
-                r = run({"kind": "forward", "width": width, "res": res, "n": n, "reps": reps,
-                         "threads": args.threads})
+                r = run(
+                    {
+                        "kind": "forward",
+                        "width": width,
+                        "res": res,
+                        "n": n,
+                        "reps": reps,
+                        "threads": args.threads,
+                    }
+                )
                 summary[(width, res, n)] = r["seconds"]
-                print(f"{width:9s} {r['params_M']:7.1f}M {f'forward {res}px N={n}':28s} {r['seconds']:8.3f} "
-                      f"{r['seconds'] / n:8.3f} {r['peak_rss_MB']:8.0f}", flush=True)
-        r = run({"kind": "train", "width": width, "res": 64, "n": 4, "batch": 8 if width == "default" else 2,
-                 "reps": max(1, reps // 2), "threads": args.threads})
+                print(
+                    f"{width:9s} {r['params_M']:7.1f}M {f'forward {res}px N={n}':28s} {r['seconds']:8.3f} "
+                    f"{r['seconds'] / n:8.3f} {r['peak_rss_MB']:8.0f}",
+                    flush=True,
+                )
+        r = run(
+            {
+                "kind": "train",
+                "width": width,
+                "res": 64,
+                "n": 4,
+                "batch": 8 if width == "default" else 2,
+                "reps": max(1, reps // 2),
+                "threads": args.threads,
+            }
+        )
         share = r["renderer_seconds"] / r["seconds"]
-        print(f"{width:9s} {r['params_M']:7.1f}M {'train step 64px B=' + ('8' if width == 'default' else '2') + ' N=4':28s}"
-              f" {r['seconds']:8.3f} {'':8s} {r['peak_rss_MB']:8.0f}   renderer {r['renderer_seconds']:.3f}s "
-              f"= {share:.0%} of the step", flush=True)
+        print(
+            f"{width:9s} {r['params_M']:7.1f}M {'train step 64px B=' + ('8' if width == 'default' else '2') + ' N=4':28s}"  # noqa: E501
+            f" {r['seconds']:8.3f} {'':8s} {r['peak_rss_MB']:8.0f}   renderer {r['renderer_seconds']:.3f}s "
+            f"= {share:.0%} of the step",
+            flush=True,
+        )
     d, o = summary[("default", 128, 1)], summary[("official", 128, 1)]
-    print(f"\none photo at 128 px: default {d:.3f}s vs official {o:.3f}s -> {o / d:.1f}x faster (target <= 0.25 s, >= 10x)")
+    print(
+        f"\none photo at 128 px: default {d:.3f}s vs official {o:.3f}s -> {o / d:.1f}x faster (target <= 0.25 s, >= 10x)"  # noqa: E501
+    )
     six = summary[("default", 128, 6)] / d
     print(f"six photos / one photo at 128 px (default): {six:.2f}x (target <= 2.5x)")
     return 0

@@ -52,7 +52,9 @@ class NetworkConfig:
 
     def __post_init__(self):
         if self.aggregation not in ("adaptive", "average"):
-            raise ConfigError(f"network.aggregation must be 'adaptive' or 'average', not {self.aggregation!r}")
+            raise ConfigError(
+                f"network.aggregation must be 'adaptive' or 'average', not {self.aggregation!r}"
+            )
         if self.injection not in ("last3", "full", "vector", "none"):
             raise ConfigError(
                 f"network.injection must be one of 'last3', 'full', 'vector', 'none', not {self.injection!r}"
@@ -150,7 +152,7 @@ def _build(cls, data: Any, where: str):
     kwargs = {}
     defaults = cls()
     for name, value in data.items():
-        f = known[name]
+        _ = known[name]  # validated above
         default = getattr(defaults, name)
         sub = f"{where}.{name}" if where else name
         if is_dataclass(default):

@@ -50,8 +50,15 @@ def _to_tensor(image: np.ndarray) -> torch.Tensor:
 
 
 @torch.no_grad()
-def evaluate(model: LAPModel, root: str | Path, n_photos: int = 1, resolution: int = 64, device: str = "cpu",
-             max_identities: int | None = None, personalize: bool | None = None) -> EvalResult:
+def evaluate(
+    model: LAPModel,
+    root: str | Path,
+    n_photos: int = 1,
+    resolution: int = 64,
+    device: str = "cpu",
+    max_identities: int | None = None,
+    personalize: bool | None = None,
+) -> EvalResult:
     from .data.evalset import read_evalset
 
     model = model.to(device).eval()
@@ -68,15 +75,24 @@ def evaluate(model: LAPModel, root: str | Path, n_photos: int = 1, resolution: i
         photos = torch.stack([_to_tensor(s.image) for s in samples]).to(device)
         for t in range(len(samples)):
             idx = [(t + k) % len(samples) for k in range(min(n_photos, len(samples)))]
-            out = model(photos[idx][None], target_index=0, resolution=resolution, personalize=personalize,
-                        render_set=False)
+            out = model(
+                photos[idx][None],
+                target_index=0,
+                resolution=resolution,
+                personalize=personalize,
+                render_set=False,
+            )
             gt = torch.from_numpy(samples[t].depth.astype(np.float32))[None]
             size = gt.shape[-1]
             pred = out.target_view_depth
             pred_mask = out.target_mask
             if pred.shape[-1] != size:
-                pred = F.interpolate(pred[:, None], size=(size, size), mode="bilinear", align_corners=True)[:, 0]
-                pred_mask = F.interpolate(pred_mask[:, None].float(), size=(size, size), mode="nearest")[:, 0] > 0.5
+                pred = F.interpolate(pred[:, None], size=(size, size), mode="bilinear", align_corners=True)[
+                    :, 0
+                ]
+                pred_mask = (
+                    F.interpolate(pred_mask[:, None].float(), size=(size, size), mode="nearest")[:, 0] > 0.5
+                )
             mask = metrics.evaluation_mask(gt, pred_mask.cpu())
             if not bool(mask.any()):
                 continue
@@ -98,7 +114,9 @@ def main(argv=None) -> int:
     from .errors import LapError
 
     p = argparse.ArgumentParser(prog="lap-eval", description=main.__doc__)
-    p.add_argument("dataset", help="a folder in the evaluation format: <set>/<identity>/<name>.png + .depth.npy")
+    p.add_argument(
+        "dataset", help="a folder in the evaluation format: <set>/<identity>/<name>.png + .depth.npy"
+    )
     p.add_argument("--weights", default=None, help="a weights file (default: the shipped model)")
     p.add_argument("--photos", type=int, default=1, help="photos aggregated per target (1 = single image)")
     p.add_argument("--resolution", type=int, default=64)
@@ -112,13 +130,22 @@ def main(argv=None) -> int:
 
         loaded = load_model(args.weights, device=args.device)
         model = loaded.model if hasattr(loaded, "model") else loaded
-        res = evaluate(model, args.dataset, n_photos=args.photos, resolution=args.resolution, device=args.device,
-                       max_identities=args.max_identities, personalize=not args.no_personalize)
+        res = evaluate(
+            model,
+            args.dataset,
+            n_photos=args.photos,
+            resolution=args.resolution,
+            device=args.device,
+            max_identities=args.max_identities,
+            personalize=not args.no_personalize,
+        )
     except (LapError, ValueError) as exc:
         print(f"lap-eval: {exc}", file=sys.stderr)
         return 2
-    print(f"photos={args.photos} n={res.count}  SIDE(x1e-2) {res.side[0]:.3f} ± {res.side[1]:.3f}  "
-          f"MAD(deg) {res.mad[0]:.2f} ± {res.mad[1]:.2f}  SSIM {res.ssim[0]:.3f} ± {res.ssim[1]:.3f}")
+    print(
+        f"photos={args.photos} n={res.count}  SIDE(x1e-2) {res.side[0]:.3f} ± {res.side[1]:.3f}  "
+        f"MAD(deg) {res.mad[0]:.2f} ± {res.mad[1]:.2f}  SSIM {res.ssim[0]:.3f} ± {res.ssim[1]:.3f}"
+    )
     if args.json:
         Path(args.json).write_text(json.dumps(res.as_dict(), indent=2))
     return 0

@@ -66,7 +66,7 @@ def _gaussian_window(size: int, sigma: float, device, dtype) -> torch.Tensor:
 
 
 def dssim_map(a: torch.Tensor, b: torch.Tensor, window: int = 7, sigma: float = 1.5) -> torch.Tensor:
-    """Per-pixel structural dissimilarity (1 - SSIM) / 2 of images in [-1, 1].  (B, C, H, W) -> (B, 1, H, W)."""
+    """Per-pixel structural dissimilarity (1 - SSIM) / 2 of images in [-1, 1].  (B, C, H, W) -> (B, 1, H, W)."""  # noqa: E501
     a = a / 2 + 0.5
     b = b / 2 + 0.5
     c = a.shape[1]
@@ -83,7 +83,7 @@ def dssim_map(a: torch.Tensor, b: torch.Tensor, window: int = 7, sigma: float = 
 
 
 class VGG16Features(nn.Module):
-    """torchvision's VGG16 ``features`` up to relu3_3 (keys ``features.N.weight``), weights supplied by the user."""
+    """torchvision's VGG16 ``features`` up to relu3_3 (keys ``features.N.weight``), weights supplied by the user."""  # noqa: E501
 
     def __init__(self):
         super().__init__()
@@ -178,8 +178,14 @@ def aggregation_loss(out, photos, set_mask, cfg: LossConfig, regions=None):
     elif regions is not None:
         relaxed = None  # the "w/o RCL" ablation: plain eq. 3
     terms = _branch_losses(
-        flat(out.recon), flat(out.recon_flip), flat(photos), flat(out.conf), flat(out.conf_struct),
-        flat(out.recon_mask), relaxed, cfg,
+        flat(out.recon),
+        flat(out.recon_flip),
+        flat(photos),
+        flat(out.conf),
+        flat(out.conf_struct),
+        flat(out.recon_mask),
+        relaxed,
+        cfg,
     )
     return _weighted_sum(terms, cfg), terms
 
@@ -193,8 +199,14 @@ def personalization_loss(out, target, cfg: LossConfig, face=None):
     """
     valid = out.target_mask if face is None else out.target_mask & face
     terms = _branch_losses(
-        out.target_recon, out.target_recon_flip, target, out.target_conf, out.target_conf_struct,
-        valid, None, cfg,
+        out.target_recon,
+        out.target_recon_flip,
+        target,
+        out.target_conf,
+        out.target_conf_struct,
+        valid,
+        None,
+        cfg,
     )
     return _weighted_sum(terms, cfg), terms
 
@@ -211,8 +223,9 @@ def depth_supervision(out, gt_canonical_depth: torch.Tensor, half_range: float =
     return (err * finite).sum() / finite.sum().clamp_min(1)
 
 
-def unsupervised_loss(out, photos, target, loss_cfg: LossConfig, set_mask=None, regions=None, stage="joint",
-                      target_face=None):
+def unsupervised_loss(
+    out, photos, target, loss_cfg: LossConfig, set_mask=None, regions=None, stage="joint", target_face=None
+):
     """The paper's unsupervised objective for a stage ("aggregate", "personalize" or "joint").
 
     Used by training and by per-subject refinement at test time.  ``regions`` (B, N, S, S) labels

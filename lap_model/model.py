@@ -114,8 +114,15 @@ class LAPModel(nn.Module):
 
     # groups of parameters, for the training stages of section 4.3
     def aggregation_parameters(self):
-        for m in (self.view_net, self.light_net, self.conf_net, self.albedo_encoder, self.depth_encoder,
-                  self.albedo_decoder, self.depth_decoder):
+        for m in (
+            self.view_net,
+            self.light_net,
+            self.conf_net,
+            self.albedo_encoder,
+            self.depth_encoder,
+            self.albedo_decoder,
+            self.depth_decoder,
+        ):
             yield from m.parameters()
 
     def personalization_parameters(self):
@@ -154,8 +161,12 @@ class LAPModel(nn.Module):
 
     def personalize(self, albedo_c, depth_c, target_photo, resolution: int, enabled: bool):
         """(a_c, d_c) at S and the target photo at S -> (a_t (B, 3, R, R), d_t (B, R, R), attention)."""
-        up = (lambda x: x) if resolution == albedo_c.shape[-1] else (
-            lambda x: F.interpolate(x, size=(resolution, resolution), mode="bilinear", align_corners=True)
+        up = (
+            (lambda x: x)
+            if resolution == albedo_c.shape[-1]
+            else (
+                lambda x: F.interpolate(x, size=(resolution, resolution), mode="bilinear", align_corners=True)
+            )
         )
         albedo_up = up(albedo_c)
         depth_norm_up = up(normalise_depth(depth_c, self.cfg.renderer)[:, None])
@@ -223,23 +234,48 @@ class LAPModel(nn.Module):
 
         pick = torch.arange(b, device=device)
         target_photo = photos[pick, target_index]
-        albedo_t, depth_t, attention = self.personalize(albedo_c, depth_c, target_photo, resolution, personalize)
+        albedo_t, depth_t, attention = self.personalize(
+            albedo_c, depth_c, target_photo, resolution, personalize
+        )
         view_t, light_t = view[pick, target_index], light[pick, target_index]
-        t_recon, t_recon_flip, t_mask, t_result, _ = self._render_pair(albedo_t, depth_t, light_t, view_t, resolution)
+        t_recon, t_recon_flip, t_mask, t_result, _ = self._render_pair(
+            albedo_t, depth_t, light_t, view_t, resolution
+        )
         t_conf = conf[pick, target_index]
         t_conf_struct = conf_struct[pick, target_index]
         if resolution != s:
-            t_conf = F.interpolate(t_conf, size=(resolution, resolution), mode="bilinear", align_corners=False)
-            t_conf_struct = F.interpolate(t_conf_struct, size=(resolution // 4,) * 2, mode="bilinear",
-                                          align_corners=False)
+            t_conf = F.interpolate(
+                t_conf, size=(resolution, resolution), mode="bilinear", align_corners=False
+            )
+            t_conf_struct = F.interpolate(
+                t_conf_struct, size=(resolution // 4,) * 2, mode="bilinear", align_corners=False
+            )
         photo_weights = 0.5 * (weights_a.mean(-1) + weights_d.mean(-1))
         return LAPOutput(
-            canon_depth=depth_c, canon_albedo=albedo_c, weights_albedo=weights_a, weights_depth=weights_d,
-            photo_weights=photo_weights, view=view, light=light, conf=conf, conf_struct=conf_struct,
-            recon=recon, recon_flip=recon_flip, recon_mask=recon_mask, target_index=target_index,
-            target_depth=depth_t, target_albedo=albedo_t, target_normal=t_result.normals[:b],
-            target_shading=t_result.shading[:b], target_view=view_t, target_light=light_t,
-            target_conf=t_conf, target_conf_struct=t_conf_struct, target_recon=t_recon,
-            target_recon_flip=t_recon_flip, target_mask=t_mask, target_view_depth=t_result.view_depth[:b],
+            canon_depth=depth_c,
+            canon_albedo=albedo_c,
+            weights_albedo=weights_a,
+            weights_depth=weights_d,
+            photo_weights=photo_weights,
+            view=view,
+            light=light,
+            conf=conf,
+            conf_struct=conf_struct,
+            recon=recon,
+            recon_flip=recon_flip,
+            recon_mask=recon_mask,
+            target_index=target_index,
+            target_depth=depth_t,
+            target_albedo=albedo_t,
+            target_normal=t_result.normals[:b],
+            target_shading=t_result.shading[:b],
+            target_view=view_t,
+            target_light=light_t,
+            target_conf=t_conf,
+            target_conf_struct=t_conf_struct,
+            target_recon=t_recon,
+            target_recon_flip=t_recon_flip,
+            target_mask=t_mask,
+            target_view_depth=t_result.view_depth[:b],
             attention=attention,
         )

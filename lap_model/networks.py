@@ -70,8 +70,12 @@ class ConfidenceNet(nn.Module):
     def __init__(self, nf: int, zdim: int):
         super().__init__()
         self.enc = nn.Sequential(
-            _down(3, nf), _down(nf, nf * 2), _down(nf * 2, nf * 4), _down(nf * 4, nf * 8),
-            nn.Conv2d(nf * 8, zdim, 4, 1, 0), nn.ReLU(inplace=True),
+            _down(3, nf),
+            _down(nf, nf * 2),
+            _down(nf * 2, nf * 4),
+            _down(nf * 4, nf * 8),
+            nn.Conv2d(nf * 8, zdim, 4, 1, 0),
+            nn.ReLU(inplace=True),
         )
         self.to4 = nn.Sequential(nn.ConvTranspose2d(zdim, nf * 8, 4, 1, 0), nn.ReLU(inplace=True))
         self.to8 = _up(nf * 8, nf * 4)
@@ -109,7 +113,9 @@ class MultiLevelEncoder(nn.Module):
         level_dim = max(8, c // 4)
         self.level_proj = nn.ModuleList([nn.Conv2d(ch, level_dim, 1) for ch in chans])
         fused_in = level_dim * len(chans) + zdim
-        self.fuse = nn.Sequential(nn.Conv2d(fused_in, c, 1), nn.LeakyReLU(0.2, inplace=True), nn.Conv2d(c, c, 1))
+        self.fuse = nn.Sequential(
+            nn.Conv2d(fused_in, c, 1), nn.LeakyReLU(0.2, inplace=True), nn.Conv2d(c, c, 1)
+        )
         self.weight = nn.Conv2d(fused_in, c, 1)
 
     def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -143,7 +149,8 @@ class CodeDecoder(nn.Module):
     def __init__(self, c: int, cout: int, nf: int):
         super().__init__()
         self.net = nn.Sequential(
-            nn.ConvTranspose2d(c, nf * 8, 4, 1, 0), nn.ReLU(inplace=True),  # 4
+            nn.ConvTranspose2d(c, nf * 8, 4, 1, 0),
+            nn.ReLU(inplace=True),  # 4
             _up(nf * 8, nf * 4),  # 8
             _up(nf * 4, nf * 2),  # 16
             _up(nf * 2, nf),  # 32

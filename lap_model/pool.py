@@ -26,8 +26,16 @@ class _Entry:
 class GrowingPool:
     """``sample_batch`` with the signature the trainer expects from a source."""
 
-    def __init__(self, faces, photos_per_identity: int = 6, new_per_step: int = 1, initial: int = 24,
-                 difficulty_window: float = 0.15, capacity: int = 20000, first_index: int = 0):
+    def __init__(
+        self,
+        faces,
+        photos_per_identity: int = 6,
+        new_per_step: int = 1,
+        initial: int = 24,
+        difficulty_window: float = 0.15,
+        capacity: int = 20000,
+        first_index: int = 0,
+    ):
         self.faces = faces
         self.k = photos_per_identity
         self.new_per_step = new_per_step
@@ -51,7 +59,9 @@ class GrowingPool:
             idx = np.argsort(np.abs(d - difficulty))[: max(4, len(idx))]
         return idx
 
-    def sample_batch(self, batch_identities: int, set_size_range=(1, 6), difficulty: float = 0.0, rng=None) -> dict:
+    def sample_batch(
+        self, batch_identities: int, set_size_range=(1, 6), difficulty: float = 0.0, rng=None
+    ) -> dict:
         """photos (B, Nmax, 3, S, S) in [-1, 1], set_mask (B, Nmax), regions (B, Nmax, S, S),
         canonical_depth (B, S, S) with NaN outside the face."""
         rng = rng if rng is not None else np.random.default_rng()

@@ -205,7 +205,7 @@ def _prior_labels(out, config: ModelConfig, resolution: int):
         b, n = out.view.shape[:2]
         prior = torch.from_numpy(canonical_face_mask(64).astype(np.float32)).to(out.canon_depth)
         depth = out.canon_depth[:, None].expand(b, n, 64, 64).flatten(0, 1)
-        seen, _, _ = warp_canonical(prior.expand(b * n, 1, 64, 64), depth, out.view.flatten(0, 1), config.renderer)
+        seen, _, _ = warp_canonical(prior.expand(b * n, 1, 64, 64), depth, out.view.flatten(0, 1), config.renderer)  # noqa: E501
         regions = (seen[:, 0] > 0.5).view(b, n, 64, 64).to(torch.uint8)
         prior_r = torch.from_numpy(canonical_face_mask(resolution).astype(np.float32)).to(out.target_depth)
         seen_t, _, _ = warp_canonical(prior_r.expand(b, 1, resolution, resolution), out.target_depth,
@@ -240,7 +240,7 @@ def refine_model(
         index = step % count
         out = model(photos, target=targets[index], target_index=index, resolution=resolution, render_set=True)
         regions, face = _prior_labels(out, loaded.config, resolution)
-        loss = unsupervised_loss(out, photos, targets[index], loaded.config.loss, regions=regions, stage="joint",
+        loss = unsupervised_loss(out, photos, targets[index], loaded.config.loss, regions=regions, stage="joint",  # noqa: E501
                                  target_face=face)
         if not torch.isfinite(loss):
             raise LapError(f"per-subject refinement diverged at step {step + 1} (loss {float(loss)})")

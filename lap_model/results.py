@@ -28,8 +28,8 @@ class Light:
 
 @dataclass(frozen=True)
 class View:
-    rotation_deg: tuple[float, float, float]  # Euler angles about x (pitch), y (yaw), z (roll), applied X then Y then Z
-    translation: tuple[float, float, float]  # in model units, applied after the rotation about (0, 0, rot_center)
+    rotation_deg: tuple[float, float, float]  # Euler angles about x (pitch), y (yaw), z (roll), applied X then Y then Z  # noqa: E501
+    translation: tuple[float, float, float]  # in model units, applied after the rotation about (0, 0, rot_center)  # noqa: E501
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ class Crop:
     path: str  # the photo's path ("<array i>" for arrays)
     box: tuple[int, int, int, int]  # (x0, y0, x1, y1) in original pixels; may extend past the image
     original_size: tuple[int, int]  # (width, height) after EXIF orientation
-    crop_to_original: np.ndarray  # (3, 3) maps homogeneous crop pixels (u, v, 1) at crop size S to original pixels
+    crop_to_original: np.ndarray  # (3, 3) maps homogeneous crop pixels (u, v, 1) at crop size S to original pixels  # noqa: E501
     detected: bool  # False when detection was skipped (--no-detect)
     warnings: tuple[str, ...] = ()
 

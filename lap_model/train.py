@@ -84,8 +84,15 @@ def stage_losses(model, batch: dict, stage: StageConfig, cfg: Config, ds_weight:
     target = batch.get("target", photos[:, 0])
     personalize = not single and stage.name != "aggregate"
     render_set = stage.name != "personalize" or single
-    out = model(photos, target=target, target_index=0, set_mask=set_mask, resolution=stage.target_size,
-                personalize=personalize, render_set=render_set)
+    out = model(
+        photos,
+        target=target,
+        target_index=0,
+        set_mask=set_mask,
+        resolution=stage.target_size,
+        personalize=personalize,
+        render_set=render_set,
+    )
     lcfg = cfg.model.loss
     logs = {}
     total = photos.new_zeros(())
@@ -117,21 +124,28 @@ def prepare_batch(batch: dict, target_size: int, device) -> dict:
         b, n = photos.shape[:2]
         target = photos[:, 0]
         if target.shape[-1] != target_size:
-            target = torch.nn.functional.interpolate(target, size=(target_size,) * 2, mode="bilinear",
-                                                     align_corners=False, antialias=True)
+            target = torch.nn.functional.interpolate(
+                target, size=(target_size,) * 2, mode="bilinear", align_corners=False, antialias=True
+            )
         batch["target"] = target
         if size != 64:
-            small = torch.nn.functional.interpolate(photos.flatten(0, 1), size=(64, 64), mode="bilinear",
-                                                    align_corners=False, antialias=True)
+            small = torch.nn.functional.interpolate(
+                photos.flatten(0, 1), size=(64, 64), mode="bilinear", align_corners=False, antialias=True
+            )
             batch["photos"] = small.view(b, n, 3, 64, 64)
             for key in ("regions",):
                 if key in batch:
                     r = batch[key].flatten(0, 1)[:, None].float()
-                    batch[key] = torch.nn.functional.interpolate(r, size=(64, 64), mode="nearest")[:, 0].to(
-                        batch[key].dtype).view(b, n, 64, 64)
+                    batch[key] = (
+                        torch.nn.functional.interpolate(r, size=(64, 64), mode="nearest")[:, 0]
+                        .to(batch[key].dtype)
+                        .view(b, n, 64, 64)
+                    )
             if "canonical_depth" in batch:
                 d = batch["canonical_depth"][:, None]
-                batch["canonical_depth"] = torch.nn.functional.interpolate(d, size=(64, 64), mode="nearest")[:, 0]
+                batch["canonical_depth"] = torch.nn.functional.interpolate(d, size=(64, 64), mode="nearest")[
+                    :, 0
+                ]
     return batch
 
 
@@ -152,8 +166,9 @@ class CheckpointIO:
             "progress": json.dumps(progress.__dict__),
             "config": json.dumps(to_dict(cfg)),
             "package_version": __version__,
-            "param_groups": json.dumps([{k: v for k, v in g.items() if k != "params"} for g in
-                                        opt_state["param_groups"]]),
+            "param_groups": json.dumps(
+                [{k: v for k, v in g.items() if k != "params"} for g in opt_state["param_groups"]]
+            ),
         }
         tmp = path.with_suffix(".tmp")
         save_file(tensors, str(tmp), metadata=meta)
@@ -179,7 +194,9 @@ def _restore_optimizer(optimizer, opt_state: dict):
     if not opt_state:
         return
     sd = optimizer.state_dict()
-    sd["state"] = {pid: {k: (v if k != "step" else v.float()) for k, v in s.items()} for pid, s in opt_state.items()}
+    sd["state"] = {
+        pid: {k: (v if k != "step" else v.float()) for k, v in s.items()} for pid, s in opt_state.items()
+    }
     optimizer.load_state_dict(sd)
 
 
@@ -215,7 +232,9 @@ class TrainLog:
             import matplotlib.pyplot as plt
         except ImportError:  # matplotlib is a test extra; the CSV is always written
             return
-        keys = [k for k in self.rows[-1] if k not in ("global_step", "stage", "step", "seconds", "difficulty")]
+        keys = [
+            k for k in self.rows[-1] if k not in ("global_step", "stage", "step", "seconds", "difficulty")
+        ]
         fig, ax = plt.subplots(figsize=(8, 4.5))
         xs = [float(r["global_step"]) for r in self.rows]
         for k in sorted(keys):
@@ -237,7 +256,9 @@ def save_samples(path: Path, batch: dict, out, renderer_cfg, max_rows: int = 6):
     from .renderer import depth_to_normals
 
     def img(x):  # (3, H, W) in [-1, 1] -> uint8 (64, 64, 3)
-        x = torch.nn.functional.interpolate(x[None].float(), size=(64, 64), mode="bilinear", align_corners=False)[0]
+        x = torch.nn.functional.interpolate(
+            x[None].float(), size=(64, 64), mode="bilinear", align_corners=False
+        )[0]
         return (x.clamp(-1, 1) / 2 + 0.5).permute(1, 2, 0).cpu().numpy()
 
     def shade(depth):  # (H, W) -> grey shaded normal image
@@ -251,8 +272,12 @@ def save_samples(path: Path, batch: dict, out, renderer_cfg, max_rows: int = 6):
         for i in range(b):
             cols = [img(batch["photos"][i, 0])]
             cols.append(img(out.recon[i, 0]) if out.recon is not None else img(out.target_recon[i]))
-            cols += [img(out.canon_albedo[i]), shade(out.canon_depth[i]), img(out.target_recon[i]),
-                     shade(out.target_depth[i])]
+            cols += [
+                img(out.canon_albedo[i]),
+                shade(out.canon_depth[i]),
+                img(out.target_recon[i]),
+                shade(out.target_depth[i]),
+            ]
             if "canonical_depth" in batch:
                 gt = torch.nan_to_num(batch["canonical_depth"][i], nan=renderer_cfg.border_depth)
                 cols.append(shade(gt))
@@ -282,12 +307,22 @@ def make_source(cfg: Config, rank: int, image_size: int = 64, first_index: int =
 
     faces = SyntheticFaces(replace(cfg.synthetic, image_size=image_size), seed=cfg.train.seed * 1000 + rank)
     # a resumed run starts past the identities it has already seen
-    return GrowingPool(faces, new_per_step=cfg.train.pool_new_per_step, initial=cfg.train.pool_initial,
-                       first_index=first_index)
+    return GrowingPool(
+        faces,
+        new_per_step=cfg.train.pool_new_per_step,
+        initial=cfg.train.pool_initial,
+        first_index=first_index,
+    )
 
 
-def train(cfg: Config, out_dir: str | Path, device: str = "cpu", max_seconds: float | None = None,
-          source=None, quiet: bool = False) -> Progress:
+def train(
+    cfg: Config,
+    out_dir: str | Path,
+    device: str = "cpu",
+    max_seconds: float | None = None,
+    source=None,
+    quiet: bool = False,
+) -> Progress:
     """Run (or resume) the stages of ``cfg.train`` into ``out_dir``.  Returns the final progress."""
     out_dir = Path(out_dir)
     rank, world = setup_distributed(device)
@@ -308,7 +343,9 @@ def train(cfg: Config, out_dir: str | Path, device: str = "cpu", max_seconds: fl
         # no injection): extra tensors are dropped, but every tensor this model needs must be there.
         missing, _ = model.load_state_dict(state, strict=False)
         if missing:
-            raise ValueError(f"{ckpt_path}: checkpoint lacks {len(missing)} tensors of this model, e.g. {missing[:3]}")
+            raise ValueError(
+                f"{ckpt_path}: checkpoint lacks {len(missing)} tensors of this model, e.g. {missing[:3]}"
+            )
     sources = {}  # one pool per photo size; stages with 128 px targets render 128 px photos
     log = TrainLog(out_dir, main)
     rng = np.random.default_rng(cfg.train.seed * 7919 + rank * 104729 + progress.global_step)
@@ -335,12 +372,18 @@ def train(cfg: Config, out_dir: str | Path, device: str = "cpu", max_seconds: fl
             difficulty = stage_difficulty(stage, progress.step, cfg.train.curriculum)
             size = 64 if stage.target_size <= 64 else 128
             if size not in sources:
-                sources[size] = source if (source is not None and size == 64) else make_source(
-                    cfg, rank, size, first_index=progress.global_step * cfg.train.pool_new_per_step)
+                sources[size] = (
+                    source
+                    if (source is not None and size == 64)
+                    else make_source(
+                        cfg, rank, size, first_index=progress.global_step * cfg.train.pool_new_per_step
+                    )
+                )
             batch = sources[size].sample_batch(
                 cfg.train.batch_identities,
                 set_size_range=(1, 1) if cfg.train.single_image else (cfg.train.min_set, cfg.train.max_set),
-                difficulty=difficulty, rng=rng,
+                difficulty=difficulty,
+                rng=rng,
             )
             batch = prepare_batch(batch, stage.target_size, device)
             ds_weight = depth_supervision_weight(cfg, progress.stage, progress.step)
@@ -352,14 +395,26 @@ def train(cfg: Config, out_dir: str | Path, device: str = "cpu", max_seconds: fl
             progress.global_step += 1
             progress.seconds = base_seconds + time.time() - started
             if main and (progress.step % cfg.train.log_every == 0 or progress.step == 1):
-                log.log({"global_step": progress.global_step, "stage": stage.name, "step": progress.step,
-                         "seconds": round(progress.seconds, 1), "difficulty": round(difficulty, 3),
-                         "depth_sup_weight": round(ds_weight, 4), **logs})
+                log.log(
+                    {
+                        "global_step": progress.global_step,
+                        "stage": stage.name,
+                        "step": progress.step,
+                        "seconds": round(progress.seconds, 1),
+                        "difficulty": round(difficulty, 3),
+                        "depth_sup_weight": round(ds_weight, 4),
+                        **logs,
+                    }
+                )
                 if not quiet:
                     _print_progress(stage, progress, logs)
             if main and progress.step % cfg.train.sample_every == 0:
-                save_samples(out_dir / "samples" / f"{progress.global_step:06d}_{stage.name}.png", batch, out,
-                             cfg.model.renderer)
+                save_samples(
+                    out_dir / "samples" / f"{progress.global_step:06d}_{stage.name}.png",
+                    batch,
+                    out,
+                    cfg.model.renderer,
+                )
                 log.plot()
             if progress.step % cfg.train.checkpoint_every == 0 and main:
                 CheckpointIO.save(ckpt_path, model, optimizer, progress, cfg)
@@ -391,16 +446,21 @@ def export_weights(model: LAPModel, cfg: Config, path: Path, progress: Progress,
     from .weights import save_model_file
 
     recipe = {"progress": progress.__dict__, "train": to_dict(cfg.train), "synthetic": to_dict(cfg.synthetic)}
-    save_model_file(path, model.state_dict(), to_dict(cfg.model), recipe=recipe, model_id=model_id,
-                    overwrite=True)
+    save_model_file(
+        path, model.state_dict(), to_dict(cfg.model), recipe=recipe, model_id=model_id, overwrite=True
+    )
 
 
 def _print_progress(stage: StageConfig, progress: Progress, logs: dict):
     done = progress.step / stage.steps
     bar = "#" * int(done * 30)
-    print(f"\r[{stage.name:11s}] {bar:30s} {progress.step:6d}/{stage.steps} "
-          f"loss {logs['total']:.4f} ({progress.seconds:.0f}s)", end="\n" if progress.step == stage.steps else "",
-          file=sys.stderr, flush=True)
+    print(
+        f"\r[{stage.name:11s}] {bar:30s} {progress.step:6d}/{stage.steps} "
+        f"loss {logs['total']:.4f} ({progress.seconds:.0f}s)",
+        end="\n" if progress.step == stage.steps else "",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def with_overrides(cfg: Config, **train_fields) -> Config:
@@ -415,9 +475,15 @@ def main(argv=None) -> int:
     from .errors import LapError
 
     p = argparse.ArgumentParser(prog="lap-train", description=main.__doc__)
-    p.add_argument("--config", help="JSON file overriding lap_model.config defaults (unknown keys are errors)")
-    p.add_argument("--out", required=True, help="run folder: checkpoint, losses.csv/png, samples/, model.safetensors")
-    p.add_argument("--device", default="cpu", help="cpu or cuda[:N]; under torchrun each rank takes its own GPU")
+    p.add_argument(
+        "--config", help="JSON file overriding lap_model.config defaults (unknown keys are errors)"
+    )
+    p.add_argument(
+        "--out", required=True, help="run folder: checkpoint, losses.csv/png, samples/, model.safetensors"
+    )
+    p.add_argument(
+        "--device", default="cpu", help="cpu or cuda[:N]; under torchrun each rank takes its own GPU"
+    )
     p.add_argument("--max-minutes", type=float, default=None, help="stop (with a checkpoint) after this long")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
@@ -426,8 +492,13 @@ def main(argv=None) -> int:
         device = args.device
         if device.startswith("cuda") and "LOCAL_RANK" in os.environ:
             device = f"cuda:{os.environ['LOCAL_RANK']}"
-        progress = train(cfg, args.out, device=device,
-                         max_seconds=None if args.max_minutes is None else args.max_minutes * 60, quiet=args.quiet)
+        progress = train(
+            cfg,
+            args.out,
+            device=device,
+            max_seconds=None if args.max_minutes is None else args.max_minutes * 60,
+            quiet=args.quiet,
+        )
     except LapError as exc:
         print(f"lap-train: {exc}", file=sys.stderr)
         return 2
@@ -435,9 +506,11 @@ def main(argv=None) -> int:
         if dist.is_available() and dist.is_initialized():
             dist.destroy_process_group()
     done = progress.stage >= len(cfg.train.stages)
-    print(f"lap-train: {'finished' if done else 'paused'} at stage {progress.stage} step {progress.step} "
-          f"({progress.global_step} steps, {progress.seconds / 60:.1f} min); weights in {Path(args.out) / 'model.safetensors'}",
-          file=sys.stderr)
+    print(
+        f"lap-train: {'finished' if done else 'paused'} at stage {progress.stage} step {progress.step} "
+        f"({progress.global_step} steps, {progress.seconds / 60:.1f} min); weights in {Path(args.out) / 'model.safetensors'}",  # noqa: E501
+        file=sys.stderr,
+    )
     return 0
 
 

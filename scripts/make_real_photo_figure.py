@@ -62,8 +62,14 @@ def main() -> int:
     rows = []
     for photo in photos:
         rec = reconstruct([photo], resolution=args.resolution, model=loaded)
-        cols = [rec.image, rec.rerender, rec.albedo, shaded(rec.depth, rec.fov_deg),
-                shaded(rec.depth, rec.fov_deg, 45.0, rcfg), depth_image(rec.depth_view)]
+        cols = [
+            rec.image,
+            rec.rerender,
+            rec.albedo,
+            shaded(rec.depth, rec.fov_deg),
+            shaded(rec.depth, rec.fov_deg, 45.0, rcfg),
+            depth_image(rec.depth_view),
+        ]
         rows.append(np.concatenate(cols, axis=1))
     grid = (np.concatenate(rows, axis=0) * 255).round().astype(np.uint8)
     header = 16

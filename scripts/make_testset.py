@@ -1,6 +1,6 @@
 """Write the held-out synthetic test set the README's numbers are measured on.
 
-    python scripts/make_testset.py runs/testset     # -> runs/testset/synthetic_heldout (30 identities x 6 photos)
+    python scripts/make_testset.py runs/testset   # 30 identities x 6 photos in runs/testset/synthetic_heldout
 
 Identities come from the held-out index range, which training never draws (docs/data.md).
 """
@@ -19,5 +19,13 @@ p.add_argument("root")
 p.add_argument("--identities", type=int, default=30)
 p.add_argument("--difficulty", type=float, default=0.6)
 args = p.parse_args()
-print(write_synthetic_evalset(args.root, "synthetic_heldout", SyntheticFaces(seed=0), identities=args.identities,
-                              photos_per_identity=6, difficulty=args.difficulty))
+print(
+    write_synthetic_evalset(
+        args.root,
+        "synthetic_heldout",
+        SyntheticFaces(seed=0),
+        identities=args.identities,
+        photos_per_identity=6,
+        difficulty=args.difficulty,
+    )
+)

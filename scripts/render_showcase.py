@@ -96,7 +96,7 @@ def main(argv=None) -> int:
         if clay.node_tree is None:
             clay.use_nodes = True
         bsdf = next(n for n in clay.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
-        bsdf.inputs["Base Color"].default_value = (0.22, 0.22, 0.22, 1)  # dark clay: the scene sun and world are bright
+        bsdf.inputs["Base Color"].default_value = (0.22, 0.22, 0.22, 1)  # dark clay: the scene sun and world are bright  # noqa: E501
         bpy.context.view_layer.material_override = clay
         cam = coll["lap_camera"]
         turned = bpy.data.objects.new("three quarter", cam.data)

@@ -27,10 +27,15 @@ from lap_model.train import CHECKPOINT_NAME, CheckpointIO, train  # noqa: E402
 
 def recipe(stage1: int, stage2: int, stage3: int, batch: int, ds_start: float, ds_end: float) -> dict:
     return {
-        "model": {"loss": {"depth_supervision_start": ds_start, "depth_supervision_end": ds_end},
-                  "network": {"target_sizes": [64]}},
+        "model": {
+            "loss": {"depth_supervision_start": ds_start, "depth_supervision_end": ds_end},
+            "network": {"target_sizes": [64]},
+        },
         "train": {
-            "batch_identities": batch, "threads": 1, "log_every": 20, "sample_every": 100000,
+            "batch_identities": batch,
+            "threads": 1,
+            "log_every": 20,
+            "sample_every": 100000,
             "checkpoint_every": 100,
             "stages": [
                 {"name": "aggregate", "steps": stage1, "difficulty_start": 0.0, "difficulty_end": 1.0},
@@ -60,8 +65,11 @@ ROWS = {
     "w/o adaptive aggregation": ({"model": {"network": {"aggregation": "average"}}}, False, 1),
     "w/o filtered connection": ({"model": {"network": {"filtered_connection": False}}}, True, 1),
     "w/o attribute injection": ({"model": {"network": {"injection": "none"}}}, True, 1),
-    "LAP full, no depth guidance (paper-pure)": ({"model": {"loss": {"depth_supervision_start": 0.0,
-                                                                     "depth_supervision_end": 0.0}}}, False, 1),
+    "LAP full, no depth guidance (paper-pure)": (
+        {"model": {"loss": {"depth_supervision_start": 0.0, "depth_supervision_end": 0.0}}},
+        False,
+        1,
+    ),
 }
 SET_SIZES = (1, 2, 4, 6)
 
@@ -121,7 +129,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    base = recipe(args.stage1_steps, args.stage2_steps, args.stage3_steps, args.batch, args.ds_start, args.ds_end)
+    base = recipe(
+        args.stage1_steps, args.stage2_steps, args.stage3_steps, args.batch, args.ds_start, args.ds_end
+    )
     (out / "recipe.json").write_text(json.dumps(base, indent=2))
     results = {}
     results_path = out / "table.json"
@@ -135,12 +145,23 @@ def main(argv=None) -> int:
         sizes = SET_SIZES if name == "LAP full" else (1,)
         for k in sizes:
             key = name if k == 1 else f"{name}, {k} photos"
-            res = evaluate(model, args.testset, n_photos=k, max_identities=args.max_identities,
-                           personalize=not cfg.train.single_image)
-            results[key] = {**res.as_dict(), "train_minutes": round(progress.seconds / 60, 1),
-                            "steps": progress.global_step}
-            print(f"{key:45s} SIDE {res.side[0]:.3f}±{res.side[1]:.3f}  MAD {res.mad[0]:.2f}±{res.mad[1]:.2f}  "
-                  f"SSIM {res.ssim[0]:.3f}", flush=True)
+            res = evaluate(
+                model,
+                args.testset,
+                n_photos=k,
+                max_identities=args.max_identities,
+                personalize=not cfg.train.single_image,
+            )
+            results[key] = {
+                **res.as_dict(),
+                "train_minutes": round(progress.seconds / 60, 1),
+                "steps": progress.global_step,
+            }
+            print(
+                f"{key:45s} SIDE {res.side[0]:.3f}±{res.side[1]:.3f}  MAD {res.mad[0]:.2f}±{res.mad[1]:.2f}  "
+                f"SSIM {res.ssim[0]:.3f}",
+                flush=True,
+            )
             results_path.write_text(json.dumps(results, indent=2))
     write_table(results, out / "table.md")
     return 0
@@ -149,8 +170,10 @@ def main(argv=None) -> int:
 def write_table(results: dict, path: Path):
     lines = ["| method | SIDE (x1e-2) | MAD (deg) | SSIM | steps | train min |", "|---|---|---|---|---|---|"]
     for key, r in results.items():
-        lines.append(f"| {key} | {r['side_x1e2'][0]:.3f} ± {r['side_x1e2'][1]:.3f} | {r['mad_deg'][0]:.2f} ± "
-                     f"{r['mad_deg'][1]:.2f} | {r['ssim'][0]:.3f} | {r['steps']} | {r['train_minutes']} |")
+        lines.append(
+            f"| {key} | {r['side_x1e2'][0]:.3f} ± {r['side_x1e2'][1]:.3f} | {r['mad_deg'][0]:.2f} ± "
+            f"{r['mad_deg'][1]:.2f} | {r['ssim'][0]:.3f} | {r['steps']} | {r['train_minutes']} |"
+        )
     path.write_text("\n".join(lines) + "\n")
 
 

@@ -46,14 +46,18 @@ def main() -> int:
         "train_minutes": round(progress.seconds / 60, 1),
         "hardware": args.hardware,
         "data": "synthetic collections from lap_model.data.synthetic (MediaPipe canonical mesh, Apache-2.0; "
-                "procedural albedo); no real photos, no BFM",
+        "procedural albedo); no real photos, no BFM",
         "stored_dtype": "float16",
     }
-    sha = save_model_file(args.out, half, config["model"], recipe=recipe, model_id=DEFAULT_MODEL_ID,
-                          overwrite=args.overwrite)
-    entry = register_model(DEFAULT_MODEL_ID, args.out,
-                           f"LAP Face default (nf={config['model']['network']['nf']}), {progress.global_step} steps, "
-                           f"{recipe['train_minutes']} min on {args.hardware}")
+    sha = save_model_file(
+        args.out, half, config["model"], recipe=recipe, model_id=DEFAULT_MODEL_ID, overwrite=args.overwrite
+    )
+    entry = register_model(
+        DEFAULT_MODEL_ID,
+        args.out,
+        f"LAP Face default (nf={config['model']['network']['nf']}), {progress.global_step} steps, "
+        f"{recipe['train_minutes']} min on {args.hardware}",
+    )
     size = Path(args.out).stat().st_size / 2**20
     print(f"shipped {args.out} ({size:.1f} MiB, sha256 {sha[:16]}...) as {entry.model_id}")
     return 0

@@ -86,7 +86,7 @@ def test_asset_folder_holds_every_file_readable(weights, astronaut_file, tmp_pat
     # the face prior cuts the hair and background margin away: only the face's grid vertices remain
     from lap_model.data.face_prior import canonical_face_mask
 
-    assert len(mesh.vertices) == int(canonical_face_mask(128).sum()) and len(mesh.faces) > 0.9 * 2 * len(mesh.vertices)
+    assert len(mesh.vertices) == int(canonical_face_mask(128).sum()) and len(mesh.faces) > 0.9 * 2 * len(mesh.vertices)  # noqa: E501
     width = mesh.vertices[:, 0].max() - mesh.vertices[:, 0].min()
     assert 0.16 < width < 0.26  # the face (prior-masked) is about face_width = 0.2 across
     assert "astronaut.png -> " in capsys.readouterr().out

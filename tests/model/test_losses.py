@@ -19,7 +19,9 @@ def test_equation_3_on_a_hand_made_example():
     image = torch.tensor([[[[0.0, 0.0]]]])
     sigma = torch.tensor([[[[1.0, 2.0]]]])
     # -ln( 1/(sqrt2 s) exp(-sqrt2 |d| / s) ) per pixel, averaged
-    expected = sum(-math.log(1 / (math.sqrt(2) * s) * math.exp(-math.sqrt(2) * 0.5 / s)) for s in (1.0, 2.0)) / 2
+    expected = (
+        sum(-math.log(1 / (math.sqrt(2) * s) * math.exp(-math.sqrt(2) * 0.5 / s)) for s in (1.0, 2.0)) / 2
+    )
     assert abs(float(calibrated_l1(recon, image, sigma, eps=0.0)) - expected) < 1e-6
 
 
@@ -50,7 +52,10 @@ def test_lower_error_gives_lower_loss_and_sigma_optimum_is_the_error():
     e = 0.2
     recon = torch.full((1, 1, 4, 4), e)
     image = torch.zeros(1, 1, 4, 4)
-    losses = {s: float(calibrated_l1(recon, image, torch.full((1, 1, 4, 4), s))) for s in (0.1, math.sqrt(2) * e, 0.6)}
+    losses = {
+        s: float(calibrated_l1(recon, image, torch.full((1, 1, 4, 4), s)))
+        for s in (0.1, math.sqrt(2) * e, 0.6)
+    }
     best = min(losses, key=losses.get)
     assert abs(best - math.sqrt(2) * e) < 1e-9
 

@@ -51,8 +51,13 @@ def test_output_shapes_at_every_resolution(model, resolution):
 
 @pytest.mark.parametrize(
     "variant",
-    [dict(aggregation="average"), dict(injection="full"), dict(injection="vector"), dict(injection="none"),
-     dict(filtered_connection=False)],
+    [
+        dict(aggregation="average"),
+        dict(injection="full"),
+        dict(injection="vector"),
+        dict(injection="none"),
+        dict(filtered_connection=False),
+    ],
 )
 def test_every_variant_gives_the_documented_shapes(variant):
     m = LAPModel(small_cfg(**variant)).eval()
@@ -64,7 +69,9 @@ def test_every_variant_gives_the_documented_shapes(variant):
     if variant.get("filtered_connection") is False:
         assert out.attention == ()
     else:
-        assert len(out.attention) > 0 and all(0 <= float(a.min()) and float(a.max()) <= 1 for a in out.attention)
+        assert len(out.attention) > 0 and all(
+            0 <= float(a.min()) and float(a.max()) <= 1 for a in out.attention
+        )
 
 
 def test_aggregation_is_invariant_to_photo_order(model):
@@ -137,8 +144,17 @@ def test_gradients_reach_every_network_in_joint_training():
         out = m(x, resolution=64)
         (out.recon.mean() + out.target_recon.mean() + out.conf.mean() + out.conf_struct.mean()).backward()
         opt.step()
-    for name in ("view_net", "light_net", "conf_net", "albedo_encoder", "depth_encoder", "albedo_decoder",
-                 "depth_decoder", "albedo_injection", "depth_injection"):
+    for name in (
+        "view_net",
+        "light_net",
+        "conf_net",
+        "albedo_encoder",
+        "depth_encoder",
+        "albedo_decoder",
+        "depth_decoder",
+        "albedo_injection",
+        "depth_injection",
+    ):
         grads = [p.grad for p in getattr(m, name).parameters() if p.grad is not None]
         assert grads and any(float(g.abs().sum()) > 0 for g in grads), name
 
@@ -165,7 +181,9 @@ def test_default_width_is_small_enough_to_ship():
 
 
 def test_import_lap_model_loads_no_bpy():
-    code = ("import sys, lap_model, lap_model.model, lap_model.train, lap_model.losses, lap_model.renderer;"
-            "print('bpy' in sys.modules)")
+    code = (
+        "import sys, lap_model, lap_model.model, lap_model.train, lap_model.losses, lap_model.renderer;"
+        "print('bpy' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

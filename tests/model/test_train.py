@@ -15,7 +15,11 @@ from lap_model.weights import load_model_file
 TINY = {
     "model": {"network": {"nf": 8, "zdim": 16, "agg_channels": 16, "target_sizes": [64]}},
     "train": {
-        "batch_identities": 2, "max_set": 3, "log_every": 1, "sample_every": 2, "checkpoint_every": 1,
+        "batch_identities": 2,
+        "max_set": 3,
+        "log_every": 1,
+        "sample_every": 2,
+        "checkpoint_every": 1,
         "threads": 1,
         "stages": [
             {"name": "aggregate", "steps": 2, "difficulty_start": 0.0, "difficulty_end": 0.5},
@@ -74,8 +78,20 @@ def test_torchrun_with_two_gloo_processes(tmp_path):
     data["train"]["stages"] = [{"name": "aggregate", "steps": 2}, {"name": "joint", "steps": 1}]
     config.write_text(json.dumps(data))
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29531",
-           "-m", "lap_model.train", "--config", str(config), "--out", str(tmp_path / "run"), "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node=2",
+        "--master_port=29531",
+        "-m",
+        "lap_model.train",
+        "--config",
+        str(config),
+        "--out",
+        str(tmp_path / "run"),
+        "--quiet",
+    ]
     out = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "finished at stage 2" in out.stderr
