@@ -119,7 +119,8 @@ class LAP_PG_settings(bpy.types.PropertyGroup):
     refine_steps: IntProperty(
         name="Refinement Steps",
         description="Optimiser steps fitting the model to these photos "
-        "(0 = feed-forward only; each step costs about one model evaluation)",
+        "(0 = feed-forward only; each step costs about one model evaluation). With the shipped "
+        "model this lowers depth accuracy so far (docs/reconstruct.md)",
         default=0,
         min=0,
         soft_max=100,

@@ -254,25 +254,8 @@ def render_collection(
         image = _read_png16(out_path)
     finally:
         for datablock in temp:
-            _remove(datablock)
+            scene_mod.remove_datablock(datablock)
     return srgb_to_linear(image).astype(np.float32), out_path
-
-
-def _remove(datablock) -> None:
-    kinds = (
-        (bpy.types.Scene, bpy.data.scenes),
-        (bpy.types.Object, bpy.data.objects),
-        (bpy.types.Light, bpy.data.lights),
-        (bpy.types.Image, bpy.data.images),
-        (bpy.types.Material, bpy.data.materials),
-    )
-    for kind, coll in kinds:
-        if isinstance(datablock, kind):
-            try:
-                coll.remove(datablock)
-            except ReferenceError:
-                pass
-            return
 
 
 def _read_png16(path: str) -> np.ndarray:

@@ -157,12 +157,15 @@ def build_reconstruction(scene: bpy.types.Scene, computed) -> bpy.types.Collecti
             2:
         ]
         for datablock in reversed(created):
-            _remove(datablock)
+            remove_datablock(datablock)
         raise
 
 
-def _remove(datablock) -> None:
+def remove_datablock(datablock) -> None:
+    """Delete one datablock this add-on made (scene, object, mesh, material, image, light, camera, world,
+    collection); one already gone is ignored."""
     kinds = (
+        (bpy.types.Scene, bpy.data.scenes),
         (bpy.types.Object, bpy.data.objects),
         (bpy.types.Mesh, bpy.data.meshes),
         (bpy.types.Material, bpy.data.materials),

@@ -57,7 +57,7 @@ def evaluate(
     resolution: int = 64,
     device: str = "cpu",
     max_identities: int | None = None,
-    personalize: bool | None = None,
+    personalize: bool = True,
 ) -> EvalResult:
     from .data.evalset import read_evalset
 
@@ -68,8 +68,6 @@ def evaluate(
     names = sorted(groups)[:max_identities]
     sides, mads, ssims = [], [], []
     fov = model.cfg.renderer.fov_deg
-    if personalize is None:
-        personalize = True
     for ident in names:
         samples = groups[ident]
         photos = torch.stack([_to_tensor(s.image) for s in samples]).to(device)
@@ -129,7 +127,7 @@ def main(argv=None) -> int:
         from .reconstruct import load_model
 
         loaded = load_model(args.weights, device=args.device)
-        model = loaded.model if hasattr(loaded, "model") else loaded
+        model = loaded.model
         res = evaluate(
             model,
             args.dataset,

@@ -172,11 +172,9 @@ def aggregation_loss(out, photos, set_mask, cfg: LossConfig, regions=None):
     """
     keep = set_mask.flatten()
     flat = lambda x: x.flatten(0, 1)[keep]  # noqa: E731
-    relaxed = None
+    relaxed = None  # without labels, or in the "w/o RCL" ablation: plain eq. 3
     if regions is not None and cfg.use_relaxed:
         relaxed = relaxed_mask_from_regions(flat(regions), cfg.relaxed_region_weight)
-    elif regions is not None:
-        relaxed = None  # the "w/o RCL" ablation: plain eq. 3
     terms = _branch_losses(
         flat(out.recon),
         flat(out.recon_flip),

@@ -189,7 +189,7 @@ class LAPModel(nn.Module):
         result = self.renderer.render(albedo2, depth2, light.repeat(2, 1), view.repeat(2, 1), out_size)
         b = albedo.shape[0]
         image, mask = result.image, result.mask
-        return image[:b], image[b:], mask[:b] & mask[b:], result, b
+        return image[:b], image[b:], mask[:b] & mask[b:], result
 
     def forward(
         self,
@@ -225,7 +225,7 @@ class LAPModel(nn.Module):
         recon = recon_flip = recon_mask = None
         if render_set:
             rep = lambda x: x[:, None].expand(b, n, *x.shape[1:]).flatten(0, 1)[valid]  # noqa: E731
-            recon, recon_flip, recon_mask, _, _ = self._render_pair(
+            recon, recon_flip, recon_mask, _ = self._render_pair(
                 rep(albedo_c), rep(depth_c), light.flatten(0, 1)[valid], view.flatten(0, 1)[valid]
             )
             recon = _scatter(recon, valid).view(b, n, 3, s, s)
@@ -238,7 +238,7 @@ class LAPModel(nn.Module):
             albedo_c, depth_c, target_photo, resolution, personalize
         )
         view_t, light_t = view[pick, target_index], light[pick, target_index]
-        t_recon, t_recon_flip, t_mask, t_result, _ = self._render_pair(
+        t_recon, t_recon_flip, t_mask, t_result = self._render_pair(
             albedo_t, depth_t, light_t, view_t, resolution
         )
         t_conf = conf[pick, target_index]

@@ -114,38 +114,29 @@ def stage_losses(model, batch: dict, stage: StageConfig, cfg: Config, ds_weight:
     return total, logs, out
 
 
+def _resize_maps(x: torch.Tensor, size: int, mode: str) -> torch.Tensor:
+    """Resize the two trailing (map) dimensions of any (..., S, S) tensor, keeping its dtype."""
+    lead = x.shape[:-2]
+    flat = x.reshape(-1, 1, *x.shape[-2:]).float()
+    kwargs = {"antialias": True, "align_corners": False} if mode == "bilinear" else {}
+    out = torch.nn.functional.interpolate(flat, size=(size, size), mode=mode, **kwargs)
+    return out.to(x.dtype).reshape(*lead, size, size)
+
+
 def prepare_batch(batch: dict, target_size: int, device) -> dict:
     """Move a source batch to ``device``; photos larger than 64 px give the target at ``target_size``
-    and are downsampled to 64 px for the set (the aggregation nets see 64 px)."""
+    and every map of the photos' size follows them down to 64 px (the aggregation nets see 64 px):
+    the photos antialiased, labels and ground truth by nearest neighbour."""
     batch = {k: (v.to(device) if torch.is_tensor(v) else v) for k, v in batch.items()}
-    photos = batch["photos"]
-    size = photos.shape[-1]
-    if size != 64 or target_size != 64:
-        b, n = photos.shape[:2]
-        target = photos[:, 0]
-        if target.shape[-1] != target_size:
-            target = torch.nn.functional.interpolate(
-                target, size=(target_size,) * 2, mode="bilinear", align_corners=False, antialias=True
-            )
-        batch["target"] = target
-        if size != 64:
-            small = torch.nn.functional.interpolate(
-                photos.flatten(0, 1), size=(64, 64), mode="bilinear", align_corners=False, antialias=True
-            )
-            batch["photos"] = small.view(b, n, 3, 64, 64)
-            for key in ("regions",):
-                if key in batch:
-                    r = batch[key].flatten(0, 1)[:, None].float()
-                    batch[key] = (
-                        torch.nn.functional.interpolate(r, size=(64, 64), mode="nearest")[:, 0]
-                        .to(batch[key].dtype)
-                        .view(b, n, 64, 64)
-                    )
-            if "canonical_depth" in batch:
-                d = batch["canonical_depth"][:, None]
-                batch["canonical_depth"] = torch.nn.functional.interpolate(d, size=(64, 64), mode="nearest")[
-                    :, 0
-                ]
+    size = batch["photos"].shape[-1]
+    if size == 64 and target_size == 64:
+        return batch
+    target = batch["photos"][:, 0]
+    batch["target"] = target if size == target_size else _resize_maps(target, target_size, "bilinear")
+    if size != 64:
+        maps = [k for k, v in batch.items() if torch.is_tensor(v) and v.shape[-2:] == (size, size)]
+        for key in (k for k in maps if k != "target"):
+            batch[key] = _resize_maps(batch[key], 64, "bilinear" if key == "photos" else "nearest")
     return batch
 
 
@@ -461,10 +452,6 @@ def _print_progress(stage: StageConfig, progress: Progress, logs: dict):
         file=sys.stderr,
         flush=True,
     )
-
-
-def with_overrides(cfg: Config, **train_fields) -> Config:
-    return replace(cfg, train=replace(cfg.train, **train_fields))
 
 
 def main(argv=None) -> int:

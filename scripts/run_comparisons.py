@@ -14,7 +14,6 @@ import argparse
 import json
 import shutil
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -56,19 +55,18 @@ def merge(base: dict, extra: dict) -> dict:
     return out
 
 
-# name -> (overrides, branch-from-full-stage-1?, photos given at test time)
+# name -> (overrides, branch from the full model's stage-1 checkpoint?)
 ROWS = {
-    "LAP full": ({}, False, 1),
-    "Unsup3D-re": ({"train": {"single_image": True}}, False, 1),
-    "w/o curriculum": ({"train": {"curriculum": False}}, False, 1),
-    "w/o relaxed loss (RCL)": ({"model": {"loss": {"use_relaxed": False}}}, False, 1),
-    "w/o adaptive aggregation": ({"model": {"network": {"aggregation": "average"}}}, False, 1),
-    "w/o filtered connection": ({"model": {"network": {"filtered_connection": False}}}, True, 1),
-    "w/o attribute injection": ({"model": {"network": {"injection": "none"}}}, True, 1),
+    "LAP full": ({}, False),
+    "Unsup3D-re": ({"train": {"single_image": True}}, False),
+    "w/o curriculum": ({"train": {"curriculum": False}}, False),
+    "w/o relaxed loss (RCL)": ({"model": {"loss": {"use_relaxed": False}}}, False),
+    "w/o adaptive aggregation": ({"model": {"network": {"aggregation": "average"}}}, False),
+    "w/o filtered connection": ({"model": {"network": {"filtered_connection": False}}}, True),
+    "w/o attribute injection": ({"model": {"network": {"injection": "none"}}}, True),
     "LAP full, no depth guidance (paper-pure)": (
         {"model": {"loss": {"depth_supervision_start": 0.0, "depth_supervision_end": 0.0}}},
         False,
-        1,
     ),
 }
 SET_SIZES = (1, 2, 4, 6)
@@ -78,8 +76,8 @@ def slug(name: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in name.lower()).strip("_")
 
 
-def run_row(name: str, base: dict, out: Path) -> tuple[Config, Path, float]:
-    overrides, branch, _ = ROWS[name]
+def run_row(name: str, base: dict, out: Path) -> tuple[Config, Path]:
+    overrides, branch = ROWS[name]
     cfg = from_dict(merge(base, overrides))
     run_dir = out / slug(name)
     full_dir = out / slug("LAP full")
@@ -88,11 +86,8 @@ def run_row(name: str, base: dict, out: Path) -> tuple[Config, Path, float]:
         stage1 = full_dir / "stage1.safetensors"
         run_dir.mkdir(parents=True, exist_ok=True)
         shutil.copy(stage1, run_dir / CHECKPOINT_NAME)
-    started = time.time()
     train(cfg, run_dir, quiet=True)
-    if name == "LAP full" and not (run_dir / "stage1.safetensors").exists():
-        raise RuntimeError("the full run must keep its stage-1 checkpoint")
-    return cfg, run_dir, time.time() - started
+    return cfg, run_dir
 
 
 def load(cfg: Config, run_dir: Path) -> LAPModel:
@@ -139,7 +134,7 @@ def main(argv=None) -> int:
         results = json.loads(results_path.read_text())
     train_full_with_stage1_copy(base, out)
     for name in args.rows:
-        cfg, run_dir, _ = run_row(name, base, out)
+        cfg, run_dir = run_row(name, base, out)
         _, _, progress, _ = CheckpointIO.load(run_dir / CHECKPOINT_NAME)
         model = load(cfg, run_dir)
         sizes = SET_SIZES if name == "LAP full" else (1,)

@@ -67,6 +67,22 @@ def sample_batch(faces, batch_identities: int, set_size_range=(1, 6), difficulty
     return collate(collections)
 
 
+PER_PHOTO_FIELDS = (
+    "photo_ids", "images", "depth_view", "normals", "mask", "regions", "occluded", "poses", "translations",
+    "expressions",
+)  # fmt: skip
+
+
+def take_photos(collection, ids):
+    """The same :class:`~lap_model.data.synthetic.Collection` with only the photos ``ids`` (in that order)."""
+    import dataclasses
+
+    ids = np.asarray(ids)
+    fields = {name: getattr(collection, name)[ids] for name in PER_PHOTO_FIELDS}
+    lights = {k: v[ids] for k, v in collection.lights.items()}
+    return dataclasses.replace(collection, lights=lights, **fields)
+
+
 def collate(collections) -> dict:
     """Stack :class:`~lap_model.data.synthetic.Collection` objects (any set sizes) into a batch dict."""
     import torch
