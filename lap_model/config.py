@@ -82,6 +82,10 @@ class LossConfig:
     # may guide the start of the curriculum; the weight fades to `depth_supervision_end`.
     depth_supervision_start: float = 0.0
     depth_supervision_end: float = 0.0
+    # The same deviation, in the target photo's view (what SIDE and MAD score): scale-invariant L1
+    # of the depth plus (1 - cos) of the normals, against the photo's ground truth.
+    view_depth_supervision: float = 0.0
+    view_normal_supervision: float = 0.0
     eps: float = 1e-7
 
 
@@ -125,10 +129,31 @@ class TrainConfig:
 
 
 @dataclass(frozen=True)
+class PriorConfig:
+    """The MediaPipe landmark prior under LAP (issue 9; docs/model.md).
+
+    With ``ModelConfig.prior = "landmarks"`` the canonical depth is the photos' aggregated landmark
+    depth plus a learned residual (zero at initialisation), the aggregation nets see each photo
+    with its own prior depth, and (``view`` true) the viewpoint is the landmark pose plus a learned
+    residual.
+    """
+
+    depth_residual: float = 0.05  # tanh residual range on the prior depth, model units
+    view: bool = True  # the view net refines the landmark pose (False: it predicts the view alone)
+    view_residual: float = 0.25  # of the raw (tanh) view range: 0.25 x 60 deg = +-15 deg
+
+
+@dataclass(frozen=True)
 class ModelConfig:
     renderer: RendererConfig = field(default_factory=RendererConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     loss: LossConfig = field(default_factory=LossConfig)
+    prior: str = "landmarks"  # "landmarks" (MediaPipe shape prior) | "none" (paper-pure LAP)
+    landmark_prior: PriorConfig = field(default_factory=PriorConfig)
+
+    def __post_init__(self):
+        if self.prior not in ("landmarks", "none"):
+            raise ConfigError(f"model.prior must be 'landmarks' or 'none', not {self.prior!r}")
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,15 @@
 """Find the face in a photo and cut the square crop the model expects.
 
-Detection uses OpenCV's Haar cascades (shipped inside opencv-python-headless < 5): the frontal
-cascade first, the profile cascade (on the photo and its mirror image) only when no frontal face is
-found.  The crop rule that turns a detector box into the model's framing is documented in
-docs/reconstruct.md; its constants are ``CROP_SCALE`` and ``CROP_OFFSET``.
+Finding and framing use MediaPipe FaceMesh (:mod:`lap_model.landmarker`): the crop is the training
+framing rule computed on the landmarks themselves (:func:`lap_model.prior.frame_landmarks`: the
+oval 234..454 spans 0.75 of the crop, the eye midpoint at 0.40 from the top once the head is turned
+frontal), so a crop reproduces the synthetic training framing exactly.  Each photo's landmarks go
+into its :class:`~lap_model.results.Crop`, in original and in crop pixels.
+
+When MediaPipe cannot be loaded, OpenCV's Haar cascades (shipped inside opencv-python-headless < 5)
+are the fallback, with a warning: the frontal cascade first, the profile cascade (on the photo and
+its mirror image) only when no frontal face is found; the box becomes the framing by
+``CROP_SCALE`` and ``CROP_OFFSET`` (calibrated by eye), and there are no landmarks.
 """
 
 from __future__ import annotations
@@ -17,9 +23,9 @@ import numpy as np
 from .errors import LapError, NoFaceError
 from .results import Crop
 
-# Crop rule: side = CROP_SCALE * haar_width, centre = haar_centre + CROP_OFFSET * haar_width.
-# Calibrated so that the face oval spans ~80% of the crop width, centred, eyes a little above the
-# middle: the framing of the synthetic training faces (docs/data.md) and of Unsup3D's CelebA crops.
+# Haar fallback crop rule: side = CROP_SCALE * haar_width, centre = haar_centre + CROP_OFFSET * haar_width.
+# Calibrated by eye so that the face oval spans about 75 % of the crop width, centred, eyes a little
+# above the middle: the framing of the synthetic training faces (docs/data.md).
 CROP_SCALE = 1.35
 CROP_OFFSET = (0.0, 0.025)  # (x, y) in units of the Haar box width; +y moves the crop down
 
@@ -159,40 +165,116 @@ def cut_square(image: np.ndarray, box: tuple[int, int, int, int], size: int) -> 
     return np.clip(crop, 0.0, 1.0).astype(np.float32)
 
 
+def crop_box_from_landmarks(points: np.ndarray) -> tuple[int, int, int, int]:
+    """The square crop (x0, y0, x1, y1), in original pixels, that frames these (>= 468, 3) landmarks
+    by the training rule: the canonical frame's rotation centre at the crop's centre, and one crop
+    pixel at 64 px = the framing scale."""
+    from .prior import PRIOR_SIZE, frame_landmarks
+
+    alignment = frame_landmarks(points)
+    side = max(1, round(PRIOR_SIZE * alignment.scale))
+    cx, cy = alignment.centre[:2]
+    # crop_matrix puts the centre of the crop's middle at x0 + side / 2 - 0.5 (pixel centres aligned)
+    x0, y0 = round(cx + 0.5 - side / 2), round(cy + 0.5 - side / 2)
+    return (x0, y0, x0 + side, y0 + side)
+
+
+def landmarks_in_crop(points: np.ndarray, crop_to_original: np.ndarray) -> np.ndarray:
+    """(L, 3) landmarks in original pixels -> the crop's pixels (depth w scaled alike)."""
+    k = crop_to_original[0, 0]
+    uv = (points[:, :2] - crop_to_original[:2, 2]) / k
+    return np.concatenate([uv, points[:, 2:] / k], axis=1).astype(np.float32)
+
+
+def _landmark_face(image: np.ndarray, name: str, warnings: list[str]):
+    """(box, landmarks in original pixels) of the largest MediaPipe face; NoFaceError when none."""
+    from .landmarker import find_landmarks
+
+    faces = find_landmarks(image)
+    if not faces:
+        raise NoFaceError(
+            name,
+            "no face found (the face should be at least ~40 pixels wide and not hidden; "
+            "or use --no-detect for an already-cropped face)",
+        )
+    if len(faces) > 1:
+        warnings.append(f"{name}: {len(faces)} faces found; using the largest")
+    points = faces[0]
+    width = float(np.linalg.norm(points[454, :2] - points[234, :2]))
+    if width < SMALL_FACE_PX:
+        warnings.append(f"{name}: the face is only {width:.0f} pixels wide; the result will be blurry")
+    return crop_box_from_landmarks(points), points
+
+
+def _framed_landmarks(image: np.ndarray, name: str, warnings: list[str]):
+    """Landmarks of an already framed photo (detect=False), or None (the prior takes the mean face)."""
+    from .landmarker import find_landmarks
+
+    faces = find_landmarks(image)
+    if not faces:
+        warnings.append(f"{name}: MediaPipe found no face landmarks; the mean face is the shape prior")
+        return None
+    return faces[0]
+
+
+def use_mediapipe() -> bool:
+    from .landmarker import mediapipe_available
+
+    return mediapipe_available()
+
+
 def detect_and_crop(
     image: np.ndarray, size: int, path: str | None = None, detect: bool = True
 ) -> tuple[np.ndarray, Crop]:
     """Crop the (largest) face of ``image`` to (size, size, 3) float32 in [0, 1], with its :class:`Crop`.
 
-    ``detect=False`` takes the photo as already framed and uses its centre square.  Raises
-    :class:`NoFaceError` (naming ``path``) when detection finds no face.
+    ``detect=False`` takes the photo as already framed and uses its centre square (its landmarks are
+    still found, for the prior).  Raises :class:`NoFaceError` (naming ``path``) when detection finds
+    no face.
     """
     name = path if path is not None else "<array>"
     height, width = image.shape[:2]
     warnings: list[str] = []
-    if detect:
-        faces = detect_faces(image)
-        if not faces:
-            raise NoFaceError(
-                name, "no face found (try a frontal photo, or --no-detect for an already-cropped face)"
-            )
-        face = faces[0]
-        if len(faces) > 1:
-            warnings.append(f"{name}: {len(faces)} faces found; using the largest")
-        if face.kind == "profile":
-            warnings.append(f"{name}: no frontal face found; using a profile detection")
-        if face.w < SMALL_FACE_PX:
-            warnings.append(f"{name}: the face is only {face.w:.0f} pixels wide; the result will be blurry")
-        box = crop_box_from_face(face)
+    points = None
+    if not use_mediapipe():
+        warnings.append(f"{name}: MediaPipe cannot be loaded; using the Haar fallback (no landmark prior)")
+        box = _haar_box(image, name, warnings) if detect else centre_square_box(width, height)
+        detector = "haar" if detect else "none"
+    elif detect:
+        box, points = _landmark_face(image, name, warnings)
+        detector = "mediapipe"
     else:
         box = centre_square_box(width, height)
+        points = _framed_landmarks(image, name, warnings)
+        detector = "none"
     crop = cut_square(image, box, size)
+    matrix = crop_matrix(box, size)
     info = Crop(
         path=name,
         box=tuple(int(v) for v in box),
         original_size=(width, height),
-        crop_to_original=crop_matrix(box, size),
+        crop_to_original=matrix,
         detected=detect,
         warnings=tuple(warnings),
+        landmarks=None if points is None else points.astype(np.float32),
+        landmarks_crop=None if points is None else landmarks_in_crop(points, matrix),
+        detector=detector,
     )
     return crop, info
+
+
+def _haar_box(image: np.ndarray, name: str, warnings: list[str]) -> tuple[int, int, int, int]:
+    """The Haar fallback's crop box (NoFaceError when the cascades find nothing)."""
+    faces = detect_faces(image)
+    if not faces:
+        raise NoFaceError(
+            name, "no face found (try a frontal photo, or --no-detect for an already-cropped face)"
+        )
+    face = faces[0]
+    if len(faces) > 1:
+        warnings.append(f"{name}: {len(faces)} faces found; using the largest")
+    if face.kind == "profile":
+        warnings.append(f"{name}: no frontal face found; using a profile detection")
+    if face.w < SMALL_FACE_PX:
+        warnings.append(f"{name}: the face is only {face.w:.0f} pixels wide; the result will be blurry")
+    return crop_box_from_face(face)

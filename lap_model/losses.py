@@ -238,3 +238,30 @@ def unsupervised_loss(
     if stage in ("personalize", "joint"):
         total = total + personalization_loss(out, target, loss_cfg, target_face)[0]
     return total
+
+
+def view_depth_supervision(out, gt_view_depth: torch.Tensor, fov_deg: float):
+    """Documented deviation (docs/training.md): the target's depth in its own view against the photo's
+    ground truth, on what SIDE and MAD score.
+
+    gt_view_depth (B, S, S), NaN off the face.  Returns (scale-invariant L1 of log depth in SIDE's
+    1e-2 units, mean 1 - cos of the normals), both over the pixels both cover, eroded by one.
+    """
+    from .metrics import erode_mask, normals_from_depth
+
+    pred, cover = out.target_view_depth, out.target_mask
+    size = gt_view_depth.shape[-1]
+    if pred.shape[-1] != size:
+        pred = F.interpolate(pred[:, None], size=(size, size), mode="bilinear", align_corners=False)[:, 0]
+        cover = F.interpolate(cover[:, None].float(), size=(size, size), mode="nearest")[:, 0] > 0.5
+    mask = erode_mask(torch.isfinite(gt_view_depth) & cover, 1)
+    count = mask.flatten(1).sum(1).clamp_min(1)
+    gt = torch.nan_to_num(gt_view_depth, nan=1.0)
+    d = torch.where(mask, torch.log(pred.clamp_min(1e-3)) - torch.log(gt), torch.zeros_like(gt))
+    mean = d.flatten(1).sum(1) / count
+    si = ((d - mean[:, None, None]).abs() * mask).flatten(1).sum(1) / count
+    n_pred = torch.nan_to_num(normals_from_depth(pred, fov_deg))
+    n_gt = torch.nan_to_num(normals_from_depth(gt, fov_deg))
+    cos = (n_pred * n_gt).sum(-1)
+    normal = ((1 - cos) * mask).flatten(1).sum(1) / count
+    return si.mean() / 1e-2, normal.mean()

@@ -84,6 +84,40 @@ def depth_from_raw(raw: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
     return apply_border(rescale_depth(torch.tanh(centred), cfg), cfg)
 
 
+@dataclass
+class PriorInputs:
+    """The landmark prior of a batch of photo sets (see :mod:`lap_model.prior`), as tensors.
+
+    photo_depth (B, N, S, S) each photo's canonical prior depth (model units, full grid);
+    photo_mask (B, N, S, S) float, the landmark mesh's pixels; depth (B, S, S) the aggregated prior;
+    view (B, N, 6) the landmark viewpoints in the view net's raw (tanh) units.
+    """
+
+    photo_depth: torch.Tensor
+    photo_mask: torch.Tensor
+    depth: torch.Tensor
+    view: torch.Tensor
+
+    def to(self, device) -> PriorInputs:
+        tensors = (self.photo_depth, self.photo_mask, self.depth, self.view)
+        return PriorInputs(*(t.to(device) for t in tensors))
+
+
+def mean_face_prior(b: int, n: int, like: torch.Tensor, cfg: RendererConfig) -> PriorInputs:
+    """The prior of photos in which no face was found: MediaPipe's canonical (mean) face, frontal."""
+    from .prior import photo_prior, set_prior
+
+    single = set_prior([photo_prior(None, 64, cfg)], cfg)
+    depth = torch.from_numpy(single.depth).to(like)
+    mask = torch.from_numpy(single.mask.astype("float32")).to(like)
+    return PriorInputs(
+        depth.expand(b, n, *depth.shape).clone(),
+        mask.expand(b, n, *mask.shape).clone(),
+        depth.expand(b, *depth.shape).clone(),
+        like.new_zeros(b, n, 6),
+    )
+
+
 def _scatter(values: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """Put the rows computed for the valid photos (M, ...) back into a zero tensor (B*N, ...)."""
     if bool(valid.all()):
@@ -99,13 +133,16 @@ class LAPModel(nn.Module):
         cfg = cfg or ModelConfig()
         self.cfg = cfg
         n = cfg.network
-        self.view_net = VectorEncoder(6, n.nf, n.zdim)
+        self.uses_prior = cfg.prior == "landmarks"
+        view_residual = self.uses_prior and cfg.landmark_prior.view
+        self.view_net = VectorEncoder(6, n.nf, n.zdim, zero_init=view_residual)
         self.light_net = VectorEncoder(4, n.nf, n.zdim)
         self.conf_net = ConfidenceNet(n.nf, n.zdim)
-        self.albedo_encoder = MultiLevelEncoder(n.nf, n.zdim, n.agg_channels)
-        self.depth_encoder = MultiLevelEncoder(n.nf, n.zdim, n.agg_channels)
+        cin = 5 if self.uses_prior else 3  # the photo, and its prior depth and mask
+        self.albedo_encoder = MultiLevelEncoder(n.nf, n.zdim, n.agg_channels, cin)
+        self.depth_encoder = MultiLevelEncoder(n.nf, n.zdim, n.agg_channels, cin)
         self.albedo_decoder = CodeDecoder(n.agg_channels, 3, n.nf)
-        self.depth_decoder = CodeDecoder(n.agg_channels, 1, n.nf)
+        self.depth_decoder = CodeDecoder(n.agg_channels, 1, n.nf, zero_init=self.uses_prior)
         self.albedo_injection = InjectionEncoder(n.nf, n.zdim)
         self.depth_injection = InjectionEncoder(n.nf, n.zdim)
         self.albedo_refiners = nn.ModuleDict({str(s): AttributeRefiner(3, s, n) for s in n.target_sizes})
@@ -145,18 +182,39 @@ class LAPModel(nn.Module):
         if set_mask is not None and bool((set_mask.sum(1) == 0).any()):
             raise ConfigError("every set needs at least one valid photo (set_mask has an empty row)")
 
-    def aggregate(self, photos: torch.Tensor, set_mask: torch.Tensor):
+    def _encoder_input(self, photos: torch.Tensor, prior: PriorInputs | None) -> torch.Tensor:
+        """(B, N, 3, S, S) -> (B, N, cin, S, S): with the prior, each photo gains its prior depth and mask."""
+        if prior is None:
+            return photos
+        depth = normalise_depth(prior.photo_depth, self.cfg.renderer).clamp(-2, 2)
+        return torch.cat([photos, depth[:, :, None], prior.photo_mask[:, :, None] * 2 - 1], dim=2)
+
+    def _canonical_depth(self, raw: torch.Tensor, prior: PriorInputs | None) -> torch.Tensor:
+        """The decoder's raw map -> d_c: Unsup3D's head, or the aggregated prior + a tanh residual."""
+        if prior is None:
+            return depth_from_raw(raw, self.cfg.renderer)
+        residual = self.cfg.landmark_prior.depth_residual * torch.tanh(raw)
+        return apply_border(prior.depth + residual, self.cfg.renderer)
+
+    def _views(self, flat: torch.Tensor, valid, b: int, n: int, prior: PriorInputs | None) -> torch.Tensor:
+        """(B, N, 6) raw views: the view net's, or the landmark pose plus its bounded residual."""
+        own = _scatter(self.view_net(flat), valid).view(b, n, 6)
+        if prior is None or not self.cfg.landmark_prior.view:
+            return own
+        return (prior.view + self.cfg.landmark_prior.view_residual * own).clamp(-1, 1)
+
+    def aggregate(self, photos: torch.Tensor, set_mask: torch.Tensor, prior: PriorInputs | None = None):
         """(B, N, 3, S, S) -> a_c (B, 3, S, S), d_c (B, S, S), weights_albedo, weights_depth (B, N, c)."""
         b, n = photos.shape[:2]
         valid = set_mask.flatten()
-        flat = photos.flatten(0, 1)[valid]  # padding is never encoded
+        flat = self._encoder_input(photos, prior).flatten(0, 1)[valid]  # padding is never encoded
         mode = self.cfg.network.aggregation
         xa, wa = (_scatter(t, valid) for t in self.albedo_encoder(flat))
         xd, wd = (_scatter(t, valid) for t in self.depth_encoder(flat))
         code_a, weights_a = aggregate(xa.view(b, n, -1), wa.view(b, n, -1), set_mask, mode)
         code_d, weights_d = aggregate(xd.view(b, n, -1), wd.view(b, n, -1), set_mask, mode)
         albedo = torch.tanh(self.albedo_decoder(code_a))
-        depth = depth_from_raw(self.depth_decoder(code_d)[:, 0], self.cfg.renderer)
+        depth = self._canonical_depth(self.depth_decoder(code_d)[:, 0], prior)
         return albedo, depth, weights_a, weights_d
 
     def personalize(self, albedo_c, depth_c, target_photo, resolution: int, enabled: bool):
@@ -200,11 +258,14 @@ class LAPModel(nn.Module):
         resolution: int = 64,
         personalize: bool = True,
         render_set: bool = True,
+        prior: PriorInputs | None = None,
     ) -> LAPOutput:
         """photos (B, N, 3, 64, 64) in [-1, 1]; target (B, 3, R, R) is only needed by the losses.
 
         ``render_set`` rebuilds every photo of the set from (a_c, d_c) (stage 1 needs it; inference
         does not).  ``personalize=False`` uses the upsampled canonical maps as the target maps.
+        ``prior``: the photos' landmark prior (a model with ``prior="landmarks"`` takes the mean face
+        when it is None); ignored by a model without the prior.
         """
         self._check_inputs(photos, resolution, set_mask)
         b, n, _, s, _ = photos.shape
@@ -213,14 +274,18 @@ class LAPModel(nn.Module):
             set_mask = torch.ones(b, n, dtype=torch.bool, device=device)
         if isinstance(target_index, int):
             target_index = torch.full((b,), target_index, dtype=torch.long, device=device)
+        if not self.uses_prior:
+            prior = None
+        elif prior is None:
+            prior = mean_face_prior(b, n, photos, self.cfg.renderer)
         valid = set_mask.flatten()
         flat = photos.flatten(0, 1)[valid]  # padded photos cost nothing; their outputs stay zero
-        view = _scatter(self.view_net(flat), valid).view(b, n, 6)
+        view = self._views(flat, valid, b, n, prior)
         light = _scatter(self.light_net(flat), valid).view(b, n, 4)
         conf, conf_struct = (_scatter(t, valid) for t in self.conf_net(flat))
         conf = conf.view(b, n, 2, s, s)
         conf_struct = conf_struct.view(b, n, 2, s // 4, s // 4)
-        albedo_c, depth_c, weights_a, weights_d = self.aggregate(photos, set_mask)
+        albedo_c, depth_c, weights_a, weights_d = self.aggregate(photos, set_mask, prior)
 
         recon = recon_flip = recon_mask = None
         if render_set:

@@ -45,7 +45,7 @@ def _up(cin: int, cout: int) -> nn.Sequential:
 class VectorEncoder(nn.Module):
     """Unsup3D's encoder for the viewpoint and light nets: (B, 3, 64, 64) -> (B, cout) in [-1, 1]."""
 
-    def __init__(self, cout: int, nf: int, zdim: int):
+    def __init__(self, cout: int, nf: int, zdim: int, zero_init: bool = False):
         super().__init__()
         self.net = nn.Sequential(
             _down(3, nf, norm=False),  # 32
@@ -56,6 +56,9 @@ class VectorEncoder(nn.Module):
             nn.ReLU(inplace=True),
             nn.Conv2d(zdim, cout, 1),
         )
+        if zero_init:  # a residual on a prior: the untrained net adds nothing
+            nn.init.zeros_(self.net[-1].weight)
+            nn.init.zeros_(self.net[-1].bias)
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.net(image).flatten(1))
@@ -98,14 +101,14 @@ class MultiLevelEncoder(nn.Module):
     concatenated and fused by a 1x1 conv into the code x_i (c channels).  A second 1x1 conv on the
     same concatenation gives the channel-wise importance logits w_i.
 
-    (B, 3, 64, 64) -> x (B, c), w (B, c)
+    (B, cin, 64, 64) -> x (B, c), w (B, c); cin = 3 (the photo), or 5 with the landmark prior
+    (the photo, its canonical prior depth, normalised, and the prior's mask).
     """
 
-    def __init__(self, nf: int, zdim: int, c: int):
+    def __init__(self, nf: int, zdim: int, c: int, cin: int = 3):
         super().__init__()
         chans = [nf, nf * 2, nf * 4, nf * 8]
         self.stages = nn.ModuleList()
-        cin = 3
         for ch in chans:
             self.stages.append(_down(cin, ch))  # 32, 16, 8, 4
             cin = ch
@@ -146,7 +149,7 @@ def aggregate(codes: torch.Tensor, logits: torch.Tensor, set_mask: torch.Tensor,
 class CodeDecoder(nn.Module):
     """The aggregation decoder phi: (B, c) -> (B, cout, 64, 64), unbounded (callers apply tanh)."""
 
-    def __init__(self, c: int, cout: int, nf: int):
+    def __init__(self, c: int, cout: int, nf: int, zero_init: bool = False):
         super().__init__()
         self.net = nn.Sequential(
             nn.ConvTranspose2d(c, nf * 8, 4, 1, 0),
@@ -157,6 +160,9 @@ class CodeDecoder(nn.Module):
             _up(nf, nf),  # 64
             nn.Conv2d(nf, cout, 5, 1, 2),
         )
+        if zero_init:  # a residual on the landmark prior: the untrained net reproduces the prior
+            nn.init.zeros_(self.net[-1].weight)
+            nn.init.zeros_(self.net[-1].bias)
 
     def forward(self, code: torch.Tensor) -> torch.Tensor:
         return self.net(code[:, :, None, None])

@@ -12,6 +12,7 @@ as the target in turn.  Errors are :mod:`lap_model.errors` types whose message n
 from __future__ import annotations
 
 import copy
+import dataclasses
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -101,7 +102,9 @@ def load_model(path: str | Path | None = None, device: str = "cpu") -> LoadedMod
     state, meta = load_model_file(path) if path is not None else _default_weights()
     shown = str(path if path is not None else DEFAULT_WEIGHTS_PATH)
     try:
-        config = from_dict(meta.config, ModelConfig)
+        # weights written before the landmark prior existed are paper-pure LAP models
+        stored = {"prior": "none", **meta.config}
+        config = from_dict(stored, ModelConfig)
     except ConfigError as exc:
         raise WeightsError(
             f"{shown}: its model config is not one this LAP Face understands ({exc})"
@@ -164,6 +167,27 @@ def _photo_tensor(prepared: Sequence[PreparedPhoto], size: int, device) -> torch
     return torch.from_numpy(np.ascontiguousarray(array)).to(device) * 2 - 1
 
 
+def _set_prior(prepared: Sequence[PreparedPhoto], config: ModelConfig):
+    """The landmark prior of the collection (:mod:`lap_model.prior`), or None for a model without it.
+
+    A photo without landmarks (Haar fallback, or none found on a pre-cropped photo) takes the mean face.
+    """
+    if config.prior != "landmarks":
+        return None
+    from .prior import photo_prior, set_prior
+
+    cfg = config.renderer
+    return set_prior([photo_prior(p.info.landmarks_crop, p.crop.shape[0], cfg) for p in prepared], cfg)
+
+
+def _prior_tensors(set_prior, device):
+    if set_prior is None:
+        return None
+    from .prior import prior_tensors
+
+    return prior_tensors([set_prior], device)
+
+
 def _target_tensor(prepared: PreparedPhoto, device) -> torch.Tensor:
     """(1, 3, R, R) in [-1, 1]."""
     return torch.from_numpy(np.ascontiguousarray(prepared.crop.transpose(2, 0, 1)))[None].to(device) * 2 - 1
@@ -222,6 +246,7 @@ def refine_model(
     lr: float = DEFAULT_REFINE_LR,
     steps_report: _Steps | None = None,
     span: tuple[float, float] = (0.0, 1.0),
+    prior=None,
 ) -> LoadedModel:
     """A copy of the model fine-tuned on these photos for ``steps`` Adam steps of the unsupervised loss.
 
@@ -238,7 +263,8 @@ def refine_model(
             fraction = span[0] + (span[1] - span[0]) * step / steps
             steps_report.report(fraction, f"refining on the photos: step {step + 1}/{steps}")
         index = step % count
-        out = model(photos, target=targets[index], target_index=index, resolution=resolution, render_set=True)
+        out = model(photos, target=targets[index], target_index=index, resolution=resolution, render_set=True,
+                    prior=prior)  # fmt: skip
         regions, face = _prior_labels(out, loaded.config, resolution)
         loss = unsupervised_loss(out, photos, targets[index], loaded.config.loss, regions=regions, stage="joint",  # noqa: E501
                                  target_face=face)
@@ -335,6 +361,18 @@ def _to_reconstruction(
     )
 
 
+def _with_prior(rec: Reconstruction, landmark_prior) -> Reconstruction:
+    """The landmark prior the model stood on, for showing beside its result (None without one)."""
+    if landmark_prior is None:
+        return rec
+    return dataclasses.replace(
+        rec,
+        prior_depth=landmark_prior.depth.copy(),
+        prior_mask=landmark_prior.mask.copy(),
+        prior_found=landmark_prior.found.copy(),
+    )
+
+
 # ---------------------------------------------------------------------------------------------------
 # Public entry points
 
@@ -365,9 +403,11 @@ def _valid(targets: Sequence[int], count: int) -> Sequence[int]:
     return targets
 
 
-def _predict(loaded: LoadedModel, photo_tensor: torch.Tensor, target: int, resolution: int):
+def _predict(loaded: LoadedModel, photo_tensor: torch.Tensor, target: int, resolution: int, prior=None):
     with torch.inference_mode():
-        return loaded.model(photo_tensor, target_index=target, resolution=resolution, render_set=False)
+        return loaded.model(
+            photo_tensor, target_index=target, resolution=resolution, render_set=False, prior=prior
+        )
 
 
 def reconstruct_all(
@@ -397,17 +437,20 @@ def reconstruct_all(
     )
     prepared = _prepare_all(sources, resolution, detect, steps, span=0.2)
     photo_tensor = _photo_tensor(prepared, loaded.config.network.image_size, device)
+    landmark_prior = _set_prior(prepared, loaded.config)
+    prior = _prior_tensors(landmark_prior, device)
     if refine_steps > 0:
         target_tensors = [_target_tensor(p, device) for p in prepared]
         loaded = refine_model(
-            loaded, photo_tensor, target_tensors, refine_steps, resolution, refine_lr, steps, span=(0.2, 0.8)
-        )
+            loaded, photo_tensor, target_tensors, refine_steps, resolution, refine_lr, steps, span=(0.2, 0.8),
+            prior=prior,
+        )  # fmt: skip
     start = 0.8 if refine_steps > 0 else 0.2
     results = []
     for k, t in enumerate(targets):
         steps.report(start + (1 - start) * k / len(targets), f"reconstructing photo {t + 1}/{len(prepared)}")
-        out = _predict(loaded, photo_tensor, t, resolution)
-        results.append(_to_reconstruction(out, prepared, t, resolution, loaded))
+        out = _predict(loaded, photo_tensor, t, resolution, prior)
+        results.append(_with_prior(_to_reconstruction(out, prepared, t, resolution, loaded), landmark_prior))
     steps.report(1.0, "done")
     return results
 

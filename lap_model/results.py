@@ -42,6 +42,11 @@ class Crop:
     crop_to_original: np.ndarray  # (3, 3) maps homogeneous crop pixels (u, v, 1) at crop size S to original pixels  # noqa: E501
     detected: bool  # False when detection was skipped (--no-detect)
     warnings: tuple[str, ...] = ()
+    # MediaPipe's 478 landmarks (468 mesh + 10 iris): (u, v) pixel centres and w the relative depth on
+    # the same pixel scale (smaller = nearer).  None when MediaPipe found none (or Haar was used).
+    landmarks: np.ndarray | None = None  # (478, 3) float32, original pixels
+    landmarks_crop: np.ndarray | None = None  # (478, 3) float32, pixels of the crop at the crop's size
+    detector: str = "mediapipe"  # "mediapipe" | "haar" (fallback) | "none" (detect=False)
 
 
 @dataclass(frozen=True)
@@ -86,3 +91,7 @@ class Reconstruction:
     # the face is; the mesh keeps these pixels.
     face_mask: np.ndarray | None = None  # (R, R) bool, canonical frame
     face_mask_view: np.ndarray | None = None  # (R, R) bool, the face region in the target photo's view
+    # The MediaPipe landmark prior the model stood on (None for a model without it; docs/model.md).
+    prior_depth: np.ndarray | None = None  # (64, 64) float32, aggregated canonical prior depth (extended)
+    prior_mask: np.ndarray | None = None  # (64, 64) bool, where the landmark mesh itself lies
+    prior_found: np.ndarray | None = None  # (N,) bool, False for photos that fell back to the mean face

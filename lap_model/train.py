@@ -22,7 +22,7 @@ import torch.distributed as dist
 
 from . import __version__
 from .config import Config, StageConfig, to_dict
-from .losses import aggregation_loss, depth_supervision, personalization_loss
+from .losses import aggregation_loss, depth_supervision, personalization_loss, view_depth_supervision
 from .model import LAPModel
 
 CHECKPOINT_NAME = "checkpoint.safetensors"
@@ -92,6 +92,7 @@ def stage_losses(model, batch: dict, stage: StageConfig, cfg: Config, ds_weight:
         resolution=stage.target_size,
         personalize=personalize,
         render_set=render_set,
+        prior=batch.get("prior"),
     )
     lcfg = cfg.model.loss
     logs = {}
@@ -110,6 +111,11 @@ def stage_losses(model, batch: dict, stage: StageConfig, cfg: Config, ds_weight:
         ds = depth_supervision(out, batch["canonical_depth"], 0.5 * (r.max_depth - r.min_depth))
         total = total + ds_weight * ds
         logs["depth_sup"] = float(ds.detach())
+    view_sup = lcfg.view_depth_supervision or lcfg.view_normal_supervision
+    if view_sup and "depth_view" in batch:
+        si, normal = view_depth_supervision(out, batch["depth_view"][:, 0], cfg.model.renderer.fov_deg)
+        total = total + lcfg.view_depth_supervision * si + lcfg.view_normal_supervision * normal
+        logs["view_si"], logs["view_normal"] = float(si.detach()), float(normal.detach())
     logs["total"] = float(total.detach())
     return total, logs, out
 
@@ -127,7 +133,8 @@ def prepare_batch(batch: dict, target_size: int, device) -> dict:
     """Move a source batch to ``device``; photos larger than 64 px give the target at ``target_size``
     and every map of the photos' size follows them down to 64 px (the aggregation nets see 64 px):
     the photos antialiased, labels and ground truth by nearest neighbour."""
-    batch = {k: (v.to(device) if torch.is_tensor(v) else v) for k, v in batch.items()}
+    batch = {k: (v.to(device) if torch.is_tensor(v) or hasattr(v, "photo_depth") else v)
+             for k, v in batch.items()}  # fmt: skip
     size = batch["photos"].shape[-1]
     if size == 64 and target_size == 64:
         return batch
@@ -303,6 +310,7 @@ def make_source(cfg: Config, rank: int, image_size: int = 64, first_index: int =
         new_per_step=cfg.train.pool_new_per_step,
         initial=cfg.train.pool_initial,
         first_index=first_index,
+        renderer_cfg=cfg.model.renderer if cfg.model.prior == "landmarks" else None,
     )
 
 

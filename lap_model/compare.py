@@ -1,0 +1,178 @@
+"""Side-by-side depth scores on the same pixels: LAP (with and without its prior) against MediaPipe.
+
+Every row of a comparison is scored on the *same* pixels of every target photo: the intersection of
+the ground truth's face (eroded by one pixel, Unsup3D's protocol) with what every row covers (each
+eroded by one pixel too).  Beside its scores, each row reports its own coverage: the share of the
+ground-truth face it covers.
+
+Rows (``Method``): a LAP model at k photos (:class:`ModelRow`); MediaPipe's face mesh alone
+(:class:`MediaPipeRow`: the 468 landmarks triangulated with the canonical mesh and z-buffered in the
+photo's camera, vertex (u, v) at depth 1 + w / f); the landmark prior alone (:class:`PriorRow`: the
+aggregated canonical prior rendered from the landmark pose, no network).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from . import metrics
+from .config import RendererConfig
+from .landmarker import find_landmarks
+from .prior import focal_px, mesh_triangles, photo_prior, prior_tensors, set_prior
+
+
+@dataclass
+class Target:
+    """One scored photo and the set it is reconstructed from (the target first)."""
+
+    images: list[np.ndarray]  # (S, S, 3) float [0, 1], the set
+    landmarks: list[np.ndarray | None]  # per photo of the set, in its pixels
+    gt_depth: np.ndarray  # (S, S), NaN off the face
+
+
+@dataclass
+class RowScores:
+    name: str
+    side: list[float] = field(default_factory=list)
+    mad: list[float] = field(default_factory=list)
+    coverage: list[float] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        return {
+            "name": self.name,
+            "count": len(self.side),
+            "side_x1e2": metrics.summarize(self.side) if self.side else (float("nan"),) * 2,
+            "mad_deg": metrics.summarize(self.mad) if self.mad else (float("nan"),) * 2,
+            "coverage": float(np.mean(self.coverage)) if self.coverage else float("nan"),
+        }
+
+
+class MediaPipeRow:
+    """MediaPipe's face mesh alone, rasterised in the photo's own camera (the peer of issue 9)."""
+
+    def __init__(self, cfg: RendererConfig | None = None, name: str = "MediaPipe face mesh alone"):
+        self.cfg, self.name = cfg or RendererConfig(), name
+
+    def predict(self, target: Target) -> tuple[np.ndarray, np.ndarray] | None:
+        from .data.raster import rasterize
+
+        points = target.landmarks[0]
+        if points is None:
+            return None
+        size = target.gt_depth.shape[0]
+        depth = 1.0 + points[:468, 2] / focal_px(size, self.cfg.fov_deg)
+        frags = rasterize(points[:468, :2], depth, mesh_triangles(), size, cull=0)
+        return np.where(frags.covered, frags.depth, np.nan), frags.covered
+
+
+class PriorRow:
+    """The aggregated landmark prior rendered from the target's landmark pose (no network)."""
+
+    def __init__(self, photos: int, cfg: RendererConfig | None = None):
+        self.cfg, self.photos = cfg or RendererConfig(), photos
+        self.name = f"landmark prior alone, {photos} photo(s)"
+
+    def predict(self, target: Target) -> tuple[np.ndarray, np.ndarray] | None:
+        from .renderer import warp_canonical
+
+        size = target.gt_depth.shape[0]
+        priors = [photo_prior(p, size, self.cfg) for p in target.landmarks[: self.photos]]
+        sp = set_prior(priors, self.cfg)
+        depth, view = torch.from_numpy(sp.depth)[None], torch.from_numpy(sp.view[:1])
+        mask = torch.from_numpy(sp.mask.astype(np.float32))[None, None]
+        seen, cover, view_depth = warp_canonical(mask, depth, view, self.cfg, size)
+        return view_depth[0].numpy(), (cover[0] & (seen[0, 0] > 0.5)).numpy()
+
+
+class ModelRow:
+    """A LAP model reconstructing the target from ``photos`` photos (itself first)."""
+
+    def __init__(self, model, name: str, photos: int = 1, personalize: bool = True):
+        self.model, self.name, self.photos, self.personalize = model.eval(), name, photos, personalize
+
+    @torch.no_grad()
+    def predict(self, target: Target) -> tuple[np.ndarray, np.ndarray] | None:
+        from .data.face_prior import canonical_face_mask
+        from .evaluate import _to_tensor
+        from .renderer import warp_canonical
+
+        images = target.images[: self.photos]
+        photos = torch.stack([_to_tensor(im) for im in images])[None]
+        cfg = self.model.cfg
+        prior = None
+        if cfg.prior == "landmarks":
+            size = images[0].shape[0]
+            priors = [photo_prior(p, size, cfg.renderer) for p in target.landmarks[: self.photos]]
+            prior = prior_tensors([set_prior(priors, cfg.renderer)])
+        out = self.model(photos, target_index=0, resolution=64, personalize=self.personalize,
+                         render_set=False, prior=prior)  # fmt: skip
+        face = torch.from_numpy(canonical_face_mask(64).astype(np.float32))[None, None]
+        seen, _, _ = warp_canonical(face, out.target_depth, out.target_view, cfg.renderer)
+        cover = out.target_mask[0] & (seen[0, 0] > 0.5)
+        return _at_size(out.target_view_depth[0], cover, target.gt_depth.shape[0])
+
+
+def _at_size(depth: torch.Tensor, cover: torch.Tensor, size: int) -> tuple[np.ndarray, np.ndarray]:
+    if depth.shape[-1] != size:
+        depth = torch.nn.functional.interpolate(depth[None, None], size=(size, size), mode="bilinear")[0, 0]
+        cover = torch.nn.functional.interpolate(cover[None, None].float(), size=(size, size))[0, 0] > 0.5
+    return depth.numpy(), cover.numpy()
+
+
+def targets_from_evalset(root, n_photos: int, max_identities: int | None = None) -> list[Target]:
+    """Every photo of every identity as a target, its set the next ``n_photos - 1`` photos (cyclic);
+    MediaPipe runs once per photo."""
+    from .data.evalset import read_evalset
+    from .evaluate import _group_by_identity
+
+    groups = _group_by_identity(read_evalset(root))
+    out = []
+    for ident in sorted(groups)[:max_identities]:
+        samples = groups[ident]
+        marks = []
+        for s in samples:
+            found = find_landmarks(s.image)
+            marks.append(found[0] if found else None)
+        for t in range(len(samples)):
+            idx = [(t + k) % len(samples) for k in range(min(n_photos, len(samples)))]
+            out.append(Target([samples[i].image for i in idx], [marks[i] for i in idx], samples[t].depth))
+    return out
+
+
+def compare(targets: list[Target], rows: list, fov_deg: float = 10.0) -> list[dict]:
+    """Score every row on the pixels all rows cover (module docstring).  Returns one summary per row."""
+    scores = [RowScores(r.name) for r in rows]
+    for target in targets:
+        gt = torch.from_numpy(target.gt_depth.astype(np.float32))[None]
+        face = metrics.evaluation_mask(gt)
+        preds = [r.predict(target) for r in rows]
+        if any(p is None for p in preds):
+            continue  # a row that cannot score this photo (no landmarks) drops it for all rows
+        common = face.clone()
+        for _, cover in preds:
+            common &= metrics.erode_mask(torch.from_numpy(cover)[None], 1)
+        if not bool(common.any()):
+            continue
+        for row, (depth, cover) in zip(scores, preds, strict=True):
+            d = torch.from_numpy(np.nan_to_num(depth, nan=1.0).astype(np.float32))[None]
+            row.side.append(float(metrics.side(d, gt, common)[0]) / metrics.SIDE_TABLE_UNIT)
+            row.mad.append(float(metrics.mad(d, gt, common, fov_deg)[0]))
+            row.coverage.append(float((torch.from_numpy(cover)[None] & face).sum() / face.sum()))
+    return [s.summary() for s in scores]
+
+
+def format_table(summaries: list[dict], n_targets: int) -> str:
+    lines = [
+        f"{n_targets} targets; every row scored on the same pixels (see lap_model/compare.py)",
+        "| method | SIDE (x1e-2) | MAD (deg) | coverage | scored |",
+        "|---|---|---|---|---|",
+    ]
+    for s in summaries:
+        lines.append(
+            f"| {s['name']} | {s['side_x1e2'][0]:.3f} ± {s['side_x1e2'][1]:.3f} | "
+            f"{s['mad_deg'][0]:.2f} ± {s['mad_deg'][1]:.2f} | {s['coverage']:.1%} | {s['count']} |"
+        )
+    return "\n".join(lines)
