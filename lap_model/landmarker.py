@@ -4,10 +4,11 @@
 with u, v pixel centres and w the relative depth on the same pixel scale (smaller = nearer), the
 first 468 the canonical mesh's vertices, the last 10 the irises.
 
-Robustness: FaceMesh's detector misses faces that fill the whole frame and strongly rolled heads,
-so the photo is framed by a replicated border, and when nothing is found it is retried rotated by
-+-30 and +-60 degrees (the landmarks are rotated back).  Big photos are processed at
-``PROCESS_MAX_SIDE``.
+Finding: MediaPipe's full-range face detector finds every face (so that several faces can be
+reported), and FaceMesh runs on a margin around each box.  FaceMesh's own detector is the fallback
+chain, until a face is found: the photo as it is; framed by a replicated border (tight crops, which
+the detectors miss); rotated by +-30 and +-60 degrees (rolled heads; the landmarks are rotated
+back).  Big photos are processed at ``PROCESS_MAX_SIDE``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ PROCESS_MAX_SIDE = 640  # bigger photos are downscaled for the landmarker (it wo
 PROCESS_MIN_SIDE = 128  # tiny photos (64 px training renders) are upscaled: the detector needs ~100 px
 BORDER_FRACTION = 0.5  # replicated border on every side, as a share of the longer side
 RETRY_ANGLES = (30.0, -30.0, 60.0, -60.0)
+DETECTION_MARGIN = 2.2  # FaceMesh runs on a square this many detector boxes wide
 MAX_FACES = 4
 NUM_LANDMARKS = 478
 
@@ -36,6 +38,13 @@ def mediapipe_available() -> bool:
     except Exception:  # noqa: BLE001 - any import failure means "use the fallback"
         return False
     return True
+
+
+@cache
+def _face_detector():
+    import mediapipe as mp
+
+    return mp.solutions.face_detection.FaceDetection(model_selection=1, min_detection_confidence=0.5)
 
 
 @cache
@@ -102,18 +111,61 @@ def _rotated_run(framed: np.ndarray, angle: float) -> list[np.ndarray]:
     return out
 
 
+def _shifted(faces: list[np.ndarray], dx: float, dy: float) -> list[np.ndarray]:
+    return [f + np.array([dx, dy, 0.0]) for f in faces]
+
+
+def _padded_run(pixels: np.ndarray, angles=(0.0,)) -> list[np.ndarray]:
+    """FaceMesh on ``pixels`` framed by a replicated border (optionally rotated), in ``pixels``' frame."""
+    pad = int(BORDER_FRACTION * max(pixels.shape[:2]))
+    framed = cv2.copyMakeBorder(pixels, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
+    for angle in angles:
+        faces = _run(framed) if angle == 0 else _rotated_run(framed, angle)
+        if faces:
+            return _shifted(faces, -pad, -pad)
+    return []
+
+
+def _detections(pixels: np.ndarray) -> list[tuple[float, float, float]]:
+    """(centre x, centre y, side) of every face the full-range detector finds, largest first."""
+    with _lock:
+        result = _face_detector().process(pixels)
+    h, w = pixels.shape[:2]
+    out = []
+    for d in result.detections or ():
+        b = d.location_data.relative_bounding_box
+        out.append(((b.xmin + b.width / 2) * w, (b.ymin + b.height / 2) * h, max(b.width * w, b.height * h)))
+    return sorted(out, key=lambda c: c[2], reverse=True)
+
+
+def _mesh_in_box(pixels: np.ndarray, cx: float, cy: float, side: float) -> list[np.ndarray]:
+    """FaceMesh on a square cut of ``DETECTION_MARGIN`` x the detector's box; the largest face in it."""
+    half = int(side * DETECTION_MARGIN / 2)
+    x0, y0 = int(cx) - half, int(cy) - half
+    grown = cv2.copyMakeBorder(pixels, 2 * half, 2 * half, 2 * half, 2 * half, cv2.BORDER_REPLICATE)
+    cut = np.ascontiguousarray(grown[y0 + 2 * half : y0 + 4 * half, x0 + 2 * half : x0 + 4 * half])
+    faces = _run(cut) or _padded_run(cut)
+    return _shifted(faces[:1], x0, y0)
+
+
+def _detector_run(pixels: np.ndarray) -> list[np.ndarray]:
+    """Landmarks of every face the full-range detector finds (up to ``MAX_FACES``), largest first."""
+    faces = []
+    for cx, cy, side in _detections(pixels)[:MAX_FACES]:
+        faces += _mesh_in_box(pixels, cx, cy, side)
+    return sorted(faces, key=_face_size, reverse=True)
+
+
 def find_landmarks(image: np.ndarray) -> list[np.ndarray]:
     """Every face's (478, 3) landmarks in ``image``'s pixels ((H, W, 3) float [0, 1] or uint8), largest
     first; [] when there is none."""
     small, scale = _scaled(_to_uint8(image))
-    pad = int(BORDER_FRACTION * max(small.shape[:2]))
-    framed = cv2.copyMakeBorder(small, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
-    faces = _run(framed)
-    for angle in RETRY_ANGLES:
-        if faces:
-            break
-        faces = _rotated_run(framed, angle)
-    # back to the photo's pixels: remove the border, undo the scaling (pixel centres aligned)
-    return [
-        np.concatenate([(f[:, :2] - pad + 0.5) / scale - 0.5, f[:, 2:] / scale], axis=1) for f in faces
-    ]
+    faces = _detector_run(small)
+    if not faces:
+        faces = _run(small)
+    if not faces:
+        faces = _padded_run(small)
+    if not faces:
+        faces = _padded_run(small, RETRY_ANGLES)
+    # back to the photo's pixels: undo the scaling (pixel centres aligned)
+    return [np.concatenate([(f[:, :2] + 0.5) / scale - 0.5, f[:, 2:] / scale], axis=1) for f in faces]
