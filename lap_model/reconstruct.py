@@ -25,6 +25,7 @@ from .config import ModelConfig, from_dict
 from .errors import CancelledError, ConfigError, LapError, WeightsError
 from .faces import detect_and_crop
 from .photos import load_photo
+from .phototexture import TextureOptions, texture_fields
 from .results import Crop, Light, Reconstruction, View
 
 ProgressCallback = Callable[[float, str], None]
@@ -49,6 +50,7 @@ class PreparedPhoto:
 
     crop: np.ndarray  # (R, R, 3) float32 in [0, 1] at the reconstruction's resolution
     info: Crop
+    image: np.ndarray | None = None  # (H, W, 3) float32, the whole oriented photo (for the texture)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -142,7 +144,7 @@ def prepare_photo(source, resolution: int, detect: bool = True, index: int = 0) 
     name = _photo_name(source, index)
     image = load_photo(source, name=name)
     crop, info = detect_and_crop(image, resolution, path=name, detect=detect)
-    return PreparedPhoto(crop, info)
+    return PreparedPhoto(crop, info, image)
 
 
 def _as_list(photos) -> list:
@@ -298,7 +300,8 @@ def _face_masks(out, resolution: int, config: ModelConfig) -> tuple[np.ndarray, 
 
 
 def _to_reconstruction(
-    out, prepared: Sequence[PreparedPhoto], target: int, resolution: int, loaded: LoadedModel
+    out, prepared: Sequence[PreparedPhoto], target: int, resolution: int, loaded: LoadedModel,
+    texture: TextureOptions | None = None,
 ) -> Reconstruction:
     mask = _numpy(out.target_mask[0]).astype(bool)
     face_mask, face_view = _face_masks(out, resolution, loaded.config)
@@ -307,12 +310,14 @@ def _to_reconstruction(
     depth_view[~face_view] = np.nan
     crops = tuple(p.info for p in prepared)
     warnings = tuple(w for c in crops for w in c.warnings)
+    albedo = _image(out.target_albedo[0])
+    textured = texture_fields(out, prepared, target, loaded.config.renderer, albedo, face_mask, texture)
     return Reconstruction(
         resolution=resolution,
         canonical_depth=_numpy(out.canon_depth[0]),
         canonical_albedo=_image(out.canon_albedo[0]),
         depth=_numpy(out.target_depth[0]),
-        albedo=_image(out.target_albedo[0]),
+        albedo=albedo,
         normal=_numpy(out.target_normal[0]),
         confidence=_numpy(out.target_conf[0, 0]),
         light=_light(out.target_light[0], loaded.config),
@@ -332,6 +337,9 @@ def _to_reconstruction(
         warnings=warnings,
         face_mask=face_mask,
         face_mask_view=face_view,
+        **textured,
+        views=tuple(_view(out.view[0, i], loaded.config) for i in range(len(prepared))),
+        lights=tuple(_light(out.light[0, i], loaded.config) for i in range(len(prepared))),
     )
 
 
@@ -381,9 +389,16 @@ def reconstruct_all(
     cancel: threading.Event | None = None,
     targets: Sequence[int] | None = None,
     refine_lr: float = DEFAULT_REFINE_LR,
+    texture: str = "photos",
+    texture_size: int = 512,
+    texture_exclude: Sequence[int] = (),
 ) -> list[Reconstruction]:
     """One :class:`Reconstruction` per photo of the collection, each photo the target in turn
-    (or only those in ``targets``).  Photos are loaded, cropped (and the model refined) once."""
+    (or only those in ``targets``).  Photos are loaded, cropped (and the model refined) once.
+
+    ``texture``: "photos" (default; the albedo texture projected from the photos, see
+    :mod:`lap_model.phototexture`) or "model" (the network's albedo); ``texture_size``: its side (16 to
+    2048); ``texture_exclude``: photo indices left out of the texture (the held-out-photo check)."""
     steps = _Steps(progress, cancel)
     steps.check()
     loaded = model if model is not None else load_model(device=device)
@@ -392,6 +407,7 @@ def reconstruct_all(
     if refine_steps < 0:
         raise ConfigError(f"refine_steps must be >= 0, not {refine_steps}")
     sources = _as_list(photos)
+    options = TextureOptions.checked(texture, texture_size, texture_exclude, len(sources))
     targets = (
         list(range(len(sources))) if targets is None else [int(t) for t in _valid(targets, len(sources))]
     )
@@ -407,7 +423,7 @@ def reconstruct_all(
     for k, t in enumerate(targets):
         steps.report(start + (1 - start) * k / len(targets), f"reconstructing photo {t + 1}/{len(prepared)}")
         out = _predict(loaded, photo_tensor, t, resolution)
-        results.append(_to_reconstruction(out, prepared, t, resolution, loaded))
+        results.append(_to_reconstruction(out, prepared, t, resolution, loaded, options))
     steps.report(1.0, "done")
     return results
 
@@ -423,6 +439,9 @@ def reconstruct(
     progress: ProgressCallback | None = None,
     cancel: threading.Event | None = None,
     refine_lr: float = DEFAULT_REFINE_LR,
+    texture: str = "photos",
+    texture_size: int = 512,
+    texture_exclude: Sequence[int] = (),
 ) -> Reconstruction:
     """Reconstruct the face of photo ``target`` of a collection of photos of one person (N >= 1).
 
@@ -430,5 +449,6 @@ def reconstruct(
     called between steps; setting ``cancel`` stops at the next step with :class:`CancelledError`.
     """
     return reconstruct_all(
-        photos, resolution, detect, refine_steps, model, device, progress, cancel, [target], refine_lr
+        photos, resolution, detect, refine_steps, model, device, progress, cancel, [target], refine_lr,
+        texture=texture, texture_size=texture_size, texture_exclude=texture_exclude,
     )[0]

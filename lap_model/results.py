@@ -86,3 +86,12 @@ class Reconstruction:
     # the face is; the mesh keeps these pixels.
     face_mask: np.ndarray | None = None  # (R, R) bool, canonical frame
     face_mask_view: np.ndarray | None = None  # (R, R) bool, the face region in the target photo's view
+    # The albedo texture (issue 10): from the photos (default) or the network's a_t, upsampled.  Its UV
+    # space is the canonical frame at any size T (texel i covers canonical R-pixels [i R/T, (i+1) R/T)).
+    texture: np.ndarray | None = None  # (T, T, 3) float32 in [0, 1], what albedo.png and the material show
+    texture_source: str = "model"  # "photos" | "model"
+    texture_coverage: np.ndarray | None = None  # (T, T) float32 in [0, 1], seen by a photo or its mirror
+    texture_normal: np.ndarray | None = None  # (T, T, 3) float32, normals of the surface the texture lies on
+    texture_photos: tuple[int, ...] = ()  # the photos the texture was made from (texture_exclude left out)
+    views: tuple[View, ...] = ()  # every photo's predicted view (held-out photos included)
+    lights: tuple[Light, ...] = ()  # every photo's predicted light

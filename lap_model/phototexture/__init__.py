@@ -1,0 +1,175 @@
+"""The face's albedo texture from the photos themselves (``texture="photos"``), in the canonical frame.
+
+The texture's UV space is the canonical frame the mesh's UVs map (texel i of T covers the canonical
+R-pixel range [i R / T, (i + 1) R / T), see :mod:`lap_model.surface`).  For every photo kept:
+
+1. **Project** each texel's point of the surface (the personalised depth, filled, destriped and
+   upsampled) through the photo's predicted view into the photo, and sample the original image at its
+   own resolution (``cv2.remap``; a much larger original is area-downscaled to about a texel first).
+2. **De-light**: divide by the photo's predicted shading, ambient + diffuse * max(0, n . l), clamped.
+3. **Weight**: visibility (z-test against the photo's z-buffer), view angle cos^p, the photo's
+   confidence map 1 / sigma; the target photo counts ``TARGET_BOOST`` times.
+4. **Blend** (:mod:`.blend`): equalise colours, weighted-mean low frequencies + best-facing detail,
+   complete by symmetry, then by the network's albedo (colour-matched), feather, push colours past
+   the face region.
+
+``texture="model"`` keeps the network's albedo a_t, upsampled.  :func:`render_photo` renders the
+texture from any photo's predicted view (the held-out-photo check).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+
+from ..config import RendererConfig
+from ..surface import face_oval, point_normals, surface_depth, texel_points, upsample
+from . import blend
+from .project import Surface, sample_photo
+
+TEXTURE_SOURCES = ("photos", "model")
+DEFAULT_TEXTURE_SIZE = 512
+MAX_TEXTURE_SIZE = 2048
+TARGET_BOOST = 4.0  # the target photo's weight factor: the asset should look most like the target
+COARSE_GRID = 64  # the z-buffer is rasterised from the surface at this grid size
+REGION_MARGIN = 0.06  # the photo-textured region: the face oval grown by this fraction of the frame
+
+
+@dataclass(frozen=True)
+class PhotoTexture:
+    albedo: np.ndarray  # (T, T, 3) float32 in [0, 1]
+    coverage: np.ndarray  # (T, T) float32 in [0, 1]: seen by a photo (or its mirror image)
+    normal: np.ndarray  # (T, T, 3) float32 unit normals of the surface, camera space (results.py)
+    source: str  # "photos" or "model"
+    photos: tuple[int, ...]  # indices of the photos the texture was made from
+
+
+@dataclass(frozen=True)
+class TextureOptions:
+    """``source``: "photos" or "model"; ``size``: the texture side T; ``exclude``: photo indices left out
+    of the texture (their views are still predicted: the held-out-photo check)."""
+
+    source: str = "photos"
+    size: int = DEFAULT_TEXTURE_SIZE
+    exclude: tuple[int, ...] = ()
+
+    @staticmethod
+    def checked(source: str, size: int, exclude: Sequence[int], count: int) -> TextureOptions:
+        """The options, or ConfigError naming what is wrong (``count`` photos in the collection)."""
+        from ..errors import ConfigError
+
+        if source not in TEXTURE_SOURCES:
+            raise ConfigError(f"texture must be one of {TEXTURE_SOURCES}, not {source!r}")
+        integer = isinstance(size, (int, np.integer)) and not isinstance(size, bool)
+        if not integer or not 16 <= size <= MAX_TEXTURE_SIZE:
+            raise ConfigError(f"texture_size must be an integer in [16, {MAX_TEXTURE_SIZE}], not {size!r}")
+        for i in exclude:
+            if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < count:
+                raise ConfigError(f"texture_exclude: {i!r} is not a photo index; the collection has {count}")
+        return TextureOptions(source, int(size), tuple(int(i) for i in exclude))
+
+
+def texture_fields(out, prepared, target: int, cfg: RendererConfig, albedo, face, options) -> dict:
+    """The texture fields of a Reconstruction from one forward pass (batch item 0)."""
+    options = options or TextureOptions()
+    depth = out.target_depth[0].detach().float().cpu().numpy()
+    surface = make_surface(depth, face, options.size, cfg.fov_deg)
+    if options.source == "photos":
+        tex = photo_texture(out, prepared, target, albedo, face, surface, cfg, options.exclude)
+    else:
+        tex = model_texture(albedo, surface)
+    return {"texture": tex.albedo, "texture_source": tex.source, "texture_coverage": tex.coverage,
+            "texture_normal": tex.normal, "texture_photos": tex.photos}
+
+
+def make_surface(depth: np.ndarray, face: np.ndarray | None, size: int, fov_deg: float) -> Surface:
+    """The (T, T) texel surface of the (R, R) personalised depth (filled, destriped, upsampled)."""
+    resolution = depth.shape[0]
+    base = surface_depth(depth, face)
+    points = texel_points(upsample(base, size), resolution, fov_deg).astype(np.float32)
+    coarse = texel_points(upsample(base, COARSE_GRID), resolution, fov_deg).astype(np.float32)
+    return Surface(points, point_normals(points), coarse, resolution, fov_deg)
+
+
+def oval_region(face: np.ndarray | None, size: int) -> np.ndarray:
+    """(T, T) in [0, 1]: the face oval (from the face prior at R) grown by ``REGION_MARGIN``, feathered."""
+    if face is None:
+        return np.ones((size, size), np.float32)
+    cx, cy, ax, ay = (v * size / face.shape[0] for v in face_oval(face))
+    grow = REGION_MARGIN * size
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32) + 0.5 - 0.5 * size / face.shape[0]
+    r = np.sqrt(((xx - cx) / (ax + grow)) ** 2 + ((yy - cy) / (ay + grow)) ** 2)
+    return np.clip((1.0 - r) * (ax + grow) / max(1.0, 0.02 * size), 0.0, 1.0).astype(np.float32)
+
+
+def _network_albedo(albedo_r: np.ndarray, size: int) -> np.ndarray:
+    return np.clip(upsample_rgb(albedo_r, size), 0.0, 1.0)
+
+
+def upsample_rgb(image: np.ndarray, size: int) -> np.ndarray:
+    interpolation = cv2.INTER_CUBIC if size > image.shape[0] else cv2.INTER_AREA
+    image = np.ascontiguousarray(image, dtype=np.float32)
+    return cv2.resize(image, (size, size), interpolation=interpolation)
+
+
+def model_texture(albedo_r: np.ndarray, surface: Surface) -> PhotoTexture:
+    size = surface.points.shape[0]
+    return PhotoTexture(_network_albedo(albedo_r, size), np.zeros((size, size), np.float32),
+                        surface.normals, "model", ())
+
+
+def photo_texture(
+    out, prepared: Sequence, target: int, albedo_r: np.ndarray, face: np.ndarray | None,
+    surface: Surface, cfg: RendererConfig, exclude: Sequence[int] = (),
+) -> PhotoTexture:
+    """The texture from the photos of one forward pass ``out`` (batch item 0), leaving out ``exclude``."""
+    keep = [i for i in range(len(prepared)) if i not in set(exclude)]
+    if not keep:
+        return model_texture(albedo_r, surface)
+    samples = [
+        sample_photo(surface, prepared[i], out.view[0, i], out.light[0, i], _sigma(out, i), cfg) for i in keep
+    ]
+    weights = [s.weight * (TARGET_BOOST if i == target else 1.0) for s, i in zip(samples, keep, strict=True)]
+    albedos = [s.albedo for s in samples]
+    reference = keep.index(target) if target in keep else int(np.argmax([w.sum() for w in weights]))
+    albedos = blend.equalise(albedos, weights, reference)
+    mixed, total = blend.blend(albedos, weights)
+    size = surface.points.shape[0]
+    region = oval_region(face, size)
+    alpha = blend.coverage(total) * region
+    final, seen = blend.complete(mixed, alpha, _network_albedo(albedo_r, size), region)
+    return PhotoTexture(final, seen, surface.normals, "photos", tuple(keep))
+
+
+def _sigma(out, index: int) -> np.ndarray:
+    return out.conf[0, index, 0].detach().float().cpu().numpy()
+
+
+def render_photo(texture: np.ndarray, normal: np.ndarray, depth: np.ndarray, face, light, view,
+                 fov_deg: float, rot_center_depth: float) -> tuple[np.ndarray, np.ndarray]:
+    """Render a (T, T, 3) texture on the surface of the (R, R) depth from a :class:`View` under a
+    :class:`Light` (dataclasses of ``lap_model.results``), with the model's renderer, at R.
+
+    Returns (image (R, R, 3) in [0, 1], mask (R, R) bool where the surface covers the pixel)."""
+    from ..renderer import warp_canonical
+
+    resolution = depth.shape[0]
+    cosine = np.maximum(normal @ np.asarray(light.direction, dtype=np.float32), 0.0)
+    shaded = texture * (light.ambient + light.diffuse * cosine)[..., None]
+    shaded_r = upsample_rgb(shaded, resolution)
+    base = surface_depth(depth, face)
+    cfg = RendererConfig(fov_deg=fov_deg, rot_center_depth=rot_center_depth, xyz_rotation_range_deg=1.0,
+                         xy_translation_range=1.0, z_translation_range=1.0)
+    raw = torch.tensor([[*view.rotation_deg, *view.translation]], dtype=torch.float32)
+    image = torch.from_numpy(np.ascontiguousarray(shaded_r.transpose(2, 0, 1)))[None]
+    with torch.no_grad():
+        recon, mask, _ = warp_canonical(image, torch.from_numpy(base)[None], raw, cfg)
+    return np.clip(recon[0].permute(1, 2, 0).numpy(), 0.0, 1.0), mask[0].numpy()
+
+
+__all__ = ["DEFAULT_TEXTURE_SIZE", "PhotoTexture", "TEXTURE_SOURCES", "TextureOptions", "make_surface",
+           "model_texture", "photo_texture", "render_photo", "texture_fields"]

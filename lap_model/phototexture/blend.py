@@ -1,0 +1,108 @@
+"""Blend the de-lit photos into one albedo and complete what no photo saw.
+
+* Colours are equalised: each photo gets a per-channel gain onto the reference photo (the target)
+  over the texels both see.
+* Low frequencies come from the weighted mean of all photos; detail from the best-facing photo
+  (weights raised to ``DETAIL_POWER``, a soft arg-max), so misregistered photos do not ghost.
+* Unseen texels are completed by symmetry (the canonical frame is mirror-symmetric by construction),
+  then by the network's own albedo, colour-matched; coverage is feathered.
+* Outside the face region the colours are pushed outwards (push-pull), so that bilinear filtering and
+  mipmaps at the mesh's rim never mix in background.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..surface import push_pull_fill
+
+DETAIL_POWER = 8.0
+GAIN_RANGE = (0.5, 2.0)
+LOW_PASS_FRACTION = 1.0 / 64  # sigma of the low-pass, as a fraction of the texture size
+FEATHER_FRACTION = 1.0 / 128  # sigma of the coverage feathering
+FULL_WEIGHT = 0.33  # a texel with this total weight (cos^2 of 55 deg, full confidence) is fully covered
+
+
+def _blur(image: np.ndarray, sigma: float) -> np.ndarray:
+    """A Gaussian blur computed at a quarter of the size when sigma is large (same result, faster)."""
+    h, w = image.shape[:2]
+    if sigma >= 4.0 and min(h, w) >= 64:
+        small = cv2.resize(image, (w // 4, h // 4), interpolation=cv2.INTER_AREA)
+        small = cv2.GaussianBlur(small, (0, 0), sigma / 4.0, borderType=cv2.BORDER_REPLICATE)
+        return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+    return cv2.GaussianBlur(image, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+
+
+def low_pass(values: np.ndarray, weight: np.ndarray, sigma: float) -> np.ndarray:
+    """Normalised convolution: blur(w * v) / blur(w), the local weighted mean of (T, T, 3) ``values``."""
+    num = _blur(values * weight[..., None], sigma)
+    den = _blur(weight, sigma)
+    return num / np.maximum(den, 1e-8)[..., None]
+
+
+def equalise(albedos: list[np.ndarray], weights: list[np.ndarray], reference: int) -> list[np.ndarray]:
+    """Per-channel gains bringing each photo's colours onto the reference photo's over shared texels."""
+    ref, ref_w = albedos[reference], weights[reference]
+    out = []
+    for a, w in zip(albedos, weights, strict=True):
+        both = np.minimum(w, ref_w)
+        total = float(both.sum())
+        if total <= 1e-6 or a is ref:
+            out.append(a)
+            continue
+        num = (ref * both[..., None]).sum((0, 1))
+        den = np.maximum((a * both[..., None]).sum((0, 1)), 1e-6)
+        gain = np.clip(num / den, *GAIN_RANGE).astype(np.float32)
+        out.append(np.clip(a * gain, 0.0, 1.0))
+    return out
+
+
+def blend(albedos: list[np.ndarray], weights: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(albedo (T, T, 3), total weight (T, T)): weighted-mean low frequencies + best-facing detail."""
+    size = albedos[0].shape[0]
+    sigma = max(1.0, LOW_PASS_FRACTION * size)
+    total = np.sum(weights, axis=0)
+    mean = np.sum([a * w[..., None] for a, w in zip(albedos, weights, strict=True)], axis=0)
+    mean /= np.maximum(total, 1e-8)[..., None]
+    low = low_pass(mean, total, sigma)
+    sharp = [w**DETAIL_POWER for w in weights]
+    sharp_total = np.maximum(np.sum(sharp, axis=0), 1e-30)
+    detail = np.zeros_like(low)
+    for a, w, s in zip(albedos, weights, sharp, strict=True):
+        detail += (a - low_pass(a, w, sigma)) * (s / sharp_total)[..., None]
+    return np.clip(low + detail, 0.0, 1.0).astype(np.float32), total.astype(np.float32)
+
+
+def coverage(total: np.ndarray) -> np.ndarray:
+    """How fully each texel is seen, in [0, 1]: the total weight against ``FULL_WEIGHT`` (one photo
+    facing the texel within about 55 deg), feathered so that the seams with the completed parts do not
+    show."""
+    seen = total > 0
+    alpha = np.clip(total / FULL_WEIGHT, 0.0, 1.0).astype(np.float32)
+    sigma = max(1.0, FEATHER_FRACTION * total.shape[0])
+    feathered = cv2.GaussianBlur(alpha * seen, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    return np.minimum(alpha, feathered).astype(np.float32)
+
+
+def colour_match(source: np.ndarray, target: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """``source`` times the per-channel gain that matches it to ``target`` where ``weight`` is high."""
+    total = float(weight.sum())
+    if total <= 1e-6:
+        return source
+    num = (target * weight[..., None]).sum((0, 1))
+    den = np.maximum((source * weight[..., None]).sum((0, 1)), 1e-6)
+    return np.clip(source * np.clip(num / den, *GAIN_RANGE), 0.0, 1.0).astype(np.float32)
+
+
+def complete(albedo: np.ndarray, alpha: np.ndarray, fallback: np.ndarray, region: np.ndarray):
+    """Fill unseen texels by symmetry, then by the colour-matched ``fallback``; push colours out past
+    ``region`` (T, T) in [0, 1].  Returns (albedo, coverage by photos or their mirror image)."""
+    mirror, alpha_m = albedo[:, ::-1], alpha[:, ::-1]
+    alpha_total = alpha + (1 - alpha) * alpha_m
+    mirrored = (albedo * alpha[..., None] + mirror * ((1 - alpha) * alpha_m)[..., None])
+    known = mirrored / np.maximum(alpha_total, 1e-6)[..., None]
+    fallback = colour_match(fallback, known, alpha_total * region)
+    filled = known * alpha_total[..., None] + fallback * (1 - alpha_total)[..., None]
+    out = push_pull_fill(filled, region)
+    return np.clip(out, 0.0, 1.0).astype(np.float32), alpha_total.astype(np.float32)
