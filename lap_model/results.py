@@ -91,7 +91,7 @@ class Reconstruction:
     texture: np.ndarray | None = None  # (T, T, 3) float32 in [0, 1], what albedo.png and the material show
     texture_source: str = "model"  # "photos" | "model"
     texture_coverage: np.ndarray | None = None  # (T, T) float32 in [0, 1], seen by a photo or its mirror
-    texture_normal: np.ndarray | None = None  # (T, T, 3) float32, normals of the surface the texture lies on
+    texture_normal: np.ndarray | None = None  # (G, G, 3) float32 surface normals, G = min(T, 2R)
     texture_photos: tuple[int, ...] = ()  # the photos the texture was made from (texture_exclude left out)
     views: tuple[View, ...] = ()  # every photo's predicted view (held-out photos included)
     lights: tuple[Light, ...] = ()  # every photo's predicted light

@@ -112,11 +112,17 @@ def texel_points(depth_t: np.ndarray, resolution: int, fov_deg: float) -> np.nda
 
 
 def point_normals(points: np.ndarray) -> np.ndarray:
-    """(H, W, 3) grid points -> unit normals facing the camera (negative z), central differences."""
-    du = np.gradient(points, axis=1)
-    dv = np.gradient(points, axis=0)
-    n = np.cross(dv, du)  # v x u faces the camera, as in renderer.shading
-    n /= np.linalg.norm(n, axis=-1, keepdims=True) + 1e-12
+    """(H, W, 3) grid points -> unit normals facing the camera (negative z), central differences
+    (one-sided at the border)."""
+    du = np.empty_like(points)
+    dv = np.empty_like(points)
+    du[:, 1:-1] = points[:, 2:] - points[:, :-2]
+    du[:, 0], du[:, -1] = points[:, 1] - points[:, 0], points[:, -1] - points[:, -2]
+    dv[1:-1] = points[2:] - points[:-2]
+    dv[0], dv[-1] = points[1] - points[0], points[-1] - points[-2]
+    (ux, uy, uz), (vx, vy, vz) = np.moveaxis(du, -1, 0), np.moveaxis(dv, -1, 0)
+    n = np.stack([vy * uz - vz * uy, vz * ux - vx * uz, vx * uy - vy * ux], axis=-1)  # v x u: at the camera
+    n /= np.sqrt((n * n).sum(-1, keepdims=True)) + 1e-20
     return n.astype(np.float32)
 
 

@@ -36,6 +36,7 @@ DEFAULT_TEXTURE_SIZE = 512
 MAX_TEXTURE_SIZE = 2048
 TARGET_BOOST = 4.0  # the target photo's weight factor: the asset should look most like the target
 COARSE_GRID = 64  # the z-buffer is rasterised from the surface at this grid size
+GEOMETRY_FACTOR = 2  # the geometry grid is at most this many times the depth's resolution
 REGION_MARGIN = 0.06  # the photo-textured region: the face oval grown by this fraction of the frame
 
 
@@ -43,7 +44,7 @@ REGION_MARGIN = 0.06  # the photo-textured region: the face oval grown by this f
 class PhotoTexture:
     albedo: np.ndarray  # (T, T, 3) float32 in [0, 1]
     coverage: np.ndarray  # (T, T) float32 in [0, 1]: seen by a photo (or its mirror image)
-    normal: np.ndarray  # (T, T, 3) float32 unit normals of the surface, camera space (results.py)
+    normal: np.ndarray  # (G, G, 3) float32 unit normals of the surface, camera space, G = min(T, 2 R)
     source: str  # "photos" or "model"
     photos: tuple[int, ...]  # indices of the photos the texture was made from
 
@@ -87,12 +88,14 @@ def texture_fields(out, prepared, target: int, cfg: RendererConfig, albedo, face
 
 
 def make_surface(depth: np.ndarray, face: np.ndarray | None, size: int, fov_deg: float) -> Surface:
-    """The (T, T) texel surface of the (R, R) personalised depth (filled, destriped, upsampled)."""
+    """The surface of the (R, R) personalised depth (filled, destriped, upsampled) for a T = ``size``
+    texture: geometry on a grid of min(T, ``GEOMETRY_FACTOR`` R)."""
     resolution = depth.shape[0]
     base = surface_depth(depth, face)
-    points = texel_points(upsample(base, size), resolution, fov_deg).astype(np.float32)
+    grid = min(size, GEOMETRY_FACTOR * resolution)
+    points = texel_points(upsample(base, grid), resolution, fov_deg).astype(np.float32)
     coarse = texel_points(upsample(base, COARSE_GRID), resolution, fov_deg).astype(np.float32)
-    return Surface(points, point_normals(points), coarse, resolution, fov_deg)
+    return Surface(points, point_normals(points), coarse, resolution, fov_deg, size)
 
 
 def oval_region(face: np.ndarray | None, size: int) -> np.ndarray:
@@ -117,7 +120,7 @@ def upsample_rgb(image: np.ndarray, size: int) -> np.ndarray:
 
 
 def model_texture(albedo_r: np.ndarray, surface: Surface) -> PhotoTexture:
-    size = surface.points.shape[0]
+    size = surface.size
     return PhotoTexture(_network_albedo(albedo_r, size), np.zeros((size, size), np.float32),
                         surface.normals, "model", ())
 
@@ -136,9 +139,12 @@ def photo_texture(
     weights = [s.weight * (TARGET_BOOST if i == target else 1.0) for s, i in zip(samples, keep, strict=True)]
     albedos = [s.albedo for s in samples]
     reference = keep.index(target) if target in keep else int(np.argmax([w.sum() for w in weights]))
-    albedos = blend.equalise(albedos, weights, reference)
-    mixed, total = blend.blend(albedos, weights)
-    size = surface.points.shape[0]
+    if len(keep) > 1:
+        albedos = blend.equalise(albedos, weights, reference)
+        mixed, total = blend.blend(albedos, weights)
+    else:  # one photo: the blend is the identity
+        mixed, total = albedos[0], weights[0]
+    size = surface.size
     region = oval_region(face, size)
     alpha = blend.coverage(total) * region
     final, seen = blend.complete(mixed, alpha, _network_albedo(albedo_r, size), region)
@@ -159,8 +165,8 @@ def render_photo(texture: np.ndarray, normal: np.ndarray, depth: np.ndarray, fac
 
     resolution = depth.shape[0]
     cosine = np.maximum(normal @ np.asarray(light.direction, dtype=np.float32), 0.0)
-    shaded = texture * (light.ambient + light.diffuse * cosine)[..., None]
-    shaded_r = upsample_rgb(shaded, resolution)
+    shading = cv2.resize(light.ambient + light.diffuse * cosine, texture.shape[:2][::-1])
+    shaded_r = upsample_rgb(texture * shading[..., None], resolution)
     base = surface_depth(depth, face)
     cfg = RendererConfig(fov_deg=fov_deg, rot_center_depth=rot_center_depth, xyz_rotation_range_deg=1.0,
                          xy_translation_range=1.0, z_translation_range=1.0)

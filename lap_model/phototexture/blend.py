@@ -86,23 +86,45 @@ def coverage(total: np.ndarray) -> np.ndarray:
 
 
 def colour_match(source: np.ndarray, target: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """``source`` times the per-channel gain that matches it to ``target`` where ``weight`` is high."""
-    total = float(weight.sum())
-    if total <= 1e-6:
+    """``source`` times the per-channel gain that matches it to ``target`` where ``weight`` is high
+    (the sums taken at a quarter of the size: the gain is a global statistic)."""
+    h, w = weight.shape
+    small = (max(1, w // 4), max(1, h // 4))
+    s, t, wt = (cv2.resize(np.ascontiguousarray(a), small, interpolation=cv2.INTER_AREA)
+                for a in (source, target, weight))
+    if float(wt.sum()) <= 1e-6:
         return source
-    num = (target * weight[..., None]).sum((0, 1))
-    den = np.maximum((source * weight[..., None]).sum((0, 1)), 1e-6)
+    num = (t * wt[..., None]).sum((0, 1))
+    den = np.maximum((s * wt[..., None]).sum((0, 1)), 1e-6)
     return np.clip(source * np.clip(num / den, *GAIN_RANGE), 0.0, 1.0).astype(np.float32)
 
 
 def complete(albedo: np.ndarray, alpha: np.ndarray, fallback: np.ndarray, region: np.ndarray):
     """Fill unseen texels by symmetry, then by the colour-matched ``fallback``; push colours out past
     ``region`` (T, T) in [0, 1].  Returns (albedo, coverage by photos or their mirror image)."""
-    mirror, alpha_m = albedo[:, ::-1], alpha[:, ::-1]
-    alpha_total = alpha + (1 - alpha) * alpha_m
-    mirrored = (albedo * alpha[..., None] + mirror * ((1 - alpha) * alpha_m)[..., None])
-    known = mirrored / np.maximum(alpha_total, 1e-6)[..., None]
-    fallback = colour_match(fallback, known, alpha_total * region)
-    filled = known * alpha_total[..., None] + fallback * (1 - alpha_total)[..., None]
-    out = push_pull_fill(filled, region)
-    return np.clip(out, 0.0, 1.0).astype(np.float32), alpha_total.astype(np.float32)
+    alpha_m = alpha[:, ::-1]
+    from_mirror = (1 - alpha) * alpha_m
+    alpha_total = alpha + from_mirror
+    known = albedo * alpha[..., None]
+    known += albedo[:, ::-1] * from_mirror[..., None]  # weighted by alpha_total, not yet divided
+    fallback = colour_match(fallback, known / np.maximum(alpha_total, 1e-6)[..., None], alpha_total * region)
+    filled = known
+    filled += fallback * (1 - alpha_total)[..., None]
+    out = fill_outside_region(filled, region)
+    np.clip(out, 0.0, 1.0, out=out)
+    return out, alpha_total.astype(np.float32)
+
+
+def fill_outside_region(values: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """``values`` inside ``region`` (soft, [0, 1]); outside it a push-pull extension of them, computed at
+    a quarter of the size (it only has to be smooth)."""
+    h, w = region.shape
+    small = (max(1, w // 4), max(1, h // 4))
+    weighted = cv2.resize(values * region[..., None], small, interpolation=cv2.INTER_AREA)
+    weight = cv2.resize(region, small, interpolation=cv2.INTER_AREA)
+    mean = weighted / np.maximum(weight, 1e-6)[..., None]
+    coarse = push_pull_fill(mean, np.minimum(weight * 2.0, 1.0))
+    up = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
+    out = values * region[..., None]
+    out += up * (1 - region)[..., None]
+    return out.astype(np.float32, copy=False)

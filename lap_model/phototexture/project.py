@@ -25,14 +25,19 @@ MIN_CONFIDENCE_SIGMA = 1e-3
 
 @dataclass(frozen=True)
 class Surface:
-    """The surface every photo is projected from: texel points and normals (T, T, 3) and a coarse grid of
-    points (G, G, 3) for the z-buffer, all canonical camera space."""
+    """The surface every photo is projected from, canonical camera space: points and normals (G, G, 3)
+    on the geometry grid, a coarse grid of points for the z-buffer, and the texture size T.
+
+    The surface is a bicubic upsample of the R-pixel depth, so everything geometric (where a texel
+    lands in a photo, its shading, its weight) is smooth: it is computed on the geometry grid G and
+    interpolated to the T texels; only the photo's colours are sampled per texel."""
 
     points: np.ndarray
     normals: np.ndarray
     coarse_points: np.ndarray
     resolution: int  # R: the camera the views and crops are expressed at
     fov_deg: float
+    size: int  # T, the texture's side
 
 
 @dataclass(frozen=True)
@@ -115,21 +120,27 @@ def _photo_source(photo, uv: np.ndarray, resolution: int, texel_per_crop_px: flo
     return image, xy.astype(np.float32)
 
 
+def _to_texels(values: np.ndarray, size: int) -> np.ndarray:
+    if values.shape[0] == size:
+        return values
+    return cv2.resize(np.ascontiguousarray(values), (size, size), interpolation=cv2.INTER_LINEAR)
+
+
 def sample_photo(surface: Surface, photo, view_raw, light_raw, sigma, cfg: RendererConfig) -> PhotoSample:
     """Project one photo into the texture (see the module docstring)."""
     rot, trans = rotation_translation(view_raw, cfg)
     points_view = to_view(surface.points, rot, trans, cfg.rot_center_depth)
     uv, z = project(points_view, surface.resolution, surface.fov_deg)
-    texel_per_crop_px = surface.points.shape[0] / surface.resolution
-    image, xy = _photo_source(photo, uv, surface.resolution, texel_per_crop_px)
+    normals_view = surface.normals @ rot.T.astype(np.float32)
+    cosine = np.maximum(-(normals_view * points_view).sum(-1) / np.sqrt((points_view**2).sum(-1)), 0.0)
+    seen = visibility(surface, rot, trans, cfg, uv, z) & (z > 0)
+    weight = seen * cosine**ANGLE_POWER * confidence_weight(sigma, uv, surface.resolution)
+    shading = shading_map(surface.normals, light_raw, cfg)
+    size = surface.size
+    uv, weight, shading = (_to_texels(a.astype(np.float32), size) for a in (uv, weight, shading))
+    image, xy = _photo_source(photo, uv, surface.resolution, size / surface.resolution)
     h, w = image.shape[:2]
     inside = (xy[..., 0] >= -0.5) & (xy[..., 0] <= w - 0.5) & (xy[..., 1] >= -0.5) & (xy[..., 1] <= h - 0.5)
     colour = _remap(np.ascontiguousarray(image, dtype=np.float32), xy)
-    shading = shading_map(surface.normals, light_raw, cfg)
-    albedo = np.clip(colour / np.maximum(shading, MIN_SHADING)[..., None], 0.0, 1.0)
-    normals_view = surface.normals @ rot.T.astype(np.float32)
-    rays = points_view / np.linalg.norm(points_view, axis=-1, keepdims=True)
-    cosine = np.maximum(-(normals_view * rays).sum(-1), 0.0)
-    seen = visibility(surface, rot, trans, cfg, uv, z) & inside & (z > 0)
-    weight = seen * cosine**ANGLE_POWER * confidence_weight(sigma, uv, surface.resolution)
-    return PhotoSample(albedo.astype(np.float32), weight.astype(np.float32), shading)
+    albedo = np.minimum(colour / np.maximum(shading, MIN_SHADING)[..., None], 1.0)
+    return PhotoSample(albedo, (weight * inside).astype(np.float32), shading)
