@@ -96,7 +96,7 @@ def compute(
     """
     from lap_model.errors import CancelledError
     from lap_model.faces import detect_and_crop
-    from lap_model.mesh import depth_to_mesh
+    from lap_model.mesh import depth_to_mesh, face_mesh
     from lap_model.photos import load_photo
     from lap_model.reconstruct import PreparedPhoto, reconstruct
 
@@ -129,7 +129,7 @@ def compute(
             crop, info = detect_and_crop(image, request.resolution, path=str(path), detect=request.detect)
         finally:
             timings["detect"] += time.perf_counter() - t2
-        prepared.append(PreparedPhoto(crop, info))
+        prepared.append(PreparedPhoto(crop, info, image))
 
     step(0.3, "Running the model")
     t = time.perf_counter()
@@ -151,8 +151,12 @@ def compute(
     t = time.perf_counter()
     mask = face_mask(rec)
     depth = geometry.scale_relief(rec.depth, mask, request.depth_scale)
-    mesh = depth_to_mesh(depth, rec.fov_deg, mask=mask, step=request.step)
-    scale = mesh_scale(mesh, depth)
+    if rec.face_mask is not None:  # the artist-ready mesh: oval rim, smooth surface (lap_model.mesh)
+        mesh = face_mesh(depth, rec.fov_deg, rec.face_mask, density=max(4, rec.resolution // request.step))
+        scale = mesh.scale
+    else:
+        mesh = depth_to_mesh(depth, rec.fov_deg, mask=mask, step=request.step)
+        scale = mesh_scale(mesh, depth)
     timings["mesh"] = time.perf_counter() - t
     step(0.97, "Building the scene")
     return Computed(request, rec, mesh, mask, scale, timings)

@@ -4,7 +4,9 @@ One reconstruction becomes one new collection (never touching what is already in
 
 * a mesh object: the displaced depth grid (attribute API), background cut by the face mask, UV map,
   smooth shading, in the world frame of :mod:`.geometry` (face at the origin looking along -Y);
-* a material: Principled BSDF with the albedo image (and optionally a tangent-space normal map);
+* a material: Principled BSDF with the albedo texture (from the photos by default, see
+  ``lap_model.phototexture``; optionally a tangent-space normal map); the mesh carries a
+  ``lap_feather`` point attribute (1 inside the face, 0 on the oval rim);
 * a sun shining along the predicted light direction, strength pi * diffuse (Cycles: a sun of strength
   E lights a white diffuse surface facing it to E / pi), and a world whose uniform background of
   strength ``ambient`` gives the ambient term;
@@ -197,7 +199,12 @@ def _build(scene, computed, created: list) -> bpy.types.Collection:
     vertices = geometry.model_to_world(mesh.vertices, rot_center)
     me = _build_mesh(f"{name} mesh", vertices, np.asarray(mesh.quads), np.asarray(mesh.uvs))
     created.append(me)
-    albedo = _image_from_array(f"{name} albedo", rec.albedo, non_color=False, created=created)
+    if getattr(mesh, "feather", None) is not None:  # 1 inside the face, 0 on the oval rim (for masking)
+        feather = me.attributes.new("lap_feather", "FLOAT", "POINT")
+        feather.data.foreach_set("value", np.asarray(mesh.feather, dtype=np.float32))
+    texture = getattr(rec, "texture", None)
+    texture = rec.albedo if texture is None else texture  # the photo texture, else the network's albedo
+    albedo = _image_from_array(f"{name} albedo", texture, non_color=False, created=created)
     normal_img = None
     if request.normal_map:
         normal_map = geometry.tangent_normal_map(rec.depth, rec.normal, rec.fov_deg, request.step)
@@ -253,7 +260,8 @@ def _build(scene, computed, created: list) -> bpy.types.Collection:
         f"{name} face mask", np.asarray(face_view, dtype=np.float32), non_color=True, created=created
     )
 
-    normal_obj = geometry.direction_to_world_many(rec.normal)
+    surface_normal = getattr(rec, "texture_normal", None)  # the smooth surface the texture lies on
+    normal_obj = geometry.direction_to_world_many(rec.normal if surface_normal is None else surface_normal)
     normal_obj_img = _image_from_array(
         f"{name} model normals", (normal_obj + 1.0) / 2.0, non_color=True, created=created
     )
@@ -269,6 +277,7 @@ def _build(scene, computed, created: list) -> bpy.types.Collection:
     coll["lap_photo_crop"] = crop_img
     coll["lap_mask_view"] = mask_img
     coll["lap_resolution"] = int(R)
+    coll["lap_texture_source"] = str(getattr(rec, "texture_source", "model"))
     coll["lap_fov_deg"] = float(rec.fov_deg)
     coll["lap_ambient"] = float(rec.light.ambient)
     coll["lap_diffuse"] = float(rec.light.diffuse)

@@ -1,8 +1,10 @@
 """Write one :class:`~lap_model.results.Reconstruction` as a face asset folder.
 
-    mesh.obj + mesh.mtl   the personalised depth d_t as a quad mesh, textured with albedo.png
-    albedo.png            a_t, 8-bit sRGB-as-is (the model's albedo is not linearised)
-    normal.png            normals of d_t, tangent space of the frontal plane, OpenGL convention (+Y up)
+    mesh.obj + mesh.mtl   the personalised depth d_t as a quad mesh cut along the face oval
+                          (lap_model.mesh.face_mesh), textured with albedo.png
+    albedo.png            the texture (from the photos by default, else a_t), 8-bit sRGB-as-is
+    normal.png            normals of the smooth high-resolution surface, tangent space of the frontal
+                          plane, OpenGL convention (+Y up)
     depth.png             d_t, 16-bit; params.json["depth_png"] gives the mapping back to model units
     depth_view.npy        float32 (R, R): depth in the photo's own view, NaN where there is no face
     depth_canonical.npy   float32 (64, 64): the ID-consistent canonical depth d_c of the collection
@@ -21,7 +23,7 @@ import cv2
 import numpy as np
 
 from .errors import LapError
-from .mesh import FACE_FRACTION, depth_to_mesh, to_asset_frame, write_obj
+from .mesh import FACE_FRACTION, depth_to_mesh, face_mesh, to_asset_frame, write_obj
 from .results import Reconstruction
 
 ASSET_FILES = (
@@ -131,6 +133,19 @@ def asset_params(rec: Reconstruction, depth_range: tuple[float, float], face_wid
     }
 
 
+def asset_mesh(rec: Reconstruction, face_width: float = 0.2, density: int | None = None, closed=False):
+    """The mesh of ``rec`` in the asset frame: the artist-ready oval-cut mesh when the face prior is known."""
+    if rec.face_mask is None:
+        return to_asset_frame(depth_to_mesh(rec.depth, rec.fov_deg, face_width=face_width))
+    mesh = face_mesh(rec.depth, rec.fov_deg, rec.face_mask, density, closed, face_width)
+    return to_asset_frame(mesh)
+
+
+def _baked_normals(rec: Reconstruction) -> np.ndarray:
+    """Normals baked from the high-resolution surface the texture lies on (else the model's at R)."""
+    return rec.texture_normal if rec.texture_normal is not None else rec.normal
+
+
 def write_asset(
     rec: Reconstruction, folder: str | Path, overwrite: bool = False, face_width: float = 0.2
 ) -> dict[str, Path]:
@@ -148,10 +163,9 @@ def write_asset(
     folder.mkdir(parents=True, exist_ok=True)
     paths = {name: folder / name for name in ASSET_FILES}
 
-    mesh = to_asset_frame(depth_to_mesh(rec.depth, rec.fov_deg, mask=rec.face_mask, face_width=face_width))
-    write_obj(paths["mesh.obj"], mesh, "mesh.mtl", "albedo.png", overwrite=True)
-    _write_png(paths["albedo.png"], _rgb8(rec.albedo))
-    _write_png(paths["normal.png"], encode_normal_map(rec.normal))
+    write_obj(paths["mesh.obj"], asset_mesh(rec, face_width), "mesh.mtl", "albedo.png", overwrite=True)
+    _write_png(paths["albedo.png"], _rgb8(rec.texture if rec.texture is not None else rec.albedo))
+    _write_png(paths["normal.png"], encode_normal_map(_baked_normals(rec)))
     depth16, low, high = encode_depth_png(rec.depth)
     _write_png(paths["depth.png"], depth16)
     np.save(paths["depth_view.npy"], rec.depth_view.astype(np.float32))

@@ -14,6 +14,7 @@ is about the camera centre, so the scaled mesh still projects exactly onto the p
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -124,7 +125,7 @@ def to_asset_frame(mesh: MeshArrays) -> MeshArrays:
     vertices = mesh.vertices.astype(np.float64)
     pivot = float(np.median(vertices[:, 2]))
     turned = np.stack([vertices[:, 0], -vertices[:, 1], pivot - vertices[:, 2]], axis=-1)
-    return MeshArrays(turned.astype(np.float32), mesh.quads, mesh.uvs, mesh.grid_index, mesh.grid_shape)
+    return replace(mesh, vertices=turned.astype(np.float32))
 
 
 def obj_text(mesh: MeshArrays, mtl_name: str, material: str = "face") -> str:
@@ -162,3 +163,131 @@ def write_obj(
     obj_path.write_text(obj_text(mesh, mtl_name))
     mtl_path.write_text(mtl_text(texture_name))
     return obj_path, mtl_path
+
+
+# ---------------------------------------------------------------------------------------------------
+# The artist-ready mesh: smooth surface, oval rim, optional closed back
+
+FEATHER_BAND = 0.12  # the rim band (share of the oval's radius) where the relief relaxes to a smooth shell
+RELAX_SIGMA = 0.08  # sigma of the smooth shell, as a share of the resolution
+DEFAULT_THICKNESS = 0.25  # closed mesh: depth of the back behind the face, as a share of the face width
+
+
+def _oval_grid(resolution: int, density: int, oval) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertex positions (u, v) in canonical R-pixels of a density^2 grid (pixel areas aligned, like the
+    texture), their oval radius r (1 on the rim), and the quads that have a corner inside the oval."""
+    cx, cy, ax, ay = oval
+    lines = (np.arange(density, dtype=np.float64) + 0.5) * resolution / density - 0.5
+    v, u = np.meshgrid(lines, lines, indexing="ij")
+    r = np.sqrt(((u - cx) / ax) ** 2 + ((v - cy) / ay) ** 2).ravel()
+    quads = _grid_quads(density, density)
+    quads = quads[(r[quads] < 1.0).any(axis=1)]
+    return np.stack([u.ravel(), v.ravel()], axis=-1), r, quads
+
+
+def _snap_to_rim(uv: np.ndarray, r: np.ndarray, oval) -> np.ndarray:
+    """Vertices outside the oval moved radially onto it: the rim follows the ellipse, no stair-steps."""
+    centre = np.array(oval[:2])
+    outside = r >= 1.0
+    moved = uv.copy()
+    moved[outside] = centre + (uv[outside] - centre) / r[outside, None]
+    return moved
+
+
+def _sample(depth: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    import cv2
+
+    count = len(uv)
+    side = int(np.ceil(np.sqrt(count)))  # remap wants an image-shaped map (rows and cols < 32767)
+    maps = np.zeros((side * side, 2), np.float32)
+    maps[:count] = uv
+    maps = maps.reshape(side, side, 2)
+    out = cv2.remap(depth.astype(np.float32), maps[..., 0], maps[..., 1], cv2.INTER_CUBIC,
+                    borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(-1)[:count].astype(np.float64)
+
+
+def _relaxed_depth(base: np.ndarray, uv: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Depth at each vertex, relaxed towards a smooth shell in the rim band; and the feather weight."""
+    import cv2
+
+    sigma = RELAX_SIGMA * base.shape[0]
+    shell = cv2.GaussianBlur(base.astype(np.float64), (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    feather = np.clip((1.0 - np.minimum(r, 1.0)) / FEATHER_BAND, 0.0, 1.0)
+    feather = feather * feather * (3 - 2 * feather)  # smoothstep
+    z = feather * _sample(base, uv) + (1 - feather) * _sample(shell, uv)
+    return z, feather
+
+
+def _points(uv: np.ndarray, z: np.ndarray, resolution: int, fov_deg: float) -> np.ndarray:
+    c, f = (resolution - 1) / 2.0, focal_length(resolution, fov_deg)
+    return np.stack([(uv[:, 0] - c) / f * z, (uv[:, 1] - c) / f * z, z], axis=-1)
+
+
+def _boundary_edges(quads: np.ndarray) -> np.ndarray:
+    """(E, 2) directed edges used by exactly one quad, in that quad's winding."""
+    edges = np.stack([quads, np.roll(quads, -1, axis=1)], axis=-1).reshape(-1, 2)
+    key = np.sort(edges, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return edges[counts[inverse.ravel()] == 1]
+
+
+def _close(points: np.ndarray, quads: np.ndarray, thickness: float) -> tuple[np.ndarray, np.ndarray]:
+    """A solidified copy: the back is the front pushed ``thickness`` further along each camera ray (so
+    the silhouette from the camera is kept), faces reversed, and the rim stitched with side quads."""
+    n = len(points)
+    back = points * ((points[:, 2] + thickness) / points[:, 2])[:, None]
+    rim = _boundary_edges(quads)
+    a, b = rim[:, 0], rim[:, 1]
+    sides = np.stack([b, a, a + n, b + n], axis=1)
+    faces = np.concatenate([quads, quads[:, ::-1] + n, sides])
+    return np.concatenate([points, back]), faces
+
+
+def face_mesh(
+    depth: np.ndarray,
+    fov_deg: float,
+    face: np.ndarray,
+    density: int | None = None,
+    closed: bool = False,
+    face_width: float = 0.2,
+) -> MeshArrays:
+    """The artist-ready face mesh of the (R, R) personalised depth, cut along the face oval.
+
+    The depth is filled outside the face and destriped (:mod:`lap_model.surface`), then sampled
+    bicubically at a ``density`` x ``density`` vertex grid (default R).  The rim follows the oval fitted
+    to ``face`` (the canonical face prior) exactly; the relief relaxes towards a smooth shell over the
+    rim band (``feather``).  ``closed`` adds a back and stitched sides.  Positions stay float end to end.
+    UVs address the canonical frame as the texture does (any texture size).
+    """
+    from .surface import face_oval, surface_depth
+
+    depth = np.asarray(depth, dtype=np.float32)
+    resolution = depth.shape[0]
+    density = resolution if density is None else int(density)
+    if density < 4:
+        raise ValueError(f"density must be >= 4 vertices per side, not {density}")
+    oval = face_oval(np.asarray(face, bool))
+    grid_uv, r, quads = _oval_grid(resolution, density, oval)
+    if len(quads) == 0:
+        raise LapError("the face oval holds no mesh quad")
+    used = np.unique(quads)
+    remap = np.full(len(grid_uv), -1, np.int64)
+    remap[used] = np.arange(len(used))
+    uv = _snap_to_rim(grid_uv[used], r[used], oval)
+    z, feather = _relaxed_depth(surface_depth(depth, face), uv, r[used])
+    points, quads = _points(uv, z, resolution, fov_deg), remap[quads]
+    face_model_width = FACE_FRACTION * 2.0 * float(np.median(z)) * np.tan(np.radians(fov_deg) / 2.0)
+    scale = face_width / face_model_width
+    uvs = np.stack([(uv[:, 0] + 0.5) / resolution, 1.0 - (uv[:, 1] + 0.5) / resolution], axis=-1)
+    if closed:
+        points, quads = _close(points, quads, DEFAULT_THICKNESS * face_model_width)
+        uvs, used = np.concatenate([uvs, uvs]), np.tile(used, 2)
+        feather = np.concatenate([feather, np.zeros_like(feather)])
+    return MeshArrays(
+        vertices=(points * scale).astype(np.float32),
+        quads=quads.astype(np.int32),
+        uvs=uvs.astype(np.float32),
+        grid_index=used.astype(np.int64), grid_shape=(density, density),
+        feather=feather.astype(np.float32), scale=float(scale),
+    )

@@ -1,0 +1,125 @@
+"""Print every issue-10 target number (texture from the photos, scene matches the photo).
+
+    python scripts/measure_texture.py                 # all (bpy, dlib-bin, face-recognition-models)
+    python scripts/measure_texture.py --skip-blender  # only the held-out synthetic numbers (no bpy)
+
+Re-runnable: it loads whatever model is shipped (or ``--weights``), so the numbers can be refreshed
+when the model changes.  Sections:
+
+* **real photos** (samples/ and the copies inside scikit-image and matplotlib): the add-on builds the
+  scene, Cycles renders it from the placed camera (the re-render check's Lambertian set-up) and the
+  render is compared with the photo crop in the face region: SSIM (scikit-image, 7x7 window) and
+  PSNR.  dlib's recogniser (128-d ResNet) is run on 512 px renders from the placed camera and turned
+  30 deg to each side: does it find a face, and its distance to the original photo.
+* **held-out synthetic collections** (``lap_model.data.synthetic``, difficulty 0.6, 6 photos): the
+  texture made from photos 1..5 (photo 0 left out) against the ground-truth canonical albedo after
+  a per-channel gain (PSNR in the face); photo 0 rendered from its own predicted view with that
+  texture against photo 0 itself (SSIM in the face).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def masked_ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
+    """scikit-image SSIM (7x7 uniform window), its map averaged over ``mask``."""
+    from skimage.metrics import structural_similarity
+
+    _, full = structural_similarity(a, b, win_size=7, channel_axis=2, data_range=1.0, full=True)
+    return float(full.mean(-1)[mask].mean())
+
+
+def masked_psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
+    mse = float(((a.astype(np.float64) - b) ** 2).mean(-1)[mask].mean())
+    return 10 * np.log10(1.0 / max(mse, 1e-12))
+
+
+def gain_psnr(estimate: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> float:
+    """PSNR of ``estimate`` against ``truth`` in ``mask`` after the best per-channel gain."""
+    e, t = estimate[mask].astype(np.float64), truth[mask].astype(np.float64)
+    gain = (e * t).sum(0) / np.maximum((e * e).sum(0), 1e-12)
+    mse = float(((e * gain - t) ** 2).mean())
+    return 10 * np.log10(1.0 / max(mse, 1e-12))
+
+
+def synthetic_section(model, count: int, resolution: int) -> dict:
+    import cv2
+
+    from lap_model.data.synthetic import SyntheticFaces
+    from lap_model.phototexture import render_photo
+    from lap_model.reconstruct import reconstruct
+
+    faces = SyntheticFaces()
+    albedo_psnr, heldout_ssim = [], []
+    for k in range(count):
+        coll = faces.render_collection(faces.heldout_index(k), 6, 0.6, rng_or_seed=k)
+        photos = [np.ascontiguousarray(img) for img in coll.images]
+        rec = reconstruct(photos, target=1, resolution=resolution, detect=False, model=model,
+                          texture_exclude=(0,))
+        size = coll.canonical_albedo.shape[0]
+        texture = cv2.resize(rec.texture, (size, size), interpolation=cv2.INTER_AREA)
+        albedo_psnr.append(gain_psnr(texture, coll.canonical_albedo, coll.canonical_mask))
+        image, covered = render_photo(rec.texture, rec.texture_normal, rec.depth, rec.face_mask,
+                                      rec.lights[0], rec.views[0], rec.fov_deg, rec.rot_center_depth)
+        truth = cv2.resize(coll.images[0], (resolution, resolution), interpolation=cv2.INTER_CUBIC)
+        mask = cv2.resize(coll.mask[0].astype(np.uint8), (resolution, resolution),
+                          interpolation=cv2.INTER_NEAREST) > 0
+        heldout_ssim.append(masked_ssim(image, np.clip(truth, 0, 1), mask & covered))
+    return {"albedo_psnr": albedo_psnr, "heldout_ssim": heldout_ssim}
+
+
+def real_photos() -> list[tuple[str, str]]:
+    """(name, path) of the real test photos: samples/ and the public-domain copies in packages."""
+    import matplotlib.cbook
+    import skimage.data
+    from PIL import Image
+
+    folder = Path(tempfile.mkdtemp(prefix="lap_measure_"))
+    sk = folder / "skimage_astronaut.png"
+    Image.fromarray(skimage.data.astronaut()).save(sk)
+    with matplotlib.cbook.get_sample_data("grace_hopper.jpg") as f:
+        mp = folder / "matplotlib_grace_hopper.jpg"
+        mp.write_bytes(f.read())
+    return [("samples/astronaut.png", str(ROOT / "samples/astronaut.png")),
+            ("samples/grace_hopper.jpg", str(ROOT / "samples/grace_hopper.jpg")),
+            ("skimage astronaut", str(sk)), ("matplotlib grace_hopper", str(mp))]
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--weights", default=None)
+    parser.add_argument("--synthetic", type=int, default=10, help="held-out synthetic collections")
+    parser.add_argument("--samples", type=int, default=64, help="Cycles samples per pixel")
+    parser.add_argument("--skip-blender", action="store_true")
+    args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "2")))
+    from lap_model.reconstruct import load_model
+
+    model = load_model(args.weights)
+    print(f"model: {model.model_id} {model.version}")
+    if not args.skip_blender:
+        from scripts_measure_blender import blender_section  # noqa: PLC0415 (a sibling file)
+
+        blender_section(real_photos(), args.samples, masked_ssim, masked_psnr)
+    syn = synthetic_section(model, args.synthetic, 128)
+    print(f"held-out synthetic ({args.synthetic} collections x 6 photos, difficulty 0.6, photo 0 left out):")
+    print(f"  texture vs ground-truth albedo (per-channel gain), face: PSNR "
+          f"{np.mean(syn['albedo_psnr']):.2f} dB (min {np.min(syn['albedo_psnr']):.2f})  target >= 25")
+    print(f"  left-out photo rendered from its predicted view: SSIM {np.mean(syn['heldout_ssim']):.3f} "
+          f"(min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
+
+
+if __name__ == "__main__":
+    main()
