@@ -233,6 +233,7 @@ def _person(bpy, api, export, person, photos, out, formats, args, step) -> dict:
     timings["scene build"] = computed.timings.get("scene build", 0.0)
     timings.update({f"export {k}": v for k, v in written["timings"].items()})
     rec = computed.reconstruction
+    row["check"] = _render_check(coll)
     row.update(
         used_photos=list(computed.request.photos),
         status="ok" if not row["errors"] else "partial",
@@ -245,6 +246,24 @@ def _person(bpy, api, export, person, photos, out, formats, args, step) -> dict:
         model=f"{rec.model_id} {rec.model_version}",
     )
     return row
+
+
+def _render_check(coll) -> dict:
+    """The re-render check (Cycles from the placed camera) against the photo and the model's rendering."""
+    from . import render_check
+
+    try:
+        result = render_check.check(coll, samples=render_check.DEFAULT_SAMPLES)
+    except Exception as e:  # the report says why; the person's outputs are already written
+        return {"error": f"{type(e).__name__}: {e}"}
+    return {
+        "ssim_photo": round(result.ssim_photo, 4),
+        "psnr_photo": round(result.psnr_photo, 2),
+        "ssim_model": round(result.ssim_rerender, 4),
+        "psnr_model": round(result.psnr_rerender, 2),
+        "passed": bool(result.passed),
+        "seconds": round(result.seconds, 3),
+    }
 
 
 def _write_reports(out: Path, summary: dict, rows: list[dict]) -> None:
@@ -264,6 +283,8 @@ def _write_reports(out: Path, summary: dict, rows: list[dict]) -> None:
                 "warnings",
                 *[f"{s} (s)" for s in STAGES],
                 "total (s)",
+                "check SSIM vs photo",
+                "check PSNR vs photo (dB)",
             ]
         )
         for r in rows:
@@ -278,6 +299,8 @@ def _write_reports(out: Path, summary: dict, rows: list[dict]) -> None:
                     " | ".join(r["warnings"]),
                     *[t.get(s, "") for s in STAGES],
                     round(sum(t.values()), 4),
+                    r.get("check", {}).get("ssim_photo", ""),
+                    r.get("check", {}).get("psnr_photo", ""),
                 ]
             )
     os.replace(tmp, out / "report.csv")

@@ -102,6 +102,11 @@ class LAP_PT_result(bpy.types.Panel):
             layout.label(
                 text=f"Check: SSIM {coll['lap_check_ssim']:.3f}, PSNR {coll['lap_check_psnr']:.1f} dB"
             )
+        if "lap_check_photo_ssim" in coll:
+            layout.label(
+                text=f"vs photo: SSIM {coll['lap_check_photo_ssim']:.3f}, "
+                f"PSNR {coll['lap_check_photo_psnr']:.1f} dB"
+            )
         warnings = context.scene.lap.warnings
         if warnings and coll.name == context.scene.lap.last_collection:
             for text in warnings.split("; "):

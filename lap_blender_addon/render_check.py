@@ -12,7 +12,9 @@ scene, objects and settings are never changed:
 
 The render is compared in the face region (the model's ``mask_view``) with the model's own
 re-rendering (``Reconstruction.rerender``) and with the photo crop the model saw, by SSIM and PSNR
-(``lap_model.metrics`` when available, else the same formulas in numpy).
+(``lap_model.metrics`` when available, else the same formulas in numpy).  With the photo texture
+(the default) the material is the de-lit photo, so the render should reproduce the photo itself:
+the check then passes on SSIM >= ``PHOTO_SSIM_THRESHOLD`` against the photo.
 
 ``SSIM_THRESHOLD``: see docs/blender.md for why 0.8 against the model's re-rendering.
 """
@@ -31,6 +33,7 @@ from . import scene as scene_mod
 from .paths import user_dir
 
 SSIM_THRESHOLD = 0.8  # against the model's own re-rendering, face region (docs/blender.md)
+PHOTO_SSIM_THRESHOLD = 0.85  # against the photo crop, when the texture comes from the photos (issue 10)
 DEFAULT_SAMPLES = 16
 
 
@@ -49,18 +52,24 @@ class CheckResult:
     mask_pixels: int
     seconds: float
     threshold: float = SSIM_THRESHOLD
+    texture_source: str = "model"  # "photos": the material is the photo texture, so judge against the photo
 
     @property
     def passed(self) -> bool:
+        if self.texture_source == "photos":
+            return self.ssim_photo >= PHOTO_SSIM_THRESHOLD
         return self.ssim_rerender >= self.threshold
 
     def summary(self) -> str:
+        against_photo = self.texture_source == "photos"
         verdict = "matches" if self.passed else "does NOT match"
+        what = "the photo" if against_photo else "the model"
+        needs = PHOTO_SSIM_THRESHOLD if against_photo else self.threshold
         return (
-            f"Blender render {verdict} the model: SSIM {self.ssim_rerender:.3f} "
-            f"(needs {self.threshold:.2f}), "
-            f"PSNR {self.psnr_rerender:.1f} dB against the model's re-rendering; SSIM {self.ssim_photo:.3f}, "
-            f"PSNR {self.psnr_photo:.1f} dB against the photo (face region, {self.mask_pixels} px)"
+            f"Blender render {verdict} {what}: SSIM {self.ssim_photo:.3f}, PSNR {self.psnr_photo:.1f} dB "
+            f"against the photo; SSIM {self.ssim_rerender:.3f}, PSNR {self.psnr_rerender:.1f} dB against "
+            f"the model's re-rendering (needs SSIM {needs:.2f} against {what}; face region, "
+            f"{self.mask_pixels} px)"
         )
 
 
@@ -186,18 +195,30 @@ def world_ambient(world: bpy.types.World) -> float:
     return float(sum(world.color) / 3.0)
 
 
+def turned_camera_matrix(matrix_world, yaw_deg: float):
+    """The camera's world matrix turned by ``yaw_deg`` about the world's up axis through the origin
+    (the face's rotation centre), so the face is seen from the side."""
+    from mathutils import Matrix
+
+    return Matrix.Rotation(math.radians(yaw_deg), 4, "Z") @ matrix_world
+
+
 def render_collection(
-    coll, samples: int = DEFAULT_SAMPLES, out_path: str | None = None
+    coll, samples: int = DEFAULT_SAMPLES, out_path: str | None = None, size: int | None = None,
+    yaw_deg: float = 0.0,
 ) -> tuple[np.ndarray, str]:
-    """Render ``coll``'s face from its camera as the model would shade it.  Returns ((R, R, 3) array in
-    the model's value space, path of the PNG).  Leaves every existing datablock as it was."""
+    """Render ``coll``'s face from its camera as the model would shade it.  Returns ((S, S, 3) array in
+    the model's value space, path of the PNG).  Leaves every existing datablock as it was.
+
+    ``size``: the render's side S (default the reconstruction's R); ``yaw_deg`` turns the camera about
+    the face (the identity check's side views)."""
     face, cam, sun = (
         _require(coll, "lap_face_object"),
         _require(coll, "lap_camera"),
         _require(coll, "lap_sun"),
     )
     world, albedo = _require(coll, "lap_world"), _require(coll, "lap_albedo")
-    size = int(coll.get("lap_resolution", 128))
+    size = int(size or coll.get("lap_resolution", 128))
     out_path = out_path or os.path.join(user_dir("render_check"), f"{bpy.path.clean_name(coll.name)}.png")
     temp: list = []
     try:
@@ -206,7 +227,7 @@ def render_collection(
         face_copy = bpy.data.objects.new("LAP check face", face.data)
         face_copy.matrix_world = face.matrix_world.copy()
         cam_copy = bpy.data.objects.new("LAP check camera", cam.data)
-        cam_copy.matrix_world = cam.matrix_world.copy()
+        cam_copy.matrix_world = turned_camera_matrix(cam.matrix_world.copy(), yaw_deg)
         sun_data = sun.data.copy()
         sun_data.use_shadow = False  # the model's shading has no cast shadows
         sun_copy = bpy.data.objects.new("LAP check sun", sun_data)
@@ -289,4 +310,7 @@ def check(coll, samples: int = DEFAULT_SAMPLES, out_path: str | None = None) -> 
         raise RenderCheckError(f"render {render.shape} and model maps {rerender.shape} differ in size")
     s_r, p_r = image_metrics(render, rerender, mask)
     s_p, p_p = image_metrics(render, photo, mask)
-    return CheckResult(s_r, p_r, s_p, p_p, render, path, int(mask.sum()), time.perf_counter() - t)
+    source = str(coll.get("lap_texture_source", "model"))
+    coll["lap_check_photo_ssim"], coll["lap_check_photo_psnr"] = float(s_p), float(p_p)
+    return CheckResult(s_r, p_r, s_p, p_p, render, path, int(mask.sum()), time.perf_counter() - t,
+                       texture_source=source)

@@ -78,6 +78,33 @@ def synthetic_section(model, count: int, resolution: int) -> dict:
     return {"albedo_psnr": albedo_psnr, "heldout_ssim": heldout_ssim}
 
 
+def blender_section(photos: list[tuple[str, str]], samples: int) -> None:
+    """Build each photo's scene with the add-on, render it with Cycles, compare and recognise."""
+    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="lap_blender_"))
+    import bpy
+
+    from lap_blender_addon import api, render_check
+    from lap_model.identity import SAME_PERSON, distance, face_descriptor
+    from lap_model.photos import load_photo
+
+    print(f"real photos: Cycles ({samples} spp) from the placed camera vs the photo crop, face region")
+    for name, path in photos:
+        bpy.ops.wm.read_homefile(use_empty=True)
+        coll, computed = api.reconstruct_photos([path], scene=bpy.context.scene, resolution=128)
+        rec = computed.reconstruction
+        result = render_check.check(coll, samples=samples)
+        mask = render_check.erode(rec.face_mask_view & rec.mask_view, 1)
+        ssim, psnr = masked_ssim(result.render, rec.image, mask), masked_psnr(result.render, rec.image, mask)
+        reference = face_descriptor(load_photo(path))
+        found = []
+        for yaw in (0.0, -30.0, 30.0):
+            render, _ = render_check.render_collection(coll, samples=samples, size=512, yaw_deg=yaw)
+            d = face_descriptor(render)
+            found.append("no face" if d is None or reference is None else f"{distance(d, reference):.3f}")
+        print(f"  {name}: SSIM {ssim:.3f} (target >= 0.85), PSNR {psnr:.2f} dB (target >= 26); "
+              f"dlib distance front / -30 / +30 deg: {' / '.join(found)} (same person < {SAME_PERSON})")
+
+
 def real_photos() -> list[tuple[str, str]]:
     """(name, path) of the real test photos: samples/ and the public-domain copies in packages."""
     import matplotlib.cbook
@@ -110,9 +137,7 @@ def main(argv=None) -> None:
     model = load_model(args.weights)
     print(f"model: {model.model_id} {model.version}")
     if not args.skip_blender:
-        from scripts_measure_blender import blender_section  # noqa: PLC0415 (a sibling file)
-
-        blender_section(real_photos(), args.samples, masked_ssim, masked_psnr)
+        blender_section(real_photos(), args.samples)
     syn = synthetic_section(model, args.synthetic, 128)
     print(f"held-out synthetic ({args.synthetic} collections x 6 photos, difficulty 0.6, photo 0 left out):")
     print(f"  texture vs ground-truth albedo (per-channel gain), face: PSNR "
