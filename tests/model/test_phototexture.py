@@ -1,0 +1,131 @@
+"""The photo texture: projection through depth and view, de-lighting, blending, completion; the
+surface (destriping) and the artist-ready mesh; the held-out-photo API."""
+
+import numpy as np
+import pytest
+import torch
+
+from lap_model import surface
+from lap_model.data.face_prior import canonical_face_mask
+from lap_model.errors import ConfigError
+from lap_model.mesh import face_mesh
+from lap_model.phototexture import blend, render_photo
+from lap_model.reconstruct import load_model, prepare_photo, reconstruct
+from lap_model.results import Light, View
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model()
+
+
+def dome(size, height=0.04):
+    v, u = np.mgrid[0:size, 0:size]
+    r2 = ((u - (size - 1) / 2) ** 2 + (v - (size - 1) / 2) ** 2) / (size / 3) ** 2
+    return (1.0 - height * np.exp(-r2 / 2)).astype(np.float32)
+
+
+def test_destripe_removes_the_decoders_period_two_pattern_and_keeps_the_shape():
+    base = dome(128)
+    stripes = 2e-4 * np.cos(np.pi * np.arange(128) / 2)[None, :]  # period 4 at 128 = period 2 at 64 px
+    cleaned = surface.destripe(base + stripes)
+    inner = slice(8, -8)
+    assert np.abs(cleaned - surface.destripe(base))[inner, inner].max() < 2e-6  # the pattern is gone
+    assert np.abs(cleaned - base)[inner, inner].max() < 5e-5  # the dome (4e-2 high) stays
+    assert np.abs((base + stripes) - base)[inner, inner].max() > 1.9e-4
+
+
+def test_push_pull_fill_keeps_known_pixels_and_fills_smoothly():
+    values = np.full((64, 64), 2.0, np.float32)
+    weight = np.zeros((64, 64), np.float32)
+    weight[20:40, 20:40] = 1
+    values[~(weight > 0)] = 0
+    filled = surface.push_pull_fill(values, weight)
+    assert np.allclose(filled[20:40, 20:40], 2.0)
+    assert np.allclose(filled, 2.0, atol=1e-4)  # one constant known region extends as that constant
+
+
+def test_face_mesh_rim_lies_on_the_oval_and_the_closed_mesh_is_watertight():
+    import trimesh
+
+    face = canonical_face_mask(128)
+    mesh = face_mesh(dome(128), 10.0, face)
+    cx, cy, ax, ay = surface.face_oval(face)
+    uv = np.stack([mesh.uvs[:, 0] * 128 - 0.5, (1 - mesh.uvs[:, 1]) * 128 - 0.5], axis=-1)
+    r = np.sqrt(((uv[:, 0] - cx) / ax) ** 2 + ((uv[:, 1] - cy) / ay) ** 2)
+    rim = np.abs(r - 1) < 1e-4
+    assert r.max() < 1 + 1e-4 and rim.sum() > 100  # no vertex outside; a dense rim on the ellipse
+    assert mesh.feather[rim].max() < 1e-3 and mesh.feather.max() == 1.0
+    assert mesh.vertices.dtype == np.float32 and len(np.unique(np.round(mesh.vertices[:, 2], 7))) > 1000
+    closed = face_mesh(dome(128), 10.0, face, density=64, closed=True)
+    tm = trimesh.Trimesh(closed.vertices, np.concatenate([closed.quads[:, :3], closed.quads[:, [0, 2, 3]]]))
+    assert tm.is_watertight and tm.is_winding_consistent and tm.volume > 0
+    assert closed.grid_shape == (64, 64)
+
+
+def test_blend_of_one_photo_is_that_photo_and_two_photos_keep_the_best_detail():
+    rng = np.random.default_rng(0)
+    a = rng.uniform(0.2, 0.8, (64, 64, 3)).astype(np.float32)
+    w = np.ones((64, 64), np.float32)
+    out, total = blend.blend([a], [w])
+    assert np.allclose(out, a, atol=1e-5) and np.allclose(total, 1)
+    blurred = np.full_like(a, a.mean())
+    out, _ = blend.blend([a, blurred], [w, 0.5 * w])  # the sharp photo faces the texels best
+    assert np.corrcoef((out - out.mean()).ravel(), (a - a.mean()).ravel())[0, 1] > 0.95
+
+
+def test_equalise_brings_a_darker_photo_onto_the_reference():
+    a = np.full((32, 32, 3), 0.5, np.float32)
+    dark = a * np.array([0.6, 0.7, 0.8], np.float32)
+    w = np.ones((32, 32), np.float32)
+    _, fixed = blend.equalise([a, dark], [w, w], reference=0)
+    assert np.allclose(fixed, 0.5, atol=1e-4)
+
+
+def test_completion_mirrors_unseen_texels_then_falls_back():
+    albedo = np.zeros((32, 32, 3), np.float32)
+    albedo[:, :16] = [0.8, 0.4, 0.3]  # only the left half was seen
+    alpha = np.zeros((32, 32), np.float32)
+    alpha[:, :16] = 1
+    out, seen = blend.complete(albedo, alpha, np.full_like(albedo, 0.1), np.ones((32, 32), np.float32))
+    assert np.allclose(out[:, 16:], [0.8, 0.4, 0.3], atol=1e-4) and np.allclose(seen, 1)
+
+
+def test_texture_from_a_real_photo_reproduces_the_crop(model):
+    rec = reconstruct("samples/astronaut.png", resolution=128, model=model)
+    assert rec.texture_source == "photos" and rec.texture.shape == (512, 512, 3)
+    assert rec.texture_photos == (0,) and len(rec.views) == 1 and rec.views[0] == rec.view
+    image, covered = render_photo(rec.texture, rec.texture_normal, rec.depth, rec.face_mask, rec.light,
+                                  rec.view, rec.fov_deg, rec.rot_center_depth)
+    mask = rec.face_mask_view & covered
+    psnr = 10 * np.log10(1 / ((image - rec.image) ** 2).mean(-1)[mask].mean())
+    model_psnr = 10 * np.log10(1 / ((rec.rerender - rec.image) ** 2).mean(-1)[mask].mean())
+    assert psnr > 23 and psnr > model_psnr + 5, (psnr, model_psnr)
+
+
+def test_texture_options_model_size_and_exclude(model):
+    photo = prepare_photo("samples/grace_hopper.jpg", 128)
+    rec = reconstruct([photo, photo], resolution=128, model=model, texture="model", texture_size=256)
+    assert rec.texture_source == "model" and rec.texture.shape == (256, 256, 3)
+    left_out = reconstruct([photo, photo], resolution=128, model=model, texture_exclude=(0,))
+    assert left_out.texture_photos == (1,) and len(left_out.views) == 2
+    with pytest.raises(ConfigError, match="texture must be"):
+        reconstruct(photo, resolution=128, model=model, texture="paint")
+    with pytest.raises(ConfigError, match="texture_exclude"):
+        reconstruct(photo, resolution=128, model=model, texture_exclude=(3,))
+
+
+def test_render_photo_follows_the_view_and_light():
+    depth, face = dome(64), canonical_face_mask(64)
+    tex = np.full((128, 128, 3), 0.5, np.float32)
+    from lap_model.phototexture import make_surface
+
+    normal = make_surface(depth, face, 128, 10.0).normals
+    front = View((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    lit, mask = render_photo(tex, normal, depth, face, Light(1.0, 0.0, (0, 0, -1)), front, 10.0, 1.0)
+    assert np.allclose(lit[mask], 0.5, atol=1e-3) and mask.mean() > 0.9
+    turned, turned_mask = render_photo(tex, normal, depth, face, Light(0.2, 0.8, (0, 0, -1)),
+                                       View((0.0, 30.0, 0.0), (0.0, 0.0, 0.0)), 10.0, 1.0)
+    assert not np.array_equal(turned_mask, mask) and turned[turned_mask].mean() < 0.5
