@@ -17,7 +17,7 @@ import numpy as np
 
 from ..surface import push_pull_fill
 
-DETAIL_POWER = 8.0
+DETAIL_POWER = 8  # see _sharpen
 GAIN_RANGE = (0.5, 2.0)
 LOW_PASS_FRACTION = 1.0 / 64  # sigma of the low-pass, as a fraction of the texture size
 FEATHER_FRACTION = 1.0 / 128  # sigma of the coverage feathering
@@ -58,22 +58,33 @@ def equalise(albedos: list[np.ndarray], weights: list[np.ndarray], reference: in
     return out
 
 
+def _sharpen(weight: np.ndarray) -> np.ndarray:
+    """weight ** DETAIL_POWER (8) by repeated squaring: several times faster than ``**``."""
+    out = weight * weight
+    out *= out
+    out *= out
+    return out
+
+
 def blend(albedos: list[np.ndarray], weights: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """(albedo (T, T, 3), total weight (T, T)): weighted-mean low frequencies + best-facing detail."""
     size = albedos[0].shape[0]
     sigma = max(1.0, LOW_PASS_FRACTION * size)
-    total = np.sum(weights, axis=0)
-    mean = np.sum([a * w[..., None] for a, w in zip(albedos, weights, strict=True)], axis=0)
+    total = np.zeros_like(weights[0])
+    mean = np.zeros_like(albedos[0])
+    sharp_total = np.full_like(weights[0], 1e-30)
+    detail = np.zeros_like(albedos[0])
+    for a, w in zip(albedos, weights, strict=True):
+        total += w
+        mean += a * w[..., None]
+        sharp = _sharpen(w)
+        sharp_total += sharp
+        detail += (a - low_pass(a, w, sigma)) * sharp[..., None]
     mean /= np.maximum(total, 1e-8)[..., None]
-    low = low_pass(mean, total, sigma)
-    sharp = [w**DETAIL_POWER for w in weights]
-    sharp_total = np.maximum(np.sum(sharp, axis=0), 1e-30)
-    detail = np.zeros_like(low)
-    for a, w, s in zip(albedos, weights, sharp, strict=True):
-        detail += (a - low_pass(a, w, sigma)) * (s / sharp_total)[..., None]
-    return np.clip(low + detail, 0.0, 1.0).astype(np.float32), total.astype(np.float32)
-
-
+    out = low_pass(mean, total, sigma)
+    out += detail / sharp_total[..., None]
+    np.clip(out, 0.0, 1.0, out=out)
+    return out, total
 def coverage(total: np.ndarray) -> np.ndarray:
     """How fully each texel is seen, in [0, 1]: the total weight against ``FULL_WEIGHT`` (one photo
     facing the texel within about 55 deg), feathered so that the seams with the completed parts do not

@@ -66,7 +66,7 @@ def test_asset_folder_holds_every_file_readable(weights, astronaut_file, tmp_pat
     assert box["x1"] - box["x0"] == box["y1"] - box["y0"] and box["x0"] < 205 < 248 < box["x1"]
     assert len(params["light"]["direction"]) == 3 and len(params["view"]["rotation_deg"]) == 3
     albedo = cv2.imread(str(folder / "albedo.png"))
-    assert albedo.shape == (128, 128, 3)
+    assert albedo.shape == (512, 512, 3)  # the photo texture, 512 px by default
     depth16 = cv2.imread(str(folder / "depth.png"), cv2.IMREAD_UNCHANGED)
     assert depth16.dtype == np.uint16 and depth16.shape == (128, 128) and depth16.max() == 65535
     lo, hi = params["depth_png"]["min"], params["depth_png"]["max"]
@@ -83,10 +83,11 @@ def test_asset_folder_holds_every_file_readable(weights, astronaut_file, tmp_pat
     assert "map_Kd albedo.png" in mtl
     trimesh = pytest.importorskip("trimesh")
     mesh = trimesh.load(folder / "mesh.obj", process=False, force="mesh")
-    # the face prior cuts the hair and background margin away: only the face's grid vertices remain
+    # the mesh is cut along the face oval (lap_model.mesh.face_mesh): about the face prior's pixels
     from lap_model.data.face_prior import canonical_face_mask
 
-    assert len(mesh.vertices) == int(canonical_face_mask(128).sum()) and len(mesh.faces) > 0.9 * 2 * len(mesh.vertices)  # noqa: E501
+    prior = int(canonical_face_mask(128).sum())
+    assert 0.85 * prior < len(mesh.vertices) < 1.25 * prior and len(mesh.faces) > 0.9 * 2 * len(mesh.vertices)
     width = mesh.vertices[:, 0].max() - mesh.vertices[:, 0].min()
     assert 0.16 < width < 0.26  # the face (prior-masked) is about face_width = 0.2 across
     assert "astronaut.png -> " in capsys.readouterr().out
