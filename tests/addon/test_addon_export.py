@@ -72,12 +72,12 @@ def test_export_all_formats_and_reimport(coll, computed, tmp_path):
         binary[view.get("byteOffset", 0) : view.get("byteOffset", 0) + view["byteLength"]], np.uint8
     )
     decoded = cv2.imdecode(png, cv2.IMREAD_COLOR)
-    assert decoded.shape == (128, 128, 3)
+    assert decoded.shape == (512, 512, 3)  # the photo texture, 512 px by default
 
     # .obj + .mtl: the texture next to it, referenced by name
     mtl = (tmp_path / "face.mtl").read_text()
     assert "map_Kd face_albedo.png" in mtl
-    assert cv2.imread(str(tmp_path / "face_albedo.png")).shape == (128, 128, 3)
+    assert cv2.imread(str(tmp_path / "face_albedo.png")).shape == (512, 512, 3)
 
     # re-import each format into an empty file
     for fmt, load in (

@@ -43,9 +43,11 @@ def test_real_photo_meets_the_threshold_and_leaves_the_file_alone(prefs, astrona
     assert bpy.ops.lap.render_check(samples=16) == {"FINISHED"}
     assert datablock_names() == before
     assert bpy.context.scene.camera == scene_camera and bpy.context.scene.render.engine == engine
-    ssim = coll["lap_check_ssim"]
-    assert ssim >= render_check.SSIM_THRESHOLD, f"SSIM {ssim:.3f} against the model's re-rendering"
-    assert coll["lap_check_psnr"] > 15
+    # The material is the photo texture, de-lit: the render reproduces the photo (issue 10), not the
+    # model's blurred re-rendering.
+    ssim, psnr = coll["lap_check_photo_ssim"], coll["lap_check_photo_psnr"]
+    assert ssim >= render_check.PHOTO_SSIM_THRESHOLD, f"SSIM {ssim:.3f} against the photo"
+    assert psnr > 23, f"PSNR {psnr:.2f} dB against the photo"
 
 
 def test_check_reports_a_broken_collection(addon):
