@@ -91,7 +91,7 @@ def test_export_all_formats_and_reimport(coll, computed, tmp_path):
         assert len(meshes) == 1, fmt
         assert len(meshes[0].data.vertices) == n_verts, fmt
         np.testing.assert_allclose(_bbox(_world_verts(meshes[0])), _bbox(original), atol=1e-4, err_msg=fmt)
-        images = [i for i in bpy.data.images if i.size[0] == 128]
+        images = [i for i in bpy.data.images if i.size[0] == 512]
         assert images, f"{fmt}: the texture did not come back"
 
     # .blend: the collection with everything packed
