@@ -58,6 +58,10 @@ class MeshArrays:
     uvs: np.ndarray  # (V, 2) float32 in [0, 1], (0, 0) at the bottom-left of the albedo image
     grid_index: np.ndarray  # (V,) int64, index of each vertex in the flattened (rows, cols) grid
     grid_shape: tuple[int, int]
+    # face_mesh (the artist-ready mesh): per-vertex feather (1 inside the face, 0 on the oval rim; the
+    # back and sides of a closed mesh get 0) and the mesh units per model unit.
+    feather: np.ndarray | None = None  # (V,) float32
+    scale: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -95,3 +99,12 @@ class Reconstruction:
     prior_depth: np.ndarray | None = None  # (64, 64) float32, aggregated canonical prior depth (extended)
     prior_mask: np.ndarray | None = None  # (64, 64) bool, where the landmark mesh itself lies
     prior_found: np.ndarray | None = None  # (N,) bool, False for photos that fell back to the mean face
+    # The albedo texture (issue 10): from the photos (default) or the network's a_t, upsampled.  Its UV
+    # space is the canonical frame at any size T (texel i covers canonical R-pixels [i R/T, (i+1) R/T)).
+    texture: np.ndarray | None = None  # (T, T, 3) float32 in [0, 1], what albedo.png and the material show
+    texture_source: str = "model"  # "photos" | "model"
+    texture_coverage: np.ndarray | None = None  # (T, T) float32 in [0, 1], seen by a photo or its mirror
+    texture_normal: np.ndarray | None = None  # (G, G, 3) float32 surface normals, G = min(T, 2R)
+    texture_photos: tuple[int, ...] = ()  # the photos the texture was made from (texture_exclude left out)
+    views: tuple[View, ...] = ()  # every photo's predicted view (held-out photos included)
+    lights: tuple[Light, ...] = ()  # every photo's predicted light

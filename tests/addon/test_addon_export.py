@@ -72,12 +72,12 @@ def test_export_all_formats_and_reimport(coll, computed, tmp_path):
         binary[view.get("byteOffset", 0) : view.get("byteOffset", 0) + view["byteLength"]], np.uint8
     )
     decoded = cv2.imdecode(png, cv2.IMREAD_COLOR)
-    assert decoded.shape == (128, 128, 3)
+    assert decoded.shape == (512, 512, 3)  # the photo texture, 512 px by default
 
     # .obj + .mtl: the texture next to it, referenced by name
     mtl = (tmp_path / "face.mtl").read_text()
     assert "map_Kd face_albedo.png" in mtl
-    assert cv2.imread(str(tmp_path / "face_albedo.png")).shape == (128, 128, 3)
+    assert cv2.imread(str(tmp_path / "face_albedo.png")).shape == (512, 512, 3)
 
     # re-import each format into an empty file
     for fmt, load in (
@@ -91,7 +91,7 @@ def test_export_all_formats_and_reimport(coll, computed, tmp_path):
         assert len(meshes) == 1, fmt
         assert len(meshes[0].data.vertices) == n_verts, fmt
         np.testing.assert_allclose(_bbox(_world_verts(meshes[0])), _bbox(original), atol=1e-4, err_msg=fmt)
-        images = [i for i in bpy.data.images if i.size[0] == 128]
+        images = [i for i in bpy.data.images if i.size[0] == 512]
         assert images, f"{fmt}: the texture did not come back"
 
     # .blend: the collection with everything packed
