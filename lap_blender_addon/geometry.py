@@ -1,6 +1,7 @@
 """The model's camera convention turned into Blender's, in plain numpy (no bpy: unit-testable anywhere).
 
-Model (``lap_model.results``): camera at the origin looking down +Z, x right, y down.  The canonical
+Model (:mod:`lap_model.camera`, whose pinhole, rotation and view transform this module uses): camera at the
+origin looking down +Z, x right, y down.  The canonical
 depth and albedo live in the canonical camera's frame; the view maps a canonical point ``p`` to the
 target photo's camera as ``p' = R (p - o) + o + T`` with ``R = Rz Ry Rx`` and ``o = (0, 0, rot_center)``.
 The light direction is in the canonical frame and points from the surface to the light.
@@ -24,25 +25,10 @@ import math
 
 import numpy as np
 
+from lap_model import camera
+
 M_MODEL_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 F_BLENDER_CAMERA = np.diag([1.0, -1.0, -1.0])
-
-
-def euler_to_rotation(rotation_deg) -> np.ndarray:
-    """R = Rz @ Ry @ Rx for (pitch about x, yaw about y, roll about z) in degrees (View.rotation_deg)."""
-    ax, ay, az = np.radians(np.asarray(rotation_deg, dtype=np.float64))
-    cx, sx, cy, sy, cz, sz = (
-        math.cos(ax),
-        math.sin(ax),
-        math.cos(ay),
-        math.sin(ay),
-        math.cos(az),
-        math.sin(az),
-    )
-    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return rz @ ry @ rx
 
 
 def model_to_world(points, rot_center: float) -> np.ndarray:
@@ -66,7 +52,7 @@ def camera_matrix_world(rotation_deg, translation, rot_center: float, scale: flo
 
     ``translation`` and ``rot_center`` are in model units; ``scale`` is the mesh's scale (mesh units per
     model unit)."""
-    r = euler_to_rotation(rotation_deg)
+    r = camera.rotation_matrix(rotation_deg)
     o = np.array([0.0, 0.0, rot_center]) * scale
     t = np.asarray(translation, dtype=np.float64) * scale
     out = np.eye(4)
@@ -84,30 +70,14 @@ def blender_fov(fov_deg: float, size: int) -> float:
     return 2.0 * math.atan(half)
 
 
-def back_project(depth: np.ndarray, fov_deg: float) -> np.ndarray:
-    """(R, R) depth -> (R, R, 3) camera points ((u - c) z / f, (v - c) z / f, z) (results.py convention)."""
-    size = depth.shape[0]
-    c = (size - 1) / 2.0
-    f = (size - 1) / (2.0 * math.tan(math.radians(fov_deg) / 2.0))
-    v, u = np.mgrid[0:size, 0:size].astype(np.float64)
-    z = depth.astype(np.float64)
-    return np.stack([(u - c) / f * z, (v - c) / f * z, z], axis=-1)
-
-
 def project_to_view(
     points: np.ndarray, rotation_deg, translation, rot_center: float, fov_deg: float, size: int
 ):
     """Canonical points (model units) -> pixel coordinates (u, v) and depth in the target view."""
-    r = euler_to_rotation(rotation_deg)
-    o = np.array([0.0, 0.0, rot_center])
-    moved = (points - o) @ r.T + o + np.asarray(translation, dtype=np.float64)
-    c = (size - 1) / 2.0
-    f = (size - 1) / (2.0 * math.tan(math.radians(fov_deg) / 2.0))
-    z = moved[..., 2]
+    moved = camera.view_transform(points, rotation_deg, translation, rot_center)
     with np.errstate(divide="ignore", invalid="ignore"):
-        u = moved[..., 0] / z * f + c
-        v = moved[..., 1] / z * f + c
-    return u, v, z
+        uv = camera.project(moved, size, fov_deg)
+    return uv[..., 0], uv[..., 1], moved[..., 2]
 
 
 def canonical_mask(
@@ -118,7 +88,7 @@ def canonical_mask(
     depth = np.asarray(depth, dtype=np.float64)
     size = depth.shape[0]
     valid = np.isfinite(depth) & (depth > 0)
-    points = back_project(np.where(valid, depth, 1.0), fov_deg)
+    points = camera.back_project(np.where(valid, depth, 1.0), fov_deg)
     u, v, z = project_to_view(points, rotation_deg, translation, rot_center, fov_deg, mask_view.shape[0])
     ui, vi = np.rint(u), np.rint(v)
     inside = valid & (z > 0) & np.isfinite(ui) & np.isfinite(vi)
@@ -158,7 +128,7 @@ def tangent_normal_map(depth: np.ndarray, normals: np.ndarray, fov_deg: float, s
         csum = np.pad(csum, ((1, 0), (1, 0)))
         base = (csum[k:, k:] - csum[:-k, k:] - csum[k:, :-k] + csum[:-k, :-k]) / (k * k)
         base = base[:size, :size]
-    points = back_project(base, fov_deg)
+    points = camera.back_project(base, fov_deg)
     du = np.gradient(points, axis=1)  # towards image right
     dv = -np.gradient(points, axis=0)  # towards image up (UV +V)
     n = np.cross(du, dv)  # towards the camera (negative z), like the model's normals

@@ -10,17 +10,18 @@
   images in [0, 1], over the face region when a mask is given.
 
 Depth maps are (B, H, W) with NaN where there is no face; masks are (B, H, W) bool (or 0/1).
-The camera is the pinhole of :mod:`lap_model.results`: ``f = (S - 1) / (2 tan(fov / 2))``,
+The camera is the pinhole of :mod:`lap_model.camera`: ``f = (S - 1) / (2 tan(fov / 2))``,
 ``c = (S - 1) / 2``, a pixel (u, v) at depth z is ``((u - c) / f * z, (v - c) / f * z, z)``.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 
 import torch
 import torch.nn.functional as F
+
+from .camera import focal_length, principal_point
 
 SIDE_TABLE_UNIT = 1e-2  # tables report SIDE / SIDE_TABLE_UNIT
 SSIM_WINDOW = 11
@@ -118,17 +119,12 @@ def side(pred_depth: torch.Tensor, gt_depth: torch.Tensor, mask: torch.Tensor) -
     return var.sqrt()
 
 
-def pinhole_focal(size: int, fov_deg: float) -> float:
-    """Focal length in pixels of the results.py camera: (S - 1) / (2 tan(fov / 2))."""
-    return (size - 1) / (2.0 * math.tan(math.radians(fov_deg) / 2.0))
-
-
 def depth_to_points(depth: torch.Tensor, fov_deg: float) -> torch.Tensor:
     """Back-project depth (B, S, S) to camera-space points (B, S, S, 3) with the results.py pinhole."""
     if depth.dim() != 3 or depth.shape[1] != depth.shape[2]:
         raise ValueError(f"depth must be (B, S, S) (square), not {tuple(depth.shape)}")
     s = depth.shape[-1]
-    f, c = pinhole_focal(s, fov_deg), (s - 1) / 2.0
+    f, c = focal_length(s, fov_deg), principal_point(s)
     idx = torch.arange(s, dtype=depth.dtype, device=depth.device)
     x = ((idx - c) / f)[None, None, :] * depth  # u runs along columns
     y = ((idx - c) / f)[None, :, None] * depth  # v runs along rows

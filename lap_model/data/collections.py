@@ -180,8 +180,8 @@ def regions_from_landmarks(points: np.ndarray, size: int) -> np.ndarray:
 @cache
 def template_landmarks() -> np.ndarray:
     """(468, 2) the template face's landmarks in the canonical framing, in [0, 1] crop coordinates."""
+    from ..camera import project
     from .head import head_template, template_to_camera
-    from .render import project
     from .synthetic import frame_identity
 
     positions = head_template().positions

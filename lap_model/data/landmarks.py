@@ -8,6 +8,8 @@ is what ``collections.py`` uses to cut region masks from real photos.
 
 from __future__ import annotations
 
+from ..camera import FRAMING_OVAL_LANDMARKS
+
 NUM_VERTICES = 468
 
 # Eye openings, ordered around the loop: upper lid from the outer to the inner corner, then the
@@ -39,8 +41,7 @@ NOSE_BRIDGE_TOP = 168
 NOSE_BASE = 2
 CHIN = 152
 FOREHEAD_TOP = 10
-RIGHT_CHEEK_EDGE = 234  # the widest points of the mesh: these define the framing width
-LEFT_CHEEK_EDGE = 454
+RIGHT_CHEEK_EDGE, LEFT_CHEEK_EDGE = FRAMING_OVAL_LANDMARKS  # the widest points: they define the framing width
 MOUTH_RIGHT_CORNER = 61
 MOUTH_LEFT_CORNER = 291
 

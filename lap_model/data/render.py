@@ -1,10 +1,7 @@
 """Image formation of the synthetic photos, and their ground truth.
 
-Camera: the pinhole of ``lap_model.results`` (fov 10 deg, +Z forward, x right, y down; pixel (u, v)
-at depth z is ((u - c) z / f, (v - c) z / f, z), f = (S - 1) / (2 tan 5 deg), c = (S - 1) / 2).
-Pose: p' = R (p - o) + o + T with o = (0, 0, 1) and R = Rz(roll) Ry(yaw) Rx(pitch), the convention of
-``lap_model.renderer.camera`` (positive yaw turns the nose toward image left, positive pitch toward
-image bottom).
+Camera and pose: those of :mod:`lap_model.camera` (fov 10 deg, +Z forward, x right, y down;
+p' = R (p - o) + o + T with o = (0, 0, 1) and R = Rz(roll) Ry(yaw) Rx(pitch)).
 
 Colour = albedo x (ambient x AO + diffuse x max(0, n.l) x shadow x sqrt(AO)) x light colour
 + Blinn-Phong highlight.  The first factor is the Lambertian model LAP fits; ambient occlusion,
@@ -13,20 +10,18 @@ soft cast shadows (a shadow map), the highlight and the light's colour are what 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cache
 
 import cv2
 import numpy as np
 
+from ..camera import pixels_to_points, project
 from . import landmarks as lm
 from .head import MATERIAL_EYE, head_template
 from .raster import Fragments, box_downsample, rasterize
 from .texture import REGION_BACKGROUND
 
-FOV_DEG = 10.0
-ROT_CENTRE = np.array([0.0, 0.0, 1.0])
 SHADOW_MAP_SIZE = 48
 SHADOW_NORMAL_OFFSET = 1.5  # shadow-map texels
 SHADOW_BIAS = 0.004  # model units (~4 mm on a real head): keeps lit surfaces from shadowing themselves
@@ -54,33 +49,6 @@ class SurfaceLook:
     textures: np.ndarray  # (3, T, T, 4) float32: albedo RGB and gloss, per material
     labels: np.ndarray  # (3, T, T) uint8 region labels
     ambient_occlusion: np.ndarray  # (G,)
-
-
-# ---------------------------------------------------------------------------------------------
-# Camera
-
-
-def focal_length(size: int) -> float:
-    return (size - 1) / (2 * math.tan(math.radians(FOV_DEG) / 2))
-
-
-def project(points: np.ndarray, size: int) -> np.ndarray:
-    """(N, 3) camera points -> (N, 2) pixel-centre coordinates (u, v)."""
-    return points[:, :2] / points[:, 2:3] * focal_length(size) + (size - 1) / 2
-
-
-def rotation_matrix(rotation_deg) -> np.ndarray:
-    """R = Rz(roll) @ Ry(yaw) @ Rx(pitch) for angles (pitch, yaw, roll) in degrees."""
-    a, b, g = np.radians(np.asarray(rotation_deg, np.float64))
-    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
-    ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
-    rz = np.array([[np.cos(g), -np.sin(g), 0], [np.sin(g), np.cos(g), 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
-def view_transform(points: np.ndarray, rotation_deg, translation) -> np.ndarray:
-    """Canonical -> photo view: p' = R (p - o) + o + T with o = (0, 0, 1)."""
-    return (points - ROT_CENTRE) @ rotation_matrix(rotation_deg).T + ROT_CENTRE + np.asarray(translation)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -204,11 +172,9 @@ def nearest_label(labels: np.ndarray, material: np.ndarray, uv: np.ndarray) -> n
 def sample_points(surf: Surface, size: int, subsamples: int) -> np.ndarray:
     """Camera-space points of the covered samples, from their depth and pixel rays."""
     rows, cols = np.divmod(surf.where, size * subsamples)
-    c, f = (size - 1) / 2, focal_length(size)
     u = (cols + 0.5) / subsamples - 0.5
     v = (rows + 0.5) / subsamples - 0.5
-    z = surf.depth
-    return np.stack([(u - c) / f * z, (v - c) / f * z, z], axis=1)
+    return pixels_to_points(np.stack([u, v], axis=1), surf.depth, size)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -11,9 +11,10 @@ drawn before ``difficulty`` scales them, so raising the difficulty widens the sa
 and light rather than giving a different photo.
 
 Geometry and framing are documented in docs/data.md; in short: the pinhole camera of
-``lap_model.results`` (fov 10 deg), the face about 1 unit away (nose tip ~0.93, cheeks ~1.02), and in
-the canonical view the face oval (MediaPipe landmarks 234 to 454) spans ``FRAMING_OVAL_WIDTH`` of the
-image width, centred, with the eyes at ``FRAMING_EYE_HEIGHT`` of the height.
+:mod:`lap_model.camera` (fov 10 deg), the face about 1 unit away (nose tip ~0.93, cheeks ~1.02), and in
+the canonical view the face oval (MediaPipe landmarks 234 to 454) spans ``camera.FRAMING_OVAL_WIDTH`` of
+the image width, centred, with the eyes at ``camera.FRAMING_EYE_HEIGHT`` of the height.  Outside the
+face, consumers fill depth maps with ``camera.BORDER_DEPTH`` (1.05, the renderer's border depth).
 """
 
 from __future__ import annotations
@@ -25,29 +26,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..camera import FRAMING_EYE_HEIGHT, FRAMING_OVAL_WIDTH, tan_half_fov, view_transform
 from ..config import SyntheticConfig
 from ..errors import ConfigError
 from . import landmarks as lm
 from .deform import NEUTRAL, Expression, apply_expression, sample_identity_shape
 from .head import MATERIAL_SKIN, head_template, template_to_camera
-from .render import (
-    FOV_DEG,
-    Lighting,
-    SurfaceLook,
-    ambient_occlusion,
-    eye_pixels,
-    render_head,
-    vertex_normals,
-    view_transform,
-)
+from .render import Lighting, SurfaceLook, ambient_occlusion, eye_pixels, render_head, vertex_normals
 from .scene import background, camera_effects, occluders
 from .texture import REGION_BACKGROUND, Appearance, build_textures, hair_coverage
 
 FACE_DEPTH = 1.0  # depth of the template's z = 0 plane (through the cheeks, just in front of the ears)
-FRAMING_OVAL_WIDTH = 0.75  # of the image width (pixel-centre span S - 1), landmarks 234 .. 454
-FRAMING_EYE_HEIGHT = 0.40  # eye midpoint, from the top, as a fraction of S - 1
 SUPPORTED_SIZES = (64, 128)
-CANONICAL_BORDER_DEPTH = 1.05  # what docs/data.md tells consumers to fill outside the face with
 TEXTURE_SCALE = 4  # texture side = TEXTURE_SCALE x image size
 
 
@@ -124,7 +114,7 @@ class Collection:
 
 def frame_identity(positions: np.ndarray) -> tuple[float, np.ndarray]:
     """Scale and offset that put a neutral head into the canonical framing (module docstring)."""
-    half_tan = math.tan(math.radians(FOV_DEG) / 2)
+    half_tan = tan_half_fov()
     width_target = FRAMING_OVAL_WIDTH * 2 * half_tan  # in tan units: u_n = x / z
     eye_target = (FRAMING_EYE_HEIGHT - 0.5) * 2 * half_tan
     a, b = positions[lm.RIGHT_CHEEK_EDGE], positions[lm.LEFT_CHEEK_EDGE]
@@ -165,7 +155,7 @@ def sample_photo_params(rng: dict[str, np.random.Generator], difficulty: float) 
     d = float(np.clip(difficulty, 0.0, 1.0))
     pose_u = rng["pose"].uniform(-1, 1, 6)
     rotation = pose_u[:3] * np.array([5 + 20 * d, 15 + 45 * d, 3 + 12 * d])
-    half_frame = math.tan(math.radians(FOV_DEG) / 2)
+    half_frame = tan_half_fov()
     translation = pose_u[3:] * np.array([half_frame * (0.03 + 0.05 * d)] * 2 + [0.02 + 0.04 * d])
 
     light_u = rng["light"].uniform(0, 1, 12)

@@ -1,4 +1,8 @@
-"""Pinhole camera and rigid viewpoint transforms (Unsup3D's camera, in the convention of ``results.py``).
+"""Pinhole camera and rigid viewpoint transforms in torch: the differentiable twin of :mod:`lap_model.camera`.
+
+The focal length and the principal point are the numpy camera's own (re-exported here); the rotation
+and the transforms are written again in torch, batched and differentiable, and tests/model/test_camera.py
+checks that the two agree.
 
 Camera space: +Z looks forward (away from the camera), +X is image right, +Y is image down.  A square image of
 ``size`` pixels has focal length f = (size - 1) / (2 tan(fov / 2)) and centre c = (size - 1) / 2, so pixel
@@ -15,17 +19,8 @@ import math
 import torch
 from torch import Tensor
 
+from ..camera import focal_length, principal_point
 from ..config import RendererConfig
-
-
-def focal_length(size: int, fov_deg: float) -> float:
-    """Focal length in pixels of a ``size`` x ``size`` image with full field of view ``fov_deg``."""
-    return (size - 1) / (2.0 * math.tan(math.radians(fov_deg) / 2.0))
-
-
-def principal_point(size: int) -> float:
-    """Image centre in pixel-centre coordinates: (size - 1) / 2 on both axes."""
-    return (size - 1) / 2.0
 
 
 def intrinsics(size: int, fov_deg: float, dtype: torch.dtype | None = None, device=None) -> Tensor:

@@ -13,17 +13,6 @@ from lap_blender_addon import geometry
 CASES = [((0, 0, 0), (0, 0, 0)), ((10, -25, 5), (0.03, -0.02, 0.0)), ((-30, 40, -12), (-0.05, 0.04, 0.01))]
 
 
-def test_rotation_matches_the_model_renderer():
-    import torch
-
-    from lap_model.renderer.camera import euler_to_rotation
-
-    for angles, _ in CASES:
-        ours = geometry.euler_to_rotation(angles)
-        theirs = euler_to_rotation(torch.tensor(np.radians([angles]), dtype=torch.float64))[0].numpy()
-        np.testing.assert_allclose(ours, theirs, atol=1e-12)
-
-
 def test_world_frame_is_a_proper_rotation_face_looks_along_minus_y():
     m = geometry.M_MODEL_TO_WORLD
     assert np.isclose(np.linalg.det(m), 1.0)

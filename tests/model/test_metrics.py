@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
 from lap_model import metrics as M
+from lap_model.camera import focal_length
 
 FOV = 10.0
 
@@ -30,7 +31,7 @@ def _face_depth(s=32, seed=0) -> torch.Tensor:
 
 def _plane_depth(s: int, a: float, b: float, z0: float = 1.0) -> torch.Tensor:
     """Depth (1, s, s) of the plane z = z0 + a x + b y seen by the results.py pinhole."""
-    f, c = M.pinhole_focal(s, FOV), (s - 1) / 2
+    f, c = focal_length(s, FOV), (s - 1) / 2
     idx = torch.arange(s, dtype=torch.float64)
     return (z0 / (1 - a * (idx[None, :] - c) / f - b * (idx[:, None] - c) / f))[None]
 
