@@ -1,6 +1,7 @@
-"""Command-line entry points.  Each ``<name>_main(argv=None) -> int`` is one console script and
-imports what it needs inside itself, so ``lap-reconstruct --help`` never pays for another command's
-imports.  ``python -m lap_model.cli <name> ...`` dispatches to ``<name>_main``.
+"""Command-line entry points: the home of every console script (``lap-reconstruct``, ``lap-train``,
+``lap-eval``).  Each ``<name>_main(argv=None) -> int`` is one console script and imports what it needs
+inside itself, so ``lap-reconstruct --help`` never pays for another command's imports.
+``python -m lap_model.cli <name> ...`` dispatches to ``<name>_main``.
 
 Errors reach the user as one line, ``error: <file>: <problem>``, never as a traceback (set
 ``LAP_DEBUG=1`` to see one).
@@ -11,36 +12,26 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 
 EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE = 0, 1, 2
 
 
 class ProgressBar:
-    """A plain text bar on stderr: redrawn in place on a terminal; on a pipe or log, one line per 10%."""
-
-    WIDTH = 30
+    """A reconstruction's ``progress(fraction, message)`` callback drawn as a tqdm bar on stderr."""
 
     def __init__(self, stream=None, enabled: bool = True):
-        self.stream = stream or sys.stderr
-        self.enabled = enabled
-        self.interactive = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.last_decile = -1
-        self.started = time.perf_counter()
+        from tqdm import tqdm
+
+        self.bar = tqdm(
+            total=100, file=stream or sys.stderr, disable=not enabled, leave=True,
+            bar_format="{percentage:3.0f}% {desc} |{bar}| {elapsed}",
+        )  # fmt: skip
 
     def __call__(self, fraction: float, message: str) -> None:
-        if not self.enabled:
-            return
-        filled = int(round(fraction * self.WIDTH))
-        bar = "#" * filled + "." * (self.WIDTH - filled)
-        line = f"[{bar}] {fraction * 100:3.0f}% {message} ({time.perf_counter() - self.started:.1f}s)"
-        if self.interactive:
-            end = "\n" if fraction >= 1.0 else ""
-            self.stream.write(f"\r{line[:110]:110s}{end}")
-        elif int(fraction * 10) > self.last_decile:
-            self.last_decile = int(fraction * 10)
-            self.stream.write(line + "\n")
-        self.stream.flush()
+        self.bar.set_description_str(message, refresh=False)
+        self.bar.update(max(0.0, min(fraction, 1.0) * 100 - self.bar.n))
+        if fraction >= 1.0:
+            self.bar.close()
 
 
 def _error(message: str) -> None:
@@ -159,6 +150,24 @@ def reconstruct_main(argv: list[str] | None = None) -> int:
     [--overwrite] [--weights PATH]``.  Exit status 0 only when every photo succeeded."""
     args = _reconstruct_parser().parse_args(argv)
     return _run_guarded(_reconstruct_run, args)
+
+
+# ---------------------------------------------------------------------------------------------------
+# lap-train, lap-eval: their parsers and runs live beside the code they drive
+
+
+def train_main(argv: list[str] | None = None) -> int:
+    """``lap-train``: see ``lap-train --help`` (:func:`lap_model.train.main`)."""
+    from .train import main as run
+
+    return run(argv)
+
+
+def eval_main(argv: list[str] | None = None) -> int:
+    """``lap-eval``: see ``lap-eval --help`` (:func:`lap_model.evaluate.main`)."""
+    from .evaluate import main as run
+
+    return run(argv)
 
 
 # ---------------------------------------------------------------------------------------------------
