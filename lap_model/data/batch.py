@@ -28,12 +28,6 @@ from __future__ import annotations
 
 import numpy as np
 
-BATCH_KEYS = (
-    "photos", "set_mask", "depth_view", "normals", "mask", "regions", "occluded", "canonical_depth",
-    "canonical_albedo", "canonical_mask", "poses", "translations", "light_ambient", "light_diffuse",
-    "light_direction", "identity", "difficulty",
-)  # fmt: skip
-
 
 def as_generator(rng) -> np.random.Generator:
     if isinstance(rng, np.random.Generator):

@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import LapError
-from .batch import as_generator, draw_set_sizes
+from .batch import as_generator, collate, draw_set_sizes
+from .synthetic import Collection
 
 POOL_VERSION = 1  # bump when the generator's pixels change
 
@@ -35,6 +36,10 @@ def _float_to_unit8(x: np.ndarray) -> np.ndarray:
 
 
 class SyntheticPool:
+    """Pre-rendered synthetic collections on disk (module docstring).  The trainer does not use it (its
+    pool is :class:`lap_model.pool.GrowingPool`, which renders a few identities per step); it serves the
+    speed measurement (:mod:`lap_model.data.speed`), the tests and anyone who wants a fixed data set."""
+
     def __init__(self, faces, cache_dir, identities: int = 500, photos_per_identity: int = 6,
                  levels=(0.0, 0.5, 1.0), heldout: bool = False):  # fmt: skip
         if identities < 1 or photos_per_identity < 1 or not levels:
@@ -176,59 +181,38 @@ class SyntheticPool:
     def sample_batch(
         self, batch_identities: int, set_size_range=(1, 6), difficulty: float = 0.0, rng=None
     ) -> dict:
-        """A batch (keys of :mod:`lap_model.data.batch`) from the pool; sets larger than the pool's
-        ``photos_per_identity`` are cut to it."""
-        import torch
-
+        """A batch (keys of :mod:`lap_model.data.batch`, built by its ``collate``) from the pool; sets
+        larger than the pool's ``photos_per_identity`` are cut to it."""
         if self._arrays is None:
             if not self.complete:
                 raise LapError(f"{self.dir}: the synthetic pool is not built yet; call build() first")
             self._arrays = self._open("r")
-        a = self._arrays
         rng = as_generator(rng)
         sizes = np.minimum(draw_set_sizes(rng, batch_identities, set_size_range), self.photos)
         ks = rng.integers(0, self.identities, batch_identities)
         levels = [self._level_for(rng, difficulty) for _ in range(batch_identities)]
-        nmax, s = int(sizes.max()), self.faces.size
         photo_ids = [np.sort(rng.choice(self.photos, n, replace=False)) for n in sizes]
-        out = {
-            "photos": np.zeros((batch_identities, nmax, 3, s, s), np.float32),
-            "set_mask": np.zeros((batch_identities, nmax), bool),
-            "depth_view": np.full((batch_identities, nmax, s, s), np.nan, np.float32),
-            "normals": np.full((batch_identities, nmax, 3, s, s), np.nan, np.float32),
-            "mask": np.zeros((batch_identities, nmax, s, s), bool),
-            "regions": np.zeros((batch_identities, nmax, s, s), np.uint8),
-            "occluded": np.zeros((batch_identities, nmax, s, s), bool),
-            "canonical_depth": np.asarray(a["canonical_depth"][ks], np.float32),
-            "canonical_albedo": a["canonical_albedo"][ks].transpose(0, 3, 1, 2).astype(np.float32) / 255,
-            "canonical_mask": np.asarray(a["canonical_mask"][ks]),
-            "poses": np.zeros((batch_identities, nmax, 3), np.float32),
-            "translations": np.zeros((batch_identities, nmax, 3), np.float32),
-            "light_ambient": np.zeros((batch_identities, nmax), np.float32),
-            "light_diffuse": np.zeros((batch_identities, nmax), np.float32),
-            "light_direction": np.zeros((batch_identities, nmax, 3), np.float32),
-            "identity": (self.first_index + ks).astype(np.int64),
-            "difficulty": np.array([self.levels[lv] for lv in levels], np.float32),
-        }
-        for b, (k, lv, ids) in enumerate(zip(ks, levels, photo_ids, strict=True)):
-            n = len(ids)
-            flags = a["flags"][lv, k, ids]
-            mask = (flags & 1).astype(bool)
-            out["photos"][b, :n] = (
-                a["images"][lv, k, ids].transpose(0, 3, 1, 2).astype(np.float32) / 127.5 - 1
-            )
-            out["set_mask"][b, :n] = True
-            out["depth_view"][b, :n] = a["depth"][lv, k, ids]
-            normals = a["normals"][lv, k, ids].astype(np.float32) / 127
-            normals /= np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-6)
-            normals[~mask] = np.nan
-            out["normals"][b, :n] = normals.transpose(0, 3, 1, 2)
-            out["mask"][b, :n] = mask
-            out["regions"][b, :n] = a["regions"][lv, k, ids]
-            out["occluded"][b, :n] = (flags & 2).astype(bool)
-            out["poses"][b, :n] = a["poses"][lv, k, ids]
-            out["translations"][b, :n] = a["translations"][lv, k, ids]
-            out["light_ambient"][b, :n] = a["ambient"][lv, k, ids]
-            out["light_diffuse"][b, :n] = a["diffuse"][lv, k, ids]
-            out["light_direction"][b, :n] = a["direction"][lv, k, ids]
-        return {key: torch.from_numpy(np.ascontiguousarray(v)) for key, v in out.items()}
+        return collate([self._collection(*args) for args in zip(ks, levels, photo_ids, strict=True)])
+
+    def _collection(self, k: int, level: int, ids: np.ndarray) -> Collection:
+        """The stored photos ``ids`` of pool identity ``k`` at level ``level``, as a Collection.
+
+        The pool stores no expressions: they are NaN."""
+        a, at = self._arrays, (level, k, ids)
+        flags = a["flags"][at]
+        mask = (flags & 1).astype(bool)
+        normals = a["normals"][at].astype(np.float32) / 127
+        normals /= np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-6)
+        normals[~mask] = np.nan
+        return Collection(
+            identity_index=self.first_index + int(k), photo_ids=np.asarray(ids, np.int64),
+            difficulty=self.levels[level], images=a["images"][at].astype(np.float32) / 255,
+            depth_view=a["depth"][at].astype(np.float32), normals=normals, mask=mask,
+            regions=a["regions"][at], occluded=(flags & 2).astype(bool),
+            canonical_depth=np.asarray(a["canonical_depth"][k], np.float32),
+            canonical_albedo=a["canonical_albedo"][k].astype(np.float32) / 255,
+            canonical_mask=np.asarray(a["canonical_mask"][k]),
+            poses=a["poses"][at], translations=a["translations"][at],
+            lights={name: a[name][at] for name in ("ambient", "diffuse", "direction")},
+            expressions=np.full((len(ids), 5), np.nan, np.float32),
+        )  # fmt: skip
