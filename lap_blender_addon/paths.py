@@ -1,6 +1,6 @@
 """Where the add-on may write: never into its own folder (extensions are replaced on upgrade and may be
 read-only), but into Blender's per-extension user directory, or a temporary folder when LAP Face runs
-from a checkout rather than as an installed extension."""
+from a checkout rather than as an installed extension.  Also which files count as photos."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import tempfile
 import bpy
 
 PACKAGE = __package__
+IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")  # what counts as a photo
 
 
 def user_dir(sub: str) -> str:

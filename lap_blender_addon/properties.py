@@ -19,6 +19,8 @@ from bpy.props import (
     StringProperty,
 )
 
+from .preferences import DEVICE_ITEMS
+
 RESOLUTION_ITEMS = (
     ("64", "64 px", "64 x 64 maps: fastest"),
     ("128", "128 px", "128 x 128 maps: the default"),
@@ -33,11 +35,9 @@ DENSITY_ITEMS = (
     ("QUARTER", "Quarter", "One vertex per 4 x 4 depth pixels"),
 )
 
-DEVICE_ITEMS = (
+SCENE_DEVICE_ITEMS = (
     ("DEFAULT", "Preferences Default", "Use the device chosen in the add-on preferences"),
-    ("cpu", "CPU", "Run the model on the CPU (always available)"),
-    ("cuda", "CUDA GPU", "Run the model on an NVIDIA GPU (needs a CUDA build of PyTorch)"),
-    ("mps", "Apple GPU", "Run the model on Apple silicon (Metal)"),
+    *DEVICE_ITEMS,
 )
 
 
@@ -132,7 +132,7 @@ class LAP_PG_settings(bpy.types.PropertyGroup):
         default=True,
     )
     device: EnumProperty(
-        name="Device", description="Where the model runs", items=DEVICE_ITEMS, default="DEFAULT"
+        name="Device", description="Where the model runs", items=SCENE_DEVICE_ITEMS, default="DEFAULT"
     )
     normal_map: BoolProperty(
         name="Normal Map",

@@ -87,15 +87,16 @@ def request_from_settings(context, scene=None) -> Request:
 
 
 def check_device(device: str) -> None:
-    """SettingsError unless PyTorch can run on ``device``."""
+    """SettingsError unless PyTorch can run on ``device`` (:func:`lap_model.reconstruct.check_device`)."""
     if device == "cpu":
         return
-    import torch
+    from lap_model.errors import ConfigError
+    from lap_model.reconstruct import check_device as check_model_device
 
-    if device == "cuda" and not torch.cuda.is_available():
-        raise SettingsError("No CUDA GPU is usable by this Blender's PyTorch; set Device to CPU")
-    if device == "mps" and not (getattr(torch.backends, "mps", None) and torch.backends.mps.is_available()):
-        raise SettingsError("The Apple GPU (MPS) is not available here; set Device to CPU")
+    try:
+        check_model_device(device)
+    except ConfigError as exc:
+        raise SettingsError(f"{exc}; in Blender: set Device to CPU") from None
 
 
 def target_collection(context, name: str = "") -> bpy.types.Collection | None:

@@ -7,7 +7,7 @@ import os
 import bpy
 from bpy.props import BoolProperty, CollectionProperty, StringProperty
 
-IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+from ..paths import IMAGE_EXTENSIONS
 
 
 class LAP_OT_add_photos(bpy.types.Operator):

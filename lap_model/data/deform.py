@@ -17,7 +17,7 @@ from functools import cache
 import numpy as np
 
 from . import landmarks as lm
-from .head import HeadTemplate, head_template
+from .head import HeadTemplate, head_template, smoothstep
 
 COEFF_CLIP = 2.5
 SHAPE_VARIATION = 1.3  # a global gain on every sigma below, set by eye on contact sheets
@@ -33,11 +33,6 @@ class FieldBasis:
     names: tuple[str, ...]
     fields: np.ndarray  # (K, G, 3) template units per unit coefficient
     sigma: np.ndarray  # (K,) natural size of each coefficient
-
-
-def _smoothstep(x):
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3 - 2 * x)
 
 
 def _bump(p: np.ndarray, centre, sigma) -> np.ndarray:
@@ -58,7 +53,7 @@ def _vec(*components) -> np.ndarray:
 
 def _front(p: np.ndarray) -> np.ndarray:
     """1 on the face and the front of the skull, fading to 0 toward the back of the head."""
-    return _smoothstep((p[:, 2] + 8.0) / 6.0)
+    return smoothstep((p[:, 2] + 8.0) / 6.0)
 
 
 def _centroid(p: np.ndarray, ids) -> np.ndarray:
@@ -76,8 +71,8 @@ def identity_basis() -> FieldBasis:
     eye = _centroid(p, lm.LEFT_EYE)  # the subject's left eye (x > 0); mirrored bumps cover both
     brow = _centroid(p, lm.LEFT_BROW)
     front = _front(p)
-    lower = _smoothstep((-3.0 - y) / 5.0) * front
-    skull = _smoothstep(t.ring_fraction / 0.5)
+    lower = smoothstep((-3.0 - y) / 5.0) * front
+    skull = smoothstep(t.ring_fraction / 0.5)
     skull[t.neck_vertices] = 0.0
     seam = MOUTH_SEAM_Y
     fields = {
@@ -95,14 +90,14 @@ def identity_basis() -> FieldBasis:
         "cheek_fullness": (0.4, _mirrored_bump(p, (4.5, -2.0, 3.5), 2.2)[:, None] * _vec(side * 0.6, zero, one * 0.8)),  # noqa: E501
         "cheekbones": (0.35, _mirrored_bump(p, (5.8, 0.8, 2.2), 1.6)[:, None] * _vec(side * 0.8, zero, one * 0.6)),  # noqa: E501
         "jaw_width": (0.5, _vec(x / 6.0 * lower, zero, zero)),
-        "chin_length": (0.5, _vec(zero, -_smoothstep((-5.0 - y) / 3.0) * front, zero)),
+        "chin_length": (0.5, _vec(zero, -smoothstep((-5.0 - y) / 3.0) * front, zero)),
         "chin_projection": (0.4, _vec(zero, zero, _bump(p, (0, -8.5, 4.5), (2.5, 1.8, 3.0)))),
         "chin_width": (0.2, _vec(x / 2.0 * _bump(p, (0, -8.5, 4.5), (3.0, 2.0, 3.0)), zero, zero)),
         "mouth_width": (0.2, _vec(x / 2.4 * _bump(p, (0, seam, 5.0), (2.4, 1.2, 2.0)), zero, zero)),
         "lip_fullness": (0.25, _bump(p, (0, seam, 5.0), (2.0, 1.0, 2.0))[:, None]
                          * _vec(zero, np.clip((y - seam) / 1.0, -1, 1), zero + 0.5)),
         "mouth_height": (0.3, _vec(zero, _bump(p, (0, seam, 5.0), (2.5, 1.6, 3.0)), zero)),
-        "forehead_slope": (0.4, _vec(zero, zero, -np.maximum(y - 4.0, 0.0) / 4.0 * _smoothstep(z / 3.0))),
+        "forehead_slope": (0.4, _vec(zero, zero, -np.maximum(y - 4.0, 0.0) / 4.0 * smoothstep(z / 3.0))),
         "face_width": (0.4, _vec(x * 0.1, zero, zero)),
         "face_height": (0.4, _vec(zero, y * 0.1 * front, zero)),
         "face_depth": (0.6, _vec(zero, zero, np.maximum(z, 0.0) * 0.1)),
@@ -219,15 +214,15 @@ def _jaw_weight(t: HeadTemplate) -> np.ndarray:
     """1 below the mouth seam (lower lip, chin, jaw), 0 above, sharp at the lips and soft at the cheeks."""
     p = t.positions
     x, y = p[:, 0], p[:, 1]
-    half_width = 0.3 + 2.2 * _smoothstep((np.abs(x) - 2.0) / 3.0)
-    weight = _smoothstep((MOUTH_SEAM_Y - y + half_width) / (2 * half_width))
-    weight *= _smoothstep((p[:, 2] + 4.0) / 3.0)  # the back of the head stays put
+    half_width = 0.3 + 2.2 * smoothstep((np.abs(x) - 2.0) / 3.0)
+    weight = smoothstep((MOUTH_SEAM_Y - y + half_width) / (2 * half_width))
+    weight *= smoothstep((p[:, 2] + 4.0) / 3.0)  # the back of the head stays put
     weight[list(lm.LIPS_INNER_UPPER)] = 0.0
     weight[list(lm.LIPS_INNER_LOWER[1:-1])] = 1.0
     weight[[lm.LIPS_INNER_UPPER[0], lm.LIPS_INNER_UPPER[-1]]] = 0.5
     weight[t.mouth_centre] = 0.5
     rings = t.ring_vertices
-    weight[rings] = weight[t.ring_root[rings]] * (1 - _smoothstep(t.ring_fraction[rings] / 0.6))
+    weight[rings] = weight[t.ring_root[rings]] * (1 - smoothstep(t.ring_fraction[rings] / 0.6))
     weight[t.neck_vertices] = 0.0
     return weight
 

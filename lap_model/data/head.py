@@ -253,7 +253,8 @@ def _slerp(a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
     return (np.sin((1 - t) * angle) * a + np.sin(t * angle) * b) / sin
 
 
-def _smoothstep(x):
+def smoothstep(x):
+    """The cubic 3x^2 - 2x^3 of x clipped to [0, 1]: 0 below 0, 1 above 1, smooth between."""
     x = np.clip(x, 0.0, 1.0)
     return x * x * (3 - 2 * x)
 
@@ -268,7 +269,7 @@ def _add_skull_rings(builder: _Builder, face: np.ndarray):
     previous = oval
     ring_ids, fractions, roots = [], [], []
     for t in RING_FRACTIONS:
-        ring = _on_skull(_slerp(start, back, t)) + offset * (1 - _smoothstep(t / RING_BLEND_END))
+        ring = _on_skull(_slerp(start, back, t)) + offset * (1 - smoothstep(t / RING_BLEND_END))
         ids = builder.add_points(ring)
         builder.add_band(previous, ids, outward_from=SKULL_CENTRE)
         ring_ids.append(ids)

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from . import landmarks as lm
-from .head import MATERIAL_EYE, MATERIAL_MOUTH, MATERIAL_SKIN, NUM_MATERIALS, head_template
+from .head import MATERIAL_EYE, MATERIAL_MOUTH, MATERIAL_SKIN, NUM_MATERIALS, head_template, smoothstep
 from .raster import interpolate, rasterize
 
 REGION_BACKGROUND, REGION_SKIN, REGION_EYES, REGION_BROWS, REGION_MOUTH = 0, 1, 2, 3, 4
@@ -301,17 +301,12 @@ def _skin_atlas(app: Appearance, rng: np.random.Generator, size: int):
     hair = _hair_mask(p, app, rng, size)
     strands = fractal_noise(rng, size, 3, 3, aspect=10.0)
     hair_colour = (
-        app.hair * (1 + 0.3 * strands[..., None]) * (0.85 + 0.15 * _smoothstep((y + 10) / 20))[..., None]
+        app.hair * (1 + 0.3 * strands[..., None]) * (0.85 + 0.15 * smoothstep((y + 10) / 20))[..., None]
     )
     skin = skin * (1 - hair[..., None]) + hair[..., None] * hair_colour
     labels[(hair > 0.5) & geo.on_face] = REGION_BACKGROUND
     gloss = gloss * (1 - hair) + 0.15 * hair
     return np.clip(skin, 0, 1), labels, np.clip(gloss, 0, 1).astype(np.float32)
-
-
-def _smoothstep(x):
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3 - 2 * x)
 
 
 def _eye_bottom(lmuv: np.ndarray, loop_ids) -> np.ndarray:
@@ -358,13 +353,13 @@ def hair_coverage(p: np.ndarray, app: Appearance, edge_noise: np.ndarray | float
     front_line = app.hairline_y + 0.6 * (np.abs(x) / 4.0) ** 2  # recedes a little at the temples
     side_line = 1.5 if not app.long_hair else -12.0
     back_line = -7.0 if not app.long_hair else -16.0
-    to_side = _smoothstep((azimuth - 0.9) / 0.5)
-    to_back = _smoothstep((azimuth - 1.8) / 0.6)
+    to_side = smoothstep((azimuth - 0.9) / 0.5)
+    to_back = smoothstep((azimuth - 1.8) / 0.6)
     line = front_line * (1 - to_side) + side_line * to_side
     line = line * (1 - to_back) + back_line * to_back
-    mask = _smoothstep((y - (line + edge_noise)) / 0.6 + 0.5)
+    mask = smoothstep((y - (line + edge_noise)) / 0.6 + 0.5)
     if app.bald:
-        mask = mask * _smoothstep((azimuth - 1.2) / 0.4) * _smoothstep((6.0 - y) / 2.0)
+        mask = mask * smoothstep((azimuth - 1.2) / 0.4) * smoothstep((6.0 - y) / 2.0)
     return mask
 
 
@@ -376,11 +371,11 @@ def _beard(skin, rng, p, app: Appearance, size: int, on_head: np.ndarray):
     """Stubble or a beard: moustache, chin and jaw, thinning up the cheeks toward the ears."""
     x, y, z = p[..., 0], p[..., 1], p[..., 2]
     moustache = np.exp(-0.5 * ((x / 2.3) ** 2 + ((y + 3.2) / 0.55) ** 2)) * (z > 2.0)
-    chin = _smoothstep((-4.0 - y) / 1.6) * _smoothstep((7.4 - np.abs(x)) / 1.2)
-    jaw_height = -4.0 + 4.5 * _smoothstep((np.abs(x) - 3.5) / 3.5)  # the beard line rises to the ears
-    jaw = _smoothstep((jaw_height - y) / 1.5) * _smoothstep((np.abs(x) - 2.5) / 2.0) * 0.8
-    region = np.maximum(np.maximum(moustache, chin), jaw) * _smoothstep((z + 3.5) / 2.0)
-    region *= on_head * _smoothstep((y + 11.0) / 1.5)
+    chin = smoothstep((-4.0 - y) / 1.6) * smoothstep((7.4 - np.abs(x)) / 1.2)
+    jaw_height = -4.0 + 4.5 * smoothstep((np.abs(x) - 3.5) / 3.5)  # the beard line rises to the ears
+    jaw = smoothstep((jaw_height - y) / 1.5) * smoothstep((np.abs(x) - 2.5) / 2.0) * 0.8
+    region = np.maximum(np.maximum(moustache, chin), jaw) * smoothstep((z + 3.5) / 2.0)
+    region *= on_head * smoothstep((y + 11.0) / 1.5)
     grain = 0.8 + 0.2 * value_noise(rng, size, size // 6)
     amount = (app.beard * region * grain)[..., None]
     stubble = app.hair * 0.6 + skin * 0.25
@@ -418,15 +413,15 @@ def _eye_texture(app: Appearance, rng: np.random.Generator, size: int):
     sclera = np.array([0.78, 0.74, 0.70]) * rng.uniform(0.8, 1.0)
     # Pink toward the corners, shadowed by the upper lid and the lashes.
     corner = np.minimum(us, 1 - us)
-    tex = sclera * (1 - 0.2 * _smoothstep((0.25 - corner) / 0.25))[..., None] * np.array([1.0, 0.9, 0.88])
+    tex = sclera * (1 - 0.2 * smoothstep((0.25 - corner) / 0.25))[..., None] * np.array([1.0, 0.9, 0.88])
     # The iris is round on the eyeball: in this texture (eye ~2.6 cm wide, ~0.7 cm tall) an ellipse.
     du, dv = (us - 0.5) / 0.24, (vs - 0.45) / 0.9
     r = np.sqrt(du**2 + dv**2)
     iris_noise = 1 + 0.25 * value_noise(rng, size, 8)
-    iris = app.iris * iris_noise[..., None] * (1 - 0.45 * _smoothstep((r - 0.75) / 0.25))[..., None]
+    iris = app.iris * iris_noise[..., None] * (1 - 0.45 * smoothstep((r - 0.75) / 0.25))[..., None]
     tex = np.where((r < 1.0)[..., None], iris, tex)
     tex = np.where((r < 0.42)[..., None], np.array([0.03, 0.03, 0.03]), tex)
-    tex *= (0.35 + 0.65 * _smoothstep(vs / 0.5))[..., None]
+    tex *= (0.35 + 0.65 * smoothstep(vs / 0.5))[..., None]
     gloss = np.full((size, size), 1.0, np.float32)
     return tex.astype(np.float32), gloss
 
@@ -441,6 +436,6 @@ def _mouth_texture(app: Appearance, rng: np.random.Generator, size: int):
     tex[upper_teeth] = (teeth * gaps[..., None])[upper_teeth]
     tongue = ((us - 0.5) / 0.3) ** 2 + ((vs - 0.8) / 0.2) ** 2 < 1
     tex[tongue] = app.lip * 0.7
-    tex *= (0.6 + 0.4 * _smoothstep(np.abs(vs - 0.5) / 0.5))[..., None]  # darker deep inside
+    tex *= (0.6 + 0.4 * smoothstep(np.abs(vs - 0.5) / 0.5))[..., None]  # darker deep inside
     gloss = np.full((size, size), 0.3, np.float32)
     return tex.astype(np.float32), gloss
