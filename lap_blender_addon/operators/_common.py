@@ -7,6 +7,7 @@ from pathlib import Path
 
 import bpy
 
+from .. import keys
 from .. import scene as scene_mod
 from ..api import DEFAULT_NAME, Request
 from ..preferences import get_prefs
@@ -103,14 +104,14 @@ def target_collection(context, name: str = "") -> bpy.types.Collection | None:
     """The LAP collection an operator acts on: ``name``, else the active object's, else the last built."""
     if name:
         coll = bpy.data.collections.get(name)
-        return coll if coll is not None and coll.get(scene_mod.MARKER) else None
+        return coll if keys.is_reconstruction(coll) else None
     obj = context.active_object
     if obj is not None:
         for coll in obj.users_collection:
-            if coll.get(scene_mod.MARKER):
+            if keys.is_reconstruction(coll):
                 return coll
     last = bpy.data.collections.get(context.scene.lap.last_collection)
-    if last is not None and last.get(scene_mod.MARKER):
+    if keys.is_reconstruction(last):
         return last
     colls = scene_mod.lap_collections(context.scene)
     return colls[-1] if colls else None

@@ -5,7 +5,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import IntProperty, StringProperty
 
-from .. import render_check
+from .. import keys, render_check
 from ._common import target_collection
 
 
@@ -42,8 +42,7 @@ class LAP_OT_render_check(bpy.types.Operator):
         except RuntimeError as e:  # Cycles / render errors
             self.report({"ERROR"}, f"The check render failed ({e}); is Cycles enabled?")
             return {"CANCELLED"}
-        coll["lap_check_ssim"] = result.ssim_rerender
-        coll["lap_check_psnr"] = result.psnr_rerender
+        keys.set_check_scores(coll, result.ssim_rerender, result.psnr_rerender)
         self.report(
             {"INFO"} if result.passed else {"WARNING"}, f"{result.summary()}; render: {result.render_path}"
         )
