@@ -5,20 +5,22 @@ Files are named ``<stem>.<ext>`` in one folder; textures are written beside them
 every target is checked before the first file is written.  The asset formats get the face mesh and its
 material only (Y up, the face looking along +Z, as glTF / OBJ / FBX expect); the .blend holds the
 whole collection (face, material, sun, camera, world) with its images packed.
+
+Each format is one small writer in the table :data:`WRITERS` (as glTF-Blender-IO keeps one exporter per
+concern): a new format is a new writer and a row, nothing else.
 """
 
 from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import bpy
 
-from . import scene as scene_mod
-
-FORMATS = ("BLEND", "GLB", "OBJ", "FBX")
-EXTENSIONS = {"BLEND": ".blend", "GLB": ".glb", "OBJ": ".obj", "FBX": ".fbx"}
+from . import keys
 
 
 class ExportError(Exception):
@@ -28,12 +30,8 @@ class ExportError(Exception):
 def planned_files(folder: str | os.PathLike, stem: str, formats, has_normal: bool = False) -> list[Path]:
     """Every file an export of ``formats`` will write."""
     folder = Path(folder)
-    files = []
-    for fmt in formats:
-        files.append(folder / f"{stem}{EXTENSIONS[fmt]}")
-        if fmt == "OBJ":
-            files.append(folder / f"{stem}.mtl")
-    if any(f in ("OBJ", "FBX") for f in formats):
+    files = [folder / f"{stem}{suffix}" for fmt in formats for suffix in WRITERS[fmt].suffixes]
+    if any(WRITERS[fmt].textures for fmt in formats):
         files.append(folder / f"{stem}_albedo.png")
         if has_normal:
             files.append(folder / f"{stem}_normal.png")
@@ -41,15 +39,14 @@ def planned_files(folder: str | os.PathLike, stem: str, formats, has_normal: boo
 
 
 def _images(coll) -> dict[str, bpy.types.Image]:
+    """The textures an asset carries: the albedo and, when the material has one, the normal map."""
     out = {}
-    albedo = coll.get("lap_albedo")
+    albedo = coll.get(keys.ALBEDO)
     if albedo is not None:
         out["albedo"] = albedo
-    face = coll.get("lap_face_object")
-    if face is not None and face.active_material is not None and face.active_material.node_tree is not None:
-        node = face.active_material.node_tree.nodes.get("LAP Normal")
-        if node is not None and node.image is not None:
-            out["normal"] = node.image
+    node = keys.material_node(coll.get(keys.FACE_OBJECT), keys.NODE_NORMAL)
+    if node is not None and node.image is not None:
+        out["normal"] = node.image
     return out
 
 
@@ -83,6 +80,98 @@ class _TexturesOnDisk:
         return False
 
 
+@dataclass(frozen=True)
+class _Job:
+    """One export: what every format writer needs."""
+
+    coll: bpy.types.Collection
+    folder: Path
+    stem: str
+    images: dict[str, bpy.types.Image]
+    blend_whole_file: bool
+
+    def path(self, suffix: str) -> Path:
+        return self.folder / f"{self.stem}{suffix}"
+
+    @property
+    def texture_paths(self) -> dict[str, Path]:
+        return {key: self.path(f"_{key}.png") for key in self.images}
+
+
+def _write_blend_format(job: _Job) -> list[Path]:
+    path = job.path(".blend")
+    if job.blend_whole_file:
+        bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True, compress=True, check_existing=False)
+    else:
+        _write_blend(job.coll, path)
+    return [path]
+
+
+def _write_glb(job: _Job) -> list[Path]:
+    path = job.path(".glb")
+    bpy.ops.export_scene.gltf(
+        filepath=str(path), export_format="GLB", collection=job.coll.name, use_selection=False,
+        export_cameras=False, export_lights=False, export_yup=True, export_apply=True,
+        export_image_format="AUTO", export_materials="EXPORT",
+    )  # fmt: skip
+    return [path]
+
+
+def _write_obj(job: _Job) -> list[Path]:
+    path = job.path(".obj")
+    with _TexturesOnDisk(job.images, job.texture_paths):
+        bpy.ops.wm.obj_export(
+            filepath=str(path), collection=job.coll.name, export_selected_objects=False,
+            forward_axis="NEGATIVE_Z", up_axis="Y", export_uv=True, export_normals=True,
+            export_materials=True, path_mode="STRIP", apply_modifiers=True,
+        )  # fmt: skip
+    return [path, job.path(".mtl"), *job.texture_paths.values()]
+
+
+def _write_fbx(job: _Job) -> list[Path]:
+    path = job.path(".fbx")
+    with _TexturesOnDisk(job.images, job.texture_paths):
+        bpy.ops.export_scene.fbx(
+            filepath=str(path), collection=job.coll.name, use_selection=False, object_types={"MESH"},
+            axis_forward="-Z", axis_up="Y", path_mode="COPY", embed_textures=True,
+            apply_unit_scale=True, use_mesh_modifiers=True,
+        )  # fmt: skip
+    return [path, *job.texture_paths.values()]
+
+
+@dataclass(frozen=True)
+class Writer:
+    """One export format: the files it names (suffixes after the stem), whether its exporter reads the
+    textures from disk, and the function that writes it."""
+
+    suffixes: tuple[str, ...]
+    textures: bool
+    write: Callable[[_Job], list[Path]]
+
+
+WRITERS: dict[str, Writer] = {
+    "BLEND": Writer((".blend",), False, _write_blend_format),
+    "GLB": Writer((".glb",), False, _write_glb),
+    "OBJ": Writer((".obj", ".mtl"), True, _write_obj),
+    "FBX": Writer((".fbx",), True, _write_fbx),
+}
+FORMATS = tuple(WRITERS)
+EXTENSIONS = {fmt: writer.suffixes[0] for fmt, writer in WRITERS.items()}
+
+
+def _checked_formats(coll, formats) -> list[str]:
+    """ExportError unless ``coll`` is a LAP Face collection with its face and every format is known."""
+    if not keys.is_reconstruction(coll):
+        raise ExportError(f"'{coll.name}' is not a LAP Face collection; select the face of a reconstruction")
+    if coll.get(keys.FACE_OBJECT) is None:
+        raise ExportError(f"'{coll.name}' has lost its face object; reconstruct again")
+    formats = [f.upper() for f in formats]
+    unknown = [f for f in formats if f not in WRITERS]
+    if unknown:
+        raise ExportError(f"unknown export format(s) {unknown}; choose from {', '.join(FORMATS)}")
+    return formats
+
+
 def export_collection(
     coll,
     folder,
@@ -96,86 +185,23 @@ def export_collection(
 
     ``blend_whole_file`` saves the whole current file as the .blend (the batch, whose file holds just this
     reconstruction); otherwise the .blend holds the collection and what it uses, ready to append."""
-    if not coll.get(scene_mod.MARKER):
-        raise ExportError(f"'{coll.name}' is not a LAP Face collection; select the face of a reconstruction")
-    face = coll.get("lap_face_object")
-    if face is None:
-        raise ExportError(f"'{coll.name}' has lost its face object; reconstruct again")
-    formats = [f.upper() for f in formats]
-    unknown = [f for f in formats if f not in FORMATS]
-    if unknown:
-        raise ExportError(f"unknown export format(s) {unknown}; choose from {', '.join(FORMATS)}")
+    formats = _checked_formats(coll, formats)
     folder = Path(bpy.path.abspath(str(folder)))
-    stem = bpy.path.clean_name(stem or coll.name)
-    images = _images(coll)
-    targets = planned_files(folder, stem, formats, has_normal="normal" in images)
+    job = _Job(coll, folder, bpy.path.clean_name(stem or coll.name), _images(coll), blend_whole_file)
+    targets = planned_files(folder, job.stem, formats, has_normal="normal" in job.images)
     existing = [str(p) for p in targets if p.exists()]
     if existing and not overwrite:
         raise ExportError(
             f"not overwriting {', '.join(existing)}; choose another folder or allow overwriting"
         )
     folder.mkdir(parents=True, exist_ok=True)
-
+    if any(WRITERS[fmt].textures for fmt in formats):
+        for key, path in job.texture_paths.items():
+            _save_texture(job.images[key], path)
     written: dict = {"timings": {}}
-    tex_paths = {k: folder / f"{stem}_{k}.png" for k in images}
-    if any(f in ("OBJ", "FBX") for f in formats):
-        for key, img in images.items():
-            _save_texture(img, tex_paths[key])
     for fmt in formats:
         t = time.perf_counter()
-        path = folder / f"{stem}{EXTENSIONS[fmt]}"
-        if fmt == "BLEND":
-            if blend_whole_file:
-                bpy.ops.wm.save_as_mainfile(
-                    filepath=str(path), copy=True, compress=True, check_existing=False
-                )
-            else:
-                _write_blend(coll, path)
-            written[fmt] = [path]
-        elif fmt == "GLB":
-            bpy.ops.export_scene.gltf(
-                filepath=str(path),
-                export_format="GLB",
-                collection=coll.name,
-                use_selection=False,
-                export_cameras=False,
-                export_lights=False,
-                export_yup=True,
-                export_apply=True,
-                export_image_format="AUTO",
-                export_materials="EXPORT",
-            )
-            written[fmt] = [path]
-        elif fmt == "OBJ":
-            with _TexturesOnDisk(images, tex_paths):
-                bpy.ops.wm.obj_export(
-                    filepath=str(path),
-                    collection=coll.name,
-                    export_selected_objects=False,
-                    forward_axis="NEGATIVE_Z",
-                    up_axis="Y",
-                    export_uv=True,
-                    export_normals=True,
-                    export_materials=True,
-                    path_mode="STRIP",
-                    apply_modifiers=True,
-                )
-            written[fmt] = [path, folder / f"{stem}.mtl", *tex_paths.values()]
-        elif fmt == "FBX":
-            with _TexturesOnDisk(images, tex_paths):
-                bpy.ops.export_scene.fbx(
-                    filepath=str(path),
-                    collection=coll.name,
-                    use_selection=False,
-                    object_types={"MESH"},
-                    axis_forward="-Z",
-                    axis_up="Y",
-                    path_mode="COPY",
-                    embed_textures=True,
-                    apply_unit_scale=True,
-                    use_mesh_modifiers=True,
-                )
-            written[fmt] = [path, *tex_paths.values()]
+        written[fmt] = WRITERS[fmt].write(job)
         written["timings"][fmt] = time.perf_counter() - t
     for fmt in formats:
         missing = [str(p) for p in written[fmt] if not Path(p).is_file()]
@@ -187,7 +213,7 @@ def export_collection(
 def _write_blend(coll, path: Path) -> None:
     """A .blend with the collection (and everything it uses, images packed), ready to append or link."""
     blocks = {coll}
-    for key in ("lap_world", "lap_rerender", "lap_photo_crop", "lap_mask_view"):
+    for key in keys.BLEND_EXTRAS:
         value = coll.get(key)
         if value is not None:
             blocks.add(value)
