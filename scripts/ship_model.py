@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 from pathlib import Path
@@ -28,13 +29,24 @@ from lap_model.weights import (  # noqa: E402
 )
 
 
+def describe_hardware() -> str:
+    """This machine, as the registry records where a model was trained: CPU, core count and GPU (if any)."""
+    cpu = platform.processor() or platform.machine()
+    cores = os.cpu_count() or 0
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
+    return f"{cpu}, {cores} CPU cores, {gpu}"
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run", help="a lap-train run folder")
     p.add_argument("--out", default=str(DEFAULT_WEIGHTS_PATH))
     p.add_argument("--overwrite", action="store_true")
-    p.add_argument("--hardware", default=f"{platform.processor() or platform.machine()}, 2 CPU cores, no GPU")
+    p.add_argument(
+        "--hardware", default=None, help="where the run trained (default: this machine, detected)"
+    )
     args = p.parse_args()
+    args.hardware = args.hardware or describe_hardware()
     run = Path(args.run)
     state, _, progress, meta = CheckpointIO.load(run / CHECKPOINT_NAME)
     config = json.loads(meta["config"])

@@ -100,6 +100,17 @@ def check_device(device: str) -> None:
         raise SettingsError(f"{exc}; in Blender: set Device to CPU") from None
 
 
+def require_collection(operator, context, action: str) -> bpy.types.Collection | None:
+    """``operator``'s target collection (its ``collection`` name, else as :func:`target_collection`), or
+    None after reporting that there is no reconstruction to ``action``."""
+    coll = target_collection(context, operator.collection)
+    if coll is None:
+        operator.report(
+            {"ERROR"}, f"No LAP Face reconstruction to {action}: reconstruct a face first, or select one"
+        )
+    return coll
+
+
 def target_collection(context, name: str = "") -> bpy.types.Collection | None:
     """The LAP collection an operator acts on: ``name``, else the active object's, else the last built."""
     if name:

@@ -6,7 +6,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, StringProperty
 
 from .. import export
-from ._common import target_collection
+from ._common import require_collection, target_collection
 
 
 class LAP_OT_export_asset(bpy.types.Operator):
@@ -44,11 +44,8 @@ class LAP_OT_export_asset(bpy.types.Operator):
         return {"RUNNING_MODAL"}
 
     def execute(self, context):
-        coll = target_collection(context, self.collection)
+        coll = require_collection(self, context, "export")
         if coll is None:
-            self.report(
-                {"ERROR"}, "No LAP Face reconstruction to export: reconstruct a face first, or select one"
-            )
             return {"CANCELLED"}
         if not self.directory:
             self.report({"ERROR"}, "Choose a folder to export into")

@@ -6,7 +6,7 @@ import bpy
 from bpy.props import IntProperty, StringProperty
 
 from .. import keys, render_check
-from ._common import target_collection
+from ._common import require_collection, target_collection
 
 
 class LAP_OT_render_check(bpy.types.Operator):
@@ -28,11 +28,8 @@ class LAP_OT_render_check(bpy.types.Operator):
         return context.scene is not None and target_collection(context) is not None
 
     def execute(self, context):
-        coll = target_collection(context, self.collection)
+        coll = require_collection(self, context, "check")
         if coll is None:
-            self.report(
-                {"ERROR"}, "No LAP Face reconstruction to check: reconstruct a face first, or select one"
-            )
             return {"CANCELLED"}
         try:
             result = render_check.check(coll, samples=self.samples)

@@ -42,7 +42,7 @@ def test_training_walks_all_stages_and_writes_its_files(tmp_path):
     assert progress.stage == 3 and progress.global_step == 4
     rows = list(csv.DictReader(open(tmp_path / "losses.csv")))
     assert [r["stage"] for r in rows] == ["aggregate", "aggregate", "personalize", "joint"]
-    assert all(float(r["total"]) == float(r["total"]) for r in rows)  # finite, not NaN
+    assert torch.isfinite(torch.tensor([float(r["total"]) for r in rows])).all()
     assert (tmp_path / "losses.png").stat().st_size > 1000
     assert any(p.suffix == ".png" for p in (tmp_path / "samples").iterdir())
     state, meta = load_model_file(tmp_path / "model.safetensors")
