@@ -1,6 +1,6 @@
 """LAP Face for Blender: photos of a person -> a textured, lit, framed 3D face (LAP, CVPR 2021).
 
-Only registration lives here; see docs/blender.md for the structure.
+Only registration lives here; see docs/blender.md, section "Structure", for the other modules.
 """
 
 import bpy

@@ -21,6 +21,19 @@ from bpy.props import (
 
 from .preferences import DEVICE_ITEMS
 
+WARNING_SEPARATOR = "\n"  # between warnings stored in one StringProperty (a warning may contain "; ")
+
+
+def join_warnings(warnings) -> str:
+    """Warnings as one StringProperty value; :func:`split_warnings` gives them back."""
+    return WARNING_SEPARATOR.join(warnings)
+
+
+def split_warnings(text: str) -> list[str]:
+    """The warnings stored by :func:`join_warnings` (none for an empty string)."""
+    return [w for w in text.split(WARNING_SEPARATOR) if w]
+
+
 RESOLUTION_ITEMS = (
     ("64", "64 px", "64 x 64 maps: fastest"),
     ("128", "128 px", "128 x 128 maps: the default"),
