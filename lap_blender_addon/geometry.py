@@ -1,6 +1,7 @@
 """The model's camera convention turned into Blender's, in plain numpy (no bpy: unit-testable anywhere).
 
-Model (:mod:`lap_model.camera`, whose pinhole, rotation and view transform this module uses): camera at the
+Model (:mod:`lap_model.camera`, whose pinhole, rotation and view transform this module uses, imported
+inside the functions so that the add-on registers even where lap_model is missing): camera at the
 origin looking down +Z, x right, y down.  The canonical
 depth and albedo live in the canonical camera's frame; the view maps a canonical point ``p`` to the
 target photo's camera as ``p' = R (p - o) + o + T`` with ``R = Rz Ry Rx`` and ``o = (0, 0, rot_center)``.
@@ -24,8 +25,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from lap_model import camera
 
 M_MODEL_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 F_BLENDER_CAMERA = np.diag([1.0, -1.0, -1.0])
@@ -52,6 +51,8 @@ def camera_matrix_world(rotation_deg, translation, rot_center: float, scale: flo
 
     ``translation`` and ``rot_center`` are in model units; ``scale`` is the mesh's scale (mesh units per
     model unit)."""
+    from lap_model import camera  # lazily: the add-on registers without lap_model
+
     r = camera.rotation_matrix(rotation_deg)
     o = np.array([0.0, 0.0, rot_center]) * scale
     t = np.asarray(translation, dtype=np.float64) * scale
@@ -74,6 +75,8 @@ def project_to_view(
     points: np.ndarray, rotation_deg, translation, rot_center: float, fov_deg: float, size: int
 ):
     """Canonical points (model units) -> pixel coordinates (u, v) and depth in the target view."""
+    from lap_model import camera  # lazily: the add-on registers without lap_model
+
     moved = camera.view_transform(points, rotation_deg, translation, rot_center)
     with np.errstate(divide="ignore", invalid="ignore"):
         uv = camera.project(moved, size, fov_deg)
@@ -85,6 +88,8 @@ def canonical_mask(
 ) -> np.ndarray:
     """Which canonical depth pixels belong to the face: those that the view sends into ``mask_view``
     (the face region of the target photo).  Returns an (R, R) bool map."""
+    from lap_model import camera  # lazily: the add-on registers without lap_model
+
     depth = np.asarray(depth, dtype=np.float64)
     size = depth.shape[0]
     valid = np.isfinite(depth) & (depth > 0)
@@ -118,6 +123,8 @@ def tangent_normal_map(depth: np.ndarray, normals: np.ndarray, fov_deg: float, s
     The base surface is the depth map box-filtered over ``step`` pixels (what a mesh with every step-th
     vertex approximates); its frame is T along image right (+U), B along image up (+V), N towards the
     camera, as MikkTSpace gives for the grid.  At ``step`` 1 the map is nearly flat (0.5, 0.5, 1)."""
+    from lap_model import camera  # lazily: the add-on registers without lap_model
+
     size = depth.shape[0]
     base = np.asarray(depth, dtype=np.float64)
     if step > 1:

@@ -124,3 +124,24 @@ def test_export_operator(coll, tmp_path):
     assert sorted(os.listdir(tmp_path)) == sorted(
         [f"{stem}.glb", f"{stem}.obj", f"{stem}.mtl", f"{stem}_albedo.png"]
     )
+
+
+def test_the_collection_carries_every_key_the_readers_use(coll):
+    from lap_blender_addon import keys
+
+    assert keys.is_reconstruction(coll) and not keys.is_reconstruction(None)
+    for key in (keys.FACE_OBJECT, keys.CAMERA, keys.SUN, keys.ALBEDO, *keys.BLEND_EXTRAS):
+        assert coll.get(key) is not None, key
+    face = coll[keys.FACE_OBJECT]
+    assert keys.material_node(face, keys.NODE_ALBEDO).image == coll[keys.ALBEDO]
+    assert keys.material_node(None, keys.NODE_ALBEDO) is None
+    keys.set_check_scores(coll, 0.9, 30.0)
+    assert coll[keys.CHECK_SSIM] == pytest.approx(0.9) and coll[keys.CHECK_PSNR] == pytest.approx(30.0)
+
+
+def test_warnings_round_trip_through_one_string_property():
+    from lap_blender_addon.properties import join_warnings, split_warnings
+
+    warnings = ["a.jpg: 2 faces found; using the largest", "b.jpg: the face is only 20 pixels wide"]
+    assert split_warnings(join_warnings(warnings)) == warnings
+    assert split_warnings("") == []
