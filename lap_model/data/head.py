@@ -7,6 +7,7 @@ it is extended here with
 * a skull: rings of vertices that leave the face oval and run over a head-shaped ellipsoid to the
   back of the head (hair is painted on them; they are *not* "face" in the ground truth);
 * a neck: an elliptic cylinder under the head;
+* ears: closed shells behind the face oval's side points (:mod:`ear`);
 * eyes: the 14 triangles that close each eye opening get an eyeball material (sclera, iris);
 * a mouth: the lips' inner contours are closed onto one seam, and a fan of triangles from a point
   inside the mouth (mouth material: cavity, teeth) appears when the jaw opens.
@@ -33,6 +34,7 @@ import numpy as np
 
 from ..errors import LapError
 from . import landmarks as lm
+from .ear import EAR_CENTRE, ear_points, ear_triangles
 
 ASSET = Path(__file__).parent / "assets" / "canonical_face_mesh.npz"
 
@@ -62,13 +64,6 @@ MOUTH_CAVITY_DEPTH = 1.5  # the mouth fan's centre lies this far behind the clos
 HEAD_CHART_V = 0.78
 NECK_CHART_V = 0.94
 
-# Ears: flattened ellipsoids behind the face oval's side points (an adult ear is ~6 cm tall, ~3 cm
-# wide, ~2 cm out from the head).  Radii along the ear's (normal, height, width) axes.
-EAR_CENTRE = np.array([8.1, 0.4, -4.2])  # the subject's left ear; the right one is mirrored
-EAR_RADII = np.array([0.55, 3.0, 1.6])
-EAR_TURN_DEG = 25.0  # the ear faces sideways and a little forward
-EAR_TILT_DEG = 15.0  # its top leans back
-EAR_RINGS, EAR_SEGMENTS = 7, 12
 
 
 @dataclass(frozen=True)
@@ -201,46 +196,6 @@ def neck_chart_uv(points: np.ndarray) -> np.ndarray:
     )
 
 
-def _ear_points(side: float) -> tuple[np.ndarray, np.ndarray]:
-    """(points (n, 3), chart uv (n, 2)) of one ear; ``side`` = +1 for the subject's left, -1 right."""
-    lat = np.linspace(0.0, np.pi, EAR_RINGS + 2)[1:-1]
-    lon = np.linspace(0.0, 2 * np.pi, EAR_SEGMENTS, endpoint=False)
-    lat_g, lon_g = np.meshgrid(lat, lon, indexing="ij")
-    local = np.stack(
-        [np.sin(lat_g) * np.cos(lon_g), np.cos(lat_g), np.sin(lat_g) * np.sin(lon_g)], -1
-    ).reshape(-1, 3)
-    local = np.concatenate([[[0, 1, 0]], local, [[0, -1, 0]]]) * EAR_RADII  # poles close the shell
-    turn, tilt = np.radians(EAR_TURN_DEG), np.radians(EAR_TILT_DEG)
-    # local axes: x = outward normal, y = up, z = toward the face; turn about y, then tilt about x.
-    normal = np.array([np.cos(turn), 0.0, np.sin(turn)])
-    ahead = np.array([-np.sin(turn), 0.0, np.cos(turn)])
-    vertical = np.array([0.0, 1.0, 0.0])
-    up = np.cos(tilt) * vertical - np.sin(tilt) * ahead
-    forward = np.sin(tilt) * vertical + np.cos(tilt) * ahead
-    pts = local[:, :1] * normal + local[:, 1:2] * up + local[:, 2:3] * forward + EAR_CENTRE
-    pts[:, 0] *= side
-    uv = np.stack([(local[:, 2] / EAR_RADII[2] + 1) / 2, (1 - local[:, 1] / EAR_RADII[1]) / 2], 1)
-    u0 = 0.0 if side < 0 else 0.5
-    uv = np.stack(
-        [u0 + 0.45 * uv[:, 0] + 0.025, NECK_CHART_V + (1 - NECK_CHART_V) * np.clip(uv[:, 1], 0, 1)], 1
-    )
-    return pts, uv
-
-
-def _ear_triangles() -> np.ndarray:
-    """Triangles of the ear shell (pole, rings of EAR_SEGMENTS, pole), unoriented."""
-    tris = []
-    ring = lambda r, k: 1 + r * EAR_SEGMENTS + (k % EAR_SEGMENTS)  # noqa: E731
-    last = 1 + EAR_RINGS * EAR_SEGMENTS
-    for k in range(EAR_SEGMENTS):
-        tris.append((0, ring(0, k), ring(0, k + 1)))
-        tris.append((last, ring(EAR_RINGS - 1, k + 1), ring(EAR_RINGS - 1, k)))
-        for r in range(EAR_RINGS - 1):
-            tris.append((ring(r, k), ring(r + 1, k), ring(r + 1, k + 1)))
-            tris.append((ring(r, k), ring(r + 1, k + 1), ring(r, k + 1)))
-    return np.array(tris, np.int64)
-
-
 def _on_skull(directions: np.ndarray) -> np.ndarray:
     return SKULL_CENTRE + directions * SKULL_RADII
 
@@ -298,10 +253,10 @@ def _add_neck(builder: _Builder) -> np.ndarray:
 
 
 def _add_ear(builder: _Builder, side: float) -> np.ndarray:
-    points, uv = _ear_points(side)
+    points, uv = ear_points(side, NECK_CHART_V)
     ids = builder.add_points(points, chart=lambda _pts: uv)
     centre = EAR_CENTRE * np.array([side, 1.0, 1.0])
-    tris = ids[_ear_triangles()]
+    tris = ids[ear_triangles()]
     pos = np.asarray(builder.positions)
     builder._add(_orient(tris, pos, pos[tris].mean(axis=1) - centre), MATERIAL_SKIN, False)
     return ids
