@@ -17,7 +17,8 @@ from functools import cache
 import numpy as np
 
 from . import landmarks as lm
-from .head import HeadTemplate, head_template, smoothstep
+from .head import HeadTemplate, head_template
+from .noise import smoothstep
 
 COEFF_CLIP = 2.5
 SHAPE_VARIATION = 1.3  # a global gain on every sigma below, set by eye on contact sheets

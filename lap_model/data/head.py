@@ -35,6 +35,7 @@ import numpy as np
 from ..errors import LapError
 from . import landmarks as lm
 from .ear import EAR_CENTRE, ear_points, ear_triangles
+from .noise import smoothstep
 
 ASSET = Path(__file__).parent / "assets" / "canonical_face_mesh.npz"
 
@@ -206,12 +207,6 @@ def _slerp(a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
     angle = np.arccos(cos)[:, None]
     sin = np.sin(angle)
     return (np.sin((1 - t) * angle) * a + np.sin(t * angle) * b) / sin
-
-
-def smoothstep(x):
-    """The cubic 3x^2 - 2x^3 of x clipped to [0, 1]: 0 below 0, 1 above 1, smooth between."""
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3 - 2 * x)
 
 
 def _add_skull_rings(builder: _Builder, face: np.ndarray):

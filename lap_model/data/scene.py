@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .texture import fractal_noise, value_noise
+from .noise import fractal_noise, value_noise
 
 BACKGROUND_KINDS = ("flat", "gradient", "noise", "shapes", "stripes")
 

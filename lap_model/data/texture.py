@@ -7,6 +7,7 @@ Three textures per identity, one per material of :mod:`head` (same size T x T, s
   ("above y = 8 cm at the front") rather than by hand in texture space.
 * eye: sclera, iris and pupil; u across the eye opening, v from the upper to the lower lid.
 * mouth: the cavity and teeth seen when the jaw opens; v = 0 at the upper lip, 1 at the lower.
+  (These two are drawn in :mod:`eye_mouth`; the noise they all use is :mod:`noise`.)
 
 Each texture comes with a region-label texture (``REGION_*``) and a gloss texture (how much
 specular light a texel reflects).  Colours are display values in [0, 1], as the image is formed
@@ -22,7 +23,9 @@ import cv2
 import numpy as np
 
 from . import landmarks as lm
-from .head import MATERIAL_EYE, MATERIAL_MOUTH, MATERIAL_SKIN, NUM_MATERIALS, head_template, smoothstep
+from .eye_mouth import eye_texture, mouth_texture
+from .head import MATERIAL_EYE, MATERIAL_MOUTH, MATERIAL_SKIN, NUM_MATERIALS, head_template
+from .noise import fractal_noise, smoothstep, value_noise
 from .raster import interpolate, rasterize
 
 REGION_BACKGROUND, REGION_SKIN, REGION_EYES, REGION_BROWS, REGION_MOUTH = 0, 1, 2, 3, 4
@@ -89,28 +92,6 @@ class Textures:
     labels: np.ndarray  # (NUM_MATERIALS, T, T) uint8, REGION_*
     gloss: np.ndarray  # (NUM_MATERIALS, T, T) float32 in [0, 1]
     appearance: Appearance
-
-
-# ---------------------------------------------------------------------------------------------
-# Noise
-
-
-def value_noise(rng: np.random.Generator, size: int, cells: int, aspect: float = 1.0) -> np.ndarray:
-    """Smooth noise in [-1, 1]: a random ``cells`` x ``cells * aspect`` grid, bicubically enlarged."""
-    grid = rng.uniform(-1, 1, (max(2, cells), max(2, int(round(cells * aspect)))))
-    return np.clip(cv2.resize(grid.astype(np.float32), (size, size), interpolation=cv2.INTER_CUBIC), -1, 1)
-
-
-def fractal_noise(
-    rng: np.random.Generator, size: int, base_cells: int, octaves: int, aspect=1.0
-) -> np.ndarray:
-    out = np.zeros((size, size), np.float32)
-    amplitude, total = 1.0, 0.0
-    for k in range(octaves):
-        out += amplitude * value_noise(rng, size, base_cells * 2**k, aspect)
-        total += amplitude
-        amplitude *= 0.5
-    return out / total
 
 
 # ---------------------------------------------------------------------------------------------
@@ -208,7 +189,7 @@ def build_textures(rng: np.random.Generator, size: int, subsamples: int = 1) -> 
     skin, labels[MATERIAL_SKIN], skin_gloss = _skin_atlas(app, rng, size)
     albedo[MATERIAL_SKIN] = _prefilter(skin, MATERIAL_SKIN, size, subsamples)
     gloss[MATERIAL_SKIN] = skin_gloss
-    for material, make in ((MATERIAL_EYE, _eye_texture), (MATERIAL_MOUTH, _mouth_texture)):
+    for material, make in ((MATERIAL_EYE, eye_texture), (MATERIAL_MOUTH, mouth_texture)):
         tex, material_gloss = make(app, rng, SMALL_TEXTURE)
         albedo[material] = _prefilter(tex, material, size, subsamples)
         gloss[material] = material_gloss[0, 0]
@@ -402,40 +383,3 @@ def _moles(skin, rng, lmuv, size):
         spot = _gauss_at(size, at, rng.uniform(0.7, 1.4) * size / 256)
         skin = skin * (1 - 0.6 * spot[..., None])
     return skin
-
-
-# ---------------------------------------------------------------------------------------------
-# Eyes and mouth
-
-
-def _eye_texture(app: Appearance, rng: np.random.Generator, size: int):
-    vs, us = (np.mgrid[0:size, 0:size].astype(np.float32) + 0.5) / size
-    sclera = np.array([0.78, 0.74, 0.70]) * rng.uniform(0.8, 1.0)
-    # Pink toward the corners, shadowed by the upper lid and the lashes.
-    corner = np.minimum(us, 1 - us)
-    tex = sclera * (1 - 0.2 * smoothstep((0.25 - corner) / 0.25))[..., None] * np.array([1.0, 0.9, 0.88])
-    # The iris is round on the eyeball: in this texture (eye ~2.6 cm wide, ~0.7 cm tall) an ellipse.
-    du, dv = (us - 0.5) / 0.24, (vs - 0.45) / 0.9
-    r = np.sqrt(du**2 + dv**2)
-    iris_noise = 1 + 0.25 * value_noise(rng, size, 8)
-    iris = app.iris * iris_noise[..., None] * (1 - 0.45 * smoothstep((r - 0.75) / 0.25))[..., None]
-    tex = np.where((r < 1.0)[..., None], iris, tex)
-    tex = np.where((r < 0.42)[..., None], np.array([0.03, 0.03, 0.03]), tex)
-    tex *= (0.35 + 0.65 * smoothstep(vs / 0.5))[..., None]
-    gloss = np.full((size, size), 1.0, np.float32)
-    return tex.astype(np.float32), gloss
-
-
-def _mouth_texture(app: Appearance, rng: np.random.Generator, size: int):
-    vs, us = (np.mgrid[0:size, 0:size].astype(np.float32) + 0.5) / size
-    cavity = np.array([0.16, 0.05, 0.05])
-    tex = np.broadcast_to(cavity, (size, size, 3)).copy()
-    teeth = np.array([0.86, 0.83, 0.74]) * rng.uniform(0.8, 1.0)
-    gaps = 1 - 0.25 * (np.abs(np.sin(us * np.pi * 10)) < 0.12)
-    upper_teeth = (vs < 0.2) & (np.abs(us - 0.5) < 0.38)
-    tex[upper_teeth] = (teeth * gaps[..., None])[upper_teeth]
-    tongue = ((us - 0.5) / 0.3) ** 2 + ((vs - 0.8) / 0.2) ** 2 < 1
-    tex[tongue] = app.lip * 0.7
-    tex *= (0.6 + 0.4 * smoothstep(np.abs(vs - 0.5) / 0.5))[..., None]  # darker deep inside
-    gloss = np.full((size, size), 0.3, np.float32)
-    return tex.astype(np.float32), gloss
