@@ -94,12 +94,9 @@ def tensors_sha256(state_dict: Mapping[str, torch.Tensor]) -> str:
 
 
 def file_sha256(path: str | os.PathLike) -> str:
-    """sha256 of a whole file, read in 1 MiB chunks."""
-    h = hashlib.sha256()
+    """sha256 of a whole file (read in chunks by ``hashlib.file_digest``)."""
     with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -386,14 +383,10 @@ def registry_entry(model_id: str, registry_path: str | os.PathLike = REGISTRY_PA
         known = ", ".join(sorted(data)) or "none"
         raise WeightsError(f"{registry_path}: no model {model_id!r} in the weights registry (known: {known})")
     e = data[model_id]
-    missing = [k for k in ("file", "sha256", "description") if k not in e]
+    missing = ", ".join(k for k in ("file", "sha256", "description") if k not in e)
     if missing:
-        raise WeightsError(
-            f"{registry_path}: entry {model_id!r} lacks {', '.join(missing)}; register it again"
-        )
-    file_path = Path(e["file"])
-    if not file_path.is_absolute():
-        file_path = registry_path.parent / file_path
+        raise WeightsError(f"{registry_path}: entry {model_id!r} lacks {missing}; register it again")
+    file_path = registry_path.parent / e["file"]  # an absolute ``file`` stays as it is
     return RegistryEntry(model_id, e["file"], file_path, e["sha256"], e["description"])
 
 
