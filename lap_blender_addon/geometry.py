@@ -67,8 +67,9 @@ def blender_fov(fov_deg: float, size: int) -> float:
 
     The model puts the centres of the first and last pixel at +-fov/2 (f = (S - 1) / (2 tan(fov/2)));
     Blender's angle spans the outer pixel edges, half a pixel further on each side."""
-    half = math.tan(math.radians(fov_deg) / 2.0) * size / (size - 1)
-    return 2.0 * math.atan(half)
+    from lap_model import camera  # lazily: the add-on registers without lap_model
+
+    return 2.0 * math.atan(size / 2.0 / camera.focal_length(size, fov_deg))
 
 
 def project_to_view(
