@@ -152,16 +152,17 @@ def test_write_obj_never_overwrites_silently(tmp_path):
 
 def test_synthetic_face_mesh_has_the_face_width():
     synthetic = pytest.importorskip("lap_model.data.synthetic")
+    from lap_model import camera
     from lap_model.config import SyntheticConfig
 
     faces = synthetic.SyntheticFaces(SyntheticConfig(image_size=64), seed=0)
     identity = faces.identity(faces.heldout_index(0))
     depth = identity.canonical_depth  # NaN outside the face
-    mesh = depth_to_mesh(depth, synthetic.FOV_DEG, face_width=0.2)
+    mesh = depth_to_mesh(depth, camera.FOV_DEG, face_width=0.2)
     assert_valid(mesh)
     assert set(mesh.grid_index.tolist()) <= set(np.flatnonzero(np.isfinite(depth)).tolist())
     # The generator frames the face oval at 75% of the crop (FRAMING_OVAL_WIDTH), which the scale
     # rule assumes: the face mesh comes out about face_width across.
-    assert synthetic.FRAMING_OVAL_WIDTH == FACE_FRACTION
+    assert camera.FRAMING_OVAL_WIDTH == FACE_FRACTION
     width = np.ptp(mesh.vertices[:, 0])
     assert 0.18 < width < 0.23
