@@ -1,6 +1,8 @@
 """The model's camera convention turned into Blender's, in plain numpy (no bpy: unit-testable anywhere).
 
-Model (``lap_model.results``): camera at the origin looking down +Z, x right, y down.  The canonical
+Model (:mod:`lap_model.camera`, whose pinhole, rotation and view transform this module uses, imported
+inside the functions so that the add-on registers even where lap_model is missing): camera at the
+origin looking down +Z, x right, y down.  The canonical
 depth and albedo live in the canonical camera's frame; the view maps a canonical point ``p`` to the
 target photo's camera as ``p' = R (p - o) + o + T`` with ``R = Rz Ry Rx`` and ``o = (0, 0, rot_center)``.
 The light direction is in the canonical frame and points from the surface to the light.
@@ -28,23 +30,6 @@ M_MODEL_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]
 F_BLENDER_CAMERA = np.diag([1.0, -1.0, -1.0])
 
 
-def euler_to_rotation(rotation_deg) -> np.ndarray:
-    """R = Rz @ Ry @ Rx for (pitch about x, yaw about y, roll about z) in degrees (View.rotation_deg)."""
-    ax, ay, az = np.radians(np.asarray(rotation_deg, dtype=np.float64))
-    cx, sx, cy, sy, cz, sz = (
-        math.cos(ax),
-        math.sin(ax),
-        math.cos(ay),
-        math.sin(ay),
-        math.cos(az),
-        math.sin(az),
-    )
-    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
 def model_to_world(points, rot_center: float) -> np.ndarray:
     """(..., 3) canonical-camera points (already in mesh units) -> Blender world coordinates."""
     p = np.asarray(points, dtype=np.float64) - np.array([0.0, 0.0, rot_center])
@@ -66,7 +51,9 @@ def camera_matrix_world(rotation_deg, translation, rot_center: float, scale: flo
 
     ``translation`` and ``rot_center`` are in model units; ``scale`` is the mesh's scale (mesh units per
     model unit)."""
-    r = euler_to_rotation(rotation_deg)
+    from lap_model import camera  # lazily: the add-on registers without lap_model
+
+    r = camera.rotation_matrix(rotation_deg)
     o = np.array([0.0, 0.0, rot_center]) * scale
     t = np.asarray(translation, dtype=np.float64) * scale
     out = np.eye(4)
@@ -80,34 +67,21 @@ def blender_fov(fov_deg: float, size: int) -> float:
 
     The model puts the centres of the first and last pixel at +-fov/2 (f = (S - 1) / (2 tan(fov/2)));
     Blender's angle spans the outer pixel edges, half a pixel further on each side."""
-    half = math.tan(math.radians(fov_deg) / 2.0) * size / (size - 1)
-    return 2.0 * math.atan(half)
+    from lap_model import camera  # lazily: the add-on registers without lap_model
 
-
-def back_project(depth: np.ndarray, fov_deg: float) -> np.ndarray:
-    """(R, R) depth -> (R, R, 3) camera points ((u - c) z / f, (v - c) z / f, z) (results.py convention)."""
-    size = depth.shape[0]
-    c = (size - 1) / 2.0
-    f = (size - 1) / (2.0 * math.tan(math.radians(fov_deg) / 2.0))
-    v, u = np.mgrid[0:size, 0:size].astype(np.float64)
-    z = depth.astype(np.float64)
-    return np.stack([(u - c) / f * z, (v - c) / f * z, z], axis=-1)
+    return 2.0 * math.atan(size / 2.0 / camera.focal_length(size, fov_deg))
 
 
 def project_to_view(
     points: np.ndarray, rotation_deg, translation, rot_center: float, fov_deg: float, size: int
 ):
     """Canonical points (model units) -> pixel coordinates (u, v) and depth in the target view."""
-    r = euler_to_rotation(rotation_deg)
-    o = np.array([0.0, 0.0, rot_center])
-    moved = (points - o) @ r.T + o + np.asarray(translation, dtype=np.float64)
-    c = (size - 1) / 2.0
-    f = (size - 1) / (2.0 * math.tan(math.radians(fov_deg) / 2.0))
-    z = moved[..., 2]
+    from lap_model import camera  # lazily: the add-on registers without lap_model
+
+    moved = camera.view_transform(points, rotation_deg, translation, rot_center)
     with np.errstate(divide="ignore", invalid="ignore"):
-        u = moved[..., 0] / z * f + c
-        v = moved[..., 1] / z * f + c
-    return u, v, z
+        uv = camera.project(moved, size, fov_deg)
+    return uv[..., 0], uv[..., 1], moved[..., 2]
 
 
 def canonical_mask(
@@ -115,10 +89,12 @@ def canonical_mask(
 ) -> np.ndarray:
     """Which canonical depth pixels belong to the face: those that the view sends into ``mask_view``
     (the face region of the target photo).  Returns an (R, R) bool map."""
+    from lap_model import camera  # lazily: the add-on registers without lap_model
+
     depth = np.asarray(depth, dtype=np.float64)
     size = depth.shape[0]
     valid = np.isfinite(depth) & (depth > 0)
-    points = back_project(np.where(valid, depth, 1.0), fov_deg)
+    points = camera.back_project(np.where(valid, depth, 1.0), fov_deg)
     u, v, z = project_to_view(points, rotation_deg, translation, rot_center, fov_deg, mask_view.shape[0])
     ui, vi = np.rint(u), np.rint(v)
     inside = valid & (z > 0) & np.isfinite(ui) & np.isfinite(vi)
@@ -148,6 +124,8 @@ def tangent_normal_map(depth: np.ndarray, normals: np.ndarray, fov_deg: float, s
     The base surface is the depth map box-filtered over ``step`` pixels (what a mesh with every step-th
     vertex approximates); its frame is T along image right (+U), B along image up (+V), N towards the
     camera, as MikkTSpace gives for the grid.  At ``step`` 1 the map is nearly flat (0.5, 0.5, 1)."""
+    from lap_model import camera  # lazily: the add-on registers without lap_model
+
     size = depth.shape[0]
     base = np.asarray(depth, dtype=np.float64)
     if step > 1:
@@ -158,7 +136,7 @@ def tangent_normal_map(depth: np.ndarray, normals: np.ndarray, fov_deg: float, s
         csum = np.pad(csum, ((1, 0), (1, 0)))
         base = (csum[k:, k:] - csum[:-k, k:] - csum[k:, :-k] + csum[:-k, :-k]) / (k * k)
         base = base[:size, :size]
-    points = back_project(base, fov_deg)
+    points = camera.back_project(base, fov_deg)
     du = np.gradient(points, axis=1)  # towards image right
     dv = -np.gradient(points, axis=0)  # towards image up (UV +V)
     n = np.cross(du, dv)  # towards the camera (negative z), like the model's normals

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import bpy
 
+from .. import keys
 from .. import scene as scene_mod
 from ..api import DEFAULT_NAME, Request
 from ..preferences import get_prefs
@@ -87,29 +88,41 @@ def request_from_settings(context, scene=None) -> Request:
 
 
 def check_device(device: str) -> None:
-    """SettingsError unless PyTorch can run on ``device``."""
+    """SettingsError unless PyTorch can run on ``device`` (:func:`lap_model.reconstruct.check_device`)."""
     if device == "cpu":
         return
-    import torch
+    from lap_model.errors import ConfigError
+    from lap_model.reconstruct import check_device as check_model_device
 
-    if device == "cuda" and not torch.cuda.is_available():
-        raise SettingsError("No CUDA GPU is usable by this Blender's PyTorch; set Device to CPU")
-    if device == "mps" and not (getattr(torch.backends, "mps", None) and torch.backends.mps.is_available()):
-        raise SettingsError("The Apple GPU (MPS) is not available here; set Device to CPU")
+    try:
+        check_model_device(device)
+    except ConfigError as exc:
+        raise SettingsError(f"{exc}; in Blender: set Device to CPU") from None
+
+
+def require_collection(operator, context, action: str) -> bpy.types.Collection | None:
+    """``operator``'s target collection (its ``collection`` name, else as :func:`target_collection`), or
+    None after reporting that there is no reconstruction to ``action``."""
+    coll = target_collection(context, operator.collection)
+    if coll is None:
+        operator.report(
+            {"ERROR"}, f"No LAP Face reconstruction to {action}: reconstruct a face first, or select one"
+        )
+    return coll
 
 
 def target_collection(context, name: str = "") -> bpy.types.Collection | None:
     """The LAP collection an operator acts on: ``name``, else the active object's, else the last built."""
     if name:
         coll = bpy.data.collections.get(name)
-        return coll if coll is not None and coll.get(scene_mod.MARKER) else None
+        return coll if keys.is_reconstruction(coll) else None
     obj = context.active_object
     if obj is not None:
         for coll in obj.users_collection:
-            if coll.get(scene_mod.MARKER):
+            if keys.is_reconstruction(coll):
                 return coll
     last = bpy.data.collections.get(context.scene.lap.last_collection)
-    if last is not None and last.get(scene_mod.MARKER):
+    if keys.is_reconstruction(last):
         return last
     colls = scene_mod.lap_collections(context.scene)
     return colls[-1] if colls else None

@@ -5,8 +5,8 @@ from __future__ import annotations
 import bpy
 from bpy.props import IntProperty, StringProperty
 
-from .. import render_check
-from ._common import target_collection
+from .. import keys, render_check
+from ._common import require_collection, target_collection
 
 
 class LAP_OT_render_check(bpy.types.Operator):
@@ -28,11 +28,8 @@ class LAP_OT_render_check(bpy.types.Operator):
         return context.scene is not None and target_collection(context) is not None
 
     def execute(self, context):
-        coll = target_collection(context, self.collection)
+        coll = require_collection(self, context, "check")
         if coll is None:
-            self.report(
-                {"ERROR"}, "No LAP Face reconstruction to check: reconstruct a face first, or select one"
-            )
             return {"CANCELLED"}
         try:
             result = render_check.check(coll, samples=self.samples)
@@ -42,8 +39,7 @@ class LAP_OT_render_check(bpy.types.Operator):
         except RuntimeError as e:  # Cycles / render errors
             self.report({"ERROR"}, f"The check render failed ({e}); is Cycles enabled?")
             return {"CANCELLED"}
-        coll["lap_check_ssim"] = result.ssim_rerender
-        coll["lap_check_psnr"] = result.psnr_rerender
+        keys.set_check_scores(coll, result.ssim_rerender, result.psnr_rerender)
         self.report(
             {"INFO"} if result.passed else {"WARNING"}, f"{result.summary()}; render: {result.render_path}"
         )
