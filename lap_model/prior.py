@@ -6,8 +6,9 @@ LAP learns the whole face from photos; here it stands on a real-photo-trained sh
 Coordinates.  A landmark set is (468, 3) in a photo's pixels: (u, v) pixel centres and w the depth
 on the same pixel scale (MediaPipe's z times the image width; smaller = nearer).  The *canonical*
 landmarks are the same points in the canonical frame at size S (64): the frontal view in which the
-training framing rule holds (:func:`frame_landmarks`): the oval 234..454 spans ``FRAMING_OVAL_WIDTH``
-of S - 1 and the eye midpoint sits at ``FRAMING_EYE_HEIGHT`` of S - 1 from the top, centred.
+training framing rule holds (``lap_model.camera.FRAMING_*``): the oval 234..454 spans 0.75 of S - 1
+and the eye midpoint sits at 0.40 of S - 1 from the top, centred (the mean face is framed by
+exactly this rule, so :func:`frame_landmarks` reproduces it by aligning onto the mean face).
 
 Per photo: a rotation R (Umeyama, onto the reference mesh), a scale from the oval width, and the
 photo point ``centre`` where the canonical frame's rotation centre lands.  Then
@@ -25,13 +26,12 @@ from functools import cache
 import cv2
 import numpy as np
 
+from . import camera
 from .config import RendererConfig
 from .data import landmarks as lm
 from .data.raster import rasterize
 
 PRIOR_SIZE = 64
-FRAMING_OVAL_WIDTH = 0.75  # of S - 1: landmarks 234 .. 454 in the canonical view (docs/data.md)
-FRAMING_EYE_HEIGHT = 0.40  # eye midpoint from the top, as a fraction of S - 1
 EXTEND_FALLOFF_PX = 10.0  # beyond the landmark mesh the prior bends back to the border depth over this
 EYES = list(lm.RIGHT_EYE) + list(lm.LEFT_EYE)
 
@@ -72,8 +72,7 @@ class SetPrior:
 # The reference: MediaPipe's canonical mesh in the canonical frame
 
 
-def focal_px(size: int, fov_deg: float) -> float:
-    return (size - 1) / (2 * math.tan(math.radians(fov_deg) / 2))
+focal_px = camera.focal_length  # the pinhole of lap_model.camera
 
 
 @cache
@@ -110,11 +109,21 @@ def umeyama_rotation(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     return u @ sign @ vt
 
 
+@cache
+def rigid_landmarks() -> np.ndarray:
+    """Indices of the landmarks that expressions barely move: the face above the nose base (the
+    mouth, jaw and chin would tilt the pose when the jaw opens)."""
+    ref = reference_landmarks()
+    return np.flatnonzero(ref[:, 1] < ref[lm.NOSE_BASE, 1])
+
+
 def frame_landmarks(points: np.ndarray, size: int = PRIOR_SIZE) -> Alignment:
-    """The framing rule on a photo's (>= 468, 3) landmarks: oval width -> scale, eyes -> centre."""
+    """The framing rule on a photo's (>= 468, 3) landmarks: oval width -> scale, eyes -> centre; the
+    rotation from the rigid (upper-face) landmarks."""
     ref = reference_landmarks(size)
     points = np.asarray(points, np.float64)[: lm.NUM_VERTICES]
-    rotation = umeyama_rotation(ref, points)
+    rigid = rigid_landmarks()
+    rotation = umeyama_rotation(ref[rigid], points[rigid])
     oval = np.linalg.norm(points[lm.LEFT_CHEEK_EDGE] - points[lm.RIGHT_CHEEK_EDGE])
     ref_oval = np.linalg.norm(ref[lm.LEFT_CHEEK_EDGE] - ref[lm.RIGHT_CHEEK_EDGE])
     scale = float(oval / ref_oval)

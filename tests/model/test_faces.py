@@ -1,4 +1,5 @@
-"""Face detection and the crop rule, on the real public-domain photos that ship inside packages."""
+"""Face finding (MediaPipe, Haar as the fallback) and the crop rule, on the real public-domain photos
+that ship inside packages.  MediaPipe runs for real, never mocked."""
 
 import cv2
 import numpy as np
@@ -7,6 +8,7 @@ from matplotlib import cbook
 from skimage import data
 
 from lap_model.errors import NoFaceError
+from lap_model import faces as faces_module
 from lap_model.faces import CROP_SCALE, crop_matrix, cut_square, detect_and_crop, detect_faces
 from lap_model.photos import load_photo
 
@@ -39,9 +41,13 @@ def test_crop_frames_the_face_like_the_training_data(which, astronaut, hopper_pa
     crop, info = detect_and_crop(image, 64, path=which)
     assert crop.shape == (64, 64, 3) and crop.dtype == np.float32
     x0, y0, x1, y1 = info.box
-    assert x1 - x0 == y1 - y0 and info.detected and info.warnings == ()
+    assert x1 - x0 == y1 - y0 and info.detected and info.warnings == () and info.detector == "mediapipe"
     assert all(_inside(eye, info.box, margin=0.15) for eye in eyes)
-    # Eyes a little above the middle, and the eye distance ~ 0.4 of the crop (face oval ~80% wide).
+    # The training framing rule, computed on the landmarks: the oval 234..454 spans 0.75 of the crop.
+    marks = info.landmarks_crop
+    oval = np.linalg.norm(marks[454] - marks[234]) / 63
+    assert marks.shape == (478, 3) and info.landmarks.shape == (478, 3) and abs(oval - 0.75) < 0.03
+    # Eyes a little above the middle, and the eye distance ~ 0.4 of the crop.
     eye_y = (np.mean([e[1] for e in eyes]) - y0) / (y1 - y0)
     assert 0.3 < eye_y < 0.5
     eye_gap = (eyes[1][0] - eyes[0][0]) / (x1 - x0)
@@ -56,11 +62,11 @@ def test_path_and_size_are_recorded(hopper_path):
     assert info.path == hopper_path and info.original_size == (512, 600)
 
 
-def test_several_faces_take_the_largest_with_a_warning(astronaut):
-    small = cv2.resize(astronaut, (256, 256), interpolation=cv2.INTER_AREA)
-    canvas = np.concatenate([astronaut, np.vstack([small, small])], axis=1)
-    faces = detect_faces(canvas)
-    assert len(faces) >= 2 and faces[0].x < 512  # the big face is the left one
+def test_several_faces_take_the_largest_with_a_warning(astronaut, hopper_path):
+    hopper = load_photo(hopper_path)
+    small = cv2.resize(hopper, (hopper.shape[1] // 2, hopper.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    canvas = np.full((512, 512 + small.shape[1], 3), 0.5, np.float32)
+    canvas[:, :512], canvas[: small.shape[0], 512:] = astronaut, small
     _, info = detect_and_crop(canvas, 64, path="group.jpg")
     assert len(info.warnings) == 1 and "faces found; using the largest" in info.warnings[0]
     assert info.warnings[0].startswith("group.jpg:")
@@ -129,7 +135,24 @@ def test_crop_scale_is_a_sane_constant():
     assert 1.0 < CROP_SCALE < 2.0
 
 
-def test_haar_finds_synthetic_faces_and_the_crop_holds_them():
+def test_landmarks_in_the_crop_match_the_original_through_the_crop_matrix(astronaut):
+    _, info = detect_and_crop(astronaut, 128)
+    uv1 = np.c_[info.landmarks_crop[:, :2], np.ones(478)]
+    back = uv1 @ info.crop_to_original.T
+    assert np.allclose(back[:, :2], info.landmarks[:, :2], atol=1e-3)
+    assert np.allclose(info.landmarks_crop[:, 2] * info.crop_to_original[0, 0], info.landmarks[:, 2], atol=1e-3)
+
+
+def test_haar_is_the_fallback_when_mediapipe_cannot_be_loaded(astronaut, monkeypatch):
+    monkeypatch.setattr(faces_module, "use_mediapipe", lambda: False)
+    crop, info = detect_and_crop(astronaut, 64, path="a.png")
+    assert info.detector == "haar" and info.landmarks is None and crop.shape == (64, 64, 3)
+    assert any("MediaPipe cannot be loaded; using the Haar fallback" in w for w in info.warnings)
+    assert all(_inside(eye, info.box, margin=0.1) for eye in ASTRONAUT_EYES)
+
+
+def test_haar_finds_synthetic_faces_and_the_crop_holds_them(monkeypatch):
+    monkeypatch.setattr(faces_module, "use_mediapipe", lambda: False)
     synthetic = pytest.importorskip("lap_model.data.synthetic")
     from lap_model.config import SyntheticConfig
 

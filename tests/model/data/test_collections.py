@@ -69,11 +69,10 @@ def test_loader_keeps_identities_with_six_usable_photos_and_counts_the_rest(coll
     assert report.count("unreadable") == 1  # broken.jpg
     assert report.count("no_face") == 3  # the wall, twice in mostly_faceless and once in hopper
     assert any("broken.jpg" in message for _, _, message in report.skipped)
-    # One augmented astronaut copy makes the Haar detector pick the space shuttle; the parser
-    # finds no skin in that crop and the hard-sample filter drops it.
-    assert report.count("hard_sample") == 1
-    assert "astronaut" in next(path for path, reason, _ in report.skipped if reason == "hard_sample")
-    assert report.photos_used == 6 + 7  # mostly_faceless's 4 good photos went with their identity
+    # MediaPipe frames the astronaut in every augmented copy (the Haar detector used to pick the
+    # space shuttle in one, which the hard-sample filter then dropped): no hard samples here.
+    assert report.count("hard_sample") == 0
+    assert report.photos_used == 7 + 7  # mostly_faceless's 4 good photos went with their identity
     assert report.photos_found == 7 + 9 + 3 + 6
     hopper = next(c for c in kept if c.identity == "hopper")
     assert len(hopper) == 7 and all(p.suffix == ".jpg" and "broken" not in p.name for p in hopper.paths)
@@ -99,12 +98,12 @@ def test_hard_samples_are_dropped_by_their_face_fraction(collection_root):
     assert report.dropped_identities == ["astronaut"]
 
 
-@pytest.mark.skipif(not mediapipe_available(), reason="mediapipe 0.10.21 is not installed")
 def test_mediapipe_regions_follow_the_landmarks(collection_root):
+    assert mediapipe_available()  # a required part of the install
     loader = RealCollections(collection_root, image_size=64, parser="mediapipe")
     collection, report = loader.load("astronaut")
-    assert collection is not None and len(collection) == 6  # FaceMesh finds no face in the shuttle crop
-    assert report.count("hard_sample") == 1
+    assert collection is not None and len(collection) == 7
+    assert report.count("hard_sample") == 0
     rows = np.mgrid[0:64, 0:64][0]
     for regions in collection.regions:
         eyes, mouth = rows[regions == REGION_EYES], rows[regions == REGION_MOUTH]

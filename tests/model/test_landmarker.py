@@ -1,0 +1,85 @@
+"""MediaPipe finding on real and synthetic photos (the real MediaPipe, never a mock): issue 9's targets."""
+
+import cv2
+import numpy as np
+import pytest
+
+from lap_model.data.synthetic import SyntheticFaces
+from lap_model.landmarker import find_landmarks, mediapipe_available
+from lap_model.photos import load_photo
+
+SAMPLES = ("samples/astronaut.png", "samples/grace_hopper.jpg")
+
+
+@pytest.fixture(scope="module")
+def samples():
+    return {p: load_photo(p) for p in SAMPLES}
+
+
+def _rotated(image: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    h, w = image.shape[:2]
+    m = cv2.getRotationMatrix2D(((w - 1) / 2, (h - 1) / 2), angle, 1.0)
+    return cv2.warpAffine(image, m, (w, h), borderMode=cv2.BORDER_REFLECT), m
+
+
+def test_mediapipe_is_part_of_the_install():
+    assert mediapipe_available()
+
+
+@pytest.mark.parametrize("path", SAMPLES)
+def test_sample_photos_give_478_landmarks_on_the_face(path, samples):
+    faces = find_landmarks(samples[path])
+    assert len(faces) == 1 and faces[0].shape == (478, 3)
+    marks = faces[0]
+    h, w = samples[path].shape[:2]
+    assert (marks[:, 0] > 0).all() and (marks[:, 0] < w).all() and (marks[:, 1] < h).all()
+    # the subject's right eye is on the image left, the nose tip nearer than the cheek edges
+    assert marks[33, 0] < marks[263, 0] and marks[4, 2] < marks[234, 2] and marks[4, 2] < marks[454, 2]
+
+
+@pytest.mark.parametrize("path", SAMPLES)
+@pytest.mark.parametrize("angle", [-60, -45, 45, 60])
+def test_rolled_photos_are_found_and_the_landmarks_follow_the_roll(path, angle, samples):
+    upright = find_landmarks(samples[path])[0]
+    turned, matrix = _rotated(samples[path], angle)
+    faces = find_landmarks(turned)
+    assert faces, f"{path} rolled by {angle} deg: no face"
+    expected = upright[:468, :2] @ matrix[:, :2].T + matrix[:, 2]
+    eye_gap = np.linalg.norm(upright[263, :2] - upright[33, :2])
+    assert np.median(np.linalg.norm(faces[0][:468, :2] - expected, axis=1)) < 0.15 * eye_gap
+
+
+def test_synthetic_faces_at_difficulty_one_are_found_on_at_least_97_percent():
+    faces = SyntheticFaces(seed=0)
+    found = total = 0
+    for k in range(20):
+        collection = faces.render_collection(faces.heldout_index(k), 4, 1.0)
+        for image in collection.images:
+            total += 1
+            found += bool(find_landmarks(image))
+    assert found / total >= 0.97, f"found {found} of {total}"
+
+
+def test_turned_synthetic_heads_are_found_up_to_60_degrees():
+    """Yaw cannot be applied to a photo after the fact; the synthetic heads are turned for real."""
+    from lap_model.camera import view_transform
+    from lap_model.data.render import render_head
+
+    faces = SyntheticFaces(seed=0)
+    for k, yaw in enumerate((-60, -45, 45, 60)):
+        photo = faces.render_photo(faces.heldout_index(k), 3, 0.0)
+        identity = faces.identity(faces.heldout_index(k))
+        vertices = view_transform(identity.canonical_vertices(), (0.0, yaw, 0.0), (0.0, 0.0, 0.0))
+        out = render_head(identity.look, vertices, photo.params.light, np.full((64, 64, 3), 0.4), 64, 1)
+        assert find_landmarks(np.clip(out.colour, 0, 1)), f"yaw {yaw}: no face"
+
+
+def test_a_wall_has_no_landmarks_and_two_faces_come_largest_first(samples):
+    ramp = np.tile(np.linspace(0, 1, 300, dtype=np.float32), (300, 1))
+    assert find_landmarks(np.dstack([ramp] * 3)) == []
+    astronaut, hopper = samples[SAMPLES[0]], samples[SAMPLES[1]]
+    small = cv2.resize(hopper, (hopper.shape[1] // 2, hopper.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    canvas = np.full((512, 512 + small.shape[1], 3), 0.5, np.float32)
+    canvas[:, :512], canvas[: small.shape[0], 512:] = astronaut, small
+    faces = find_landmarks(canvas)
+    assert len(faces) == 2 and faces[0][:468, 0].mean() < 512 < faces[1][:468, 0].mean()

@@ -1,0 +1,122 @@
+"""The landmark prior (lap_model.prior) and the model standing on it."""
+
+import numpy as np
+import pytest
+import torch
+
+from lap_model import camera
+from lap_model import prior as P
+from lap_model.config import ModelConfig, PriorConfig, RendererConfig
+from lap_model.data.synthetic import SyntheticFaces
+from lap_model.landmarker import find_landmarks
+from lap_model.model import LAPModel, apply_border
+from lap_model.renderer.camera import euler_to_rotation
+
+CFG = RendererConfig()
+
+
+def _pixel3d(points_cam: np.ndarray, size: int) -> np.ndarray:
+    """Camera points -> (u, v, w) pixel-3D, as MediaPipe reports landmarks (w = (z - 1) f)."""
+    f, c = camera.focal_length(size), (size - 1) / 2
+    return np.stack([points_cam[:, 0] / points_cam[:, 2] * f + c, points_cam[:, 1] / points_cam[:, 2] * f + c,
+                     (points_cam[:, 2] - 1) * f], 1)  # fmt: skip
+
+
+def test_euler_decomposition_inverts_the_renderers_rotation():
+    rng = np.random.default_rng(0)
+    for angles in rng.uniform(-50, 50, (20, 3)):
+        r = euler_to_rotation(torch.tensor(np.radians(angles))[None])[0].numpy()
+        assert np.allclose(P.rotation_to_euler_deg(r), angles, atol=1e-6)
+
+
+def test_the_reference_frames_itself_exactly():
+    ref = P.reference_landmarks()
+    a = P.frame_landmarks(ref)
+    assert np.allclose(a.rotation, np.eye(3), atol=1e-9) and abs(a.scale - 1) < 1e-9
+    assert np.allclose(a.centre, [31.5, 31.5, 0.0], atol=1e-6)
+    oval = np.linalg.norm(ref[454, :2] - ref[234, :2]) / 63
+    assert abs(oval - camera.FRAMING_OVAL_WIDTH) < 0.01
+
+
+def test_exact_landmarks_of_a_posed_photo_give_its_pose_and_canonical_shape():
+    faces = SyntheticFaces(seed=0)
+    index = faces.heldout_index(1)
+    photo = faces.render_photo(index, 5, 0.8)
+    exact = _pixel3d(photo.vertices[:468], 64)
+    prior = P.photo_prior(exact, 64, CFG)
+    pose = prior.view[:3] * CFG.xyz_rotation_range_deg
+    # the identity's own shape and its brows differ from the mean face: a degree or two of pitch
+    assert np.abs(pose - photo.params.rotation_deg).max() < 2.5, (pose, photo.params.rotation_deg)
+    shift = prior.view[3:5] * CFG.xy_translation_range
+    assert np.abs(shift - photo.params.translation[:2]).max() < 0.01
+    canonical = _pixel3d(faces.identity(index).canonical_vertices()[:468], 64)
+    # expression changes the mouth; the rest of the face lands on the identity's canonical landmarks
+    assert np.median(np.linalg.norm(prior.landmarks[:, :2] - canonical[:, :2], axis=1)) < 0.5
+
+
+def test_prior_depth_is_smooth_past_the_mesh_and_recedes_to_the_border():
+    prior = P.photo_prior(None, 64, CFG)
+    assert not prior.found and np.isfinite(prior.depth).all()
+    inside = P.rasterize_landmarks(prior.landmarks, CFG)[0]
+    assert np.allclose(prior.depth[prior.mask], inside[prior.mask])
+    outside = ~prior.mask[:, 1:] | ~prior.mask[:, :-1]
+    step = np.abs(np.diff(prior.depth, axis=1))[outside].max()
+    assert step < 0.02  # no cliff past the mesh (the face's relief is ~0.1)
+    assert abs(prior.depth[0, 0] - CFG.border_depth) < 1e-3 and prior.depth[prior.mask].min() < 0.95
+
+
+def test_median_aggregation_ignores_one_wild_photo():
+    ref = P.reference_landmarks()
+    good = [P.PhotoPrior(True, ref + 0.1 * k, np.zeros(6), None, None) for k in range(4)]
+    wild = P.PhotoPrior(True, ref + np.array([0, 0, 30.0]), np.zeros(6), None, None)
+    agg = P.aggregate_landmarks(np.stack([p.landmarks for p in good + [wild]]), np.ones(5, bool))
+    assert np.abs(agg - ref).max() < 0.35
+    lost = P.PhotoPrior(False, ref + 50.0, np.zeros(6), None, None)
+    agg2 = P.aggregate_landmarks(np.stack([p.landmarks for p in good[:1] + [lost]]), np.array([True, False]))
+    assert np.allclose(agg2, good[0].landmarks)
+
+
+def test_mediapipe_prior_of_a_synthetic_photo_is_near_its_ground_truth():
+    faces = SyntheticFaces(seed=0)
+    index = faces.heldout_index(2)
+    photo = faces.render_photo(index, 1, 0.5)
+    marks = find_landmarks(photo.image)[0]
+    prior = P.photo_prior(marks, 64, CFG)
+    gt = faces.identity(index).canonical_depth
+    both = np.isfinite(gt) & prior.mask
+    d = np.log(prior.depth[both]) - np.log(gt[both])
+    assert both.sum() > 1000 and np.sqrt(np.var(d)) < 0.012  # SIDE below 1.2e-2 in the canonical frame
+
+
+def test_an_untrained_prior_model_reproduces_the_prior_and_its_pose():
+    model = LAPModel(ModelConfig()).eval()
+    faces = SyntheticFaces(seed=0)
+    collection = faces.render_collection(faces.heldout_index(3), 3, 0.5)
+    priors = [P.photo_prior(find_landmarks(im)[0], 64, CFG) for im in collection.images]
+    sp = P.set_prior(priors, CFG)
+    inputs = P.prior_tensors([sp])
+    photos = torch.from_numpy(collection.images.transpose(0, 3, 1, 2))[None] * 2 - 1
+    with torch.no_grad():
+        out = model(photos, prior=inputs, render_set=False)
+    expected = apply_border(torch.from_numpy(sp.depth)[None], CFG)
+    assert torch.allclose(out.canon_depth, expected, atol=1e-6)
+    assert torch.allclose(out.view, inputs.view, atol=1e-6)
+    assert model.depth_encoder.stages[0][0].in_channels == 5
+
+
+def test_without_the_prior_the_model_is_paper_pure_and_ignores_a_prior():
+    model = LAPModel(ModelConfig(prior="none")).eval()
+    assert model.depth_encoder.stages[0][0].in_channels == 3 and not model.uses_prior
+    photos = torch.rand(1, 2, 3, 64, 64) * 2 - 1
+    with torch.no_grad():
+        a = model(photos, render_set=False)
+        b = model(photos, render_set=False, prior=P.prior_tensors([P.set_prior([P.photo_prior(None, 64, CFG)] * 2, CFG)]))
+    assert torch.equal(a.canon_depth, b.canon_depth)
+
+
+def test_view_residual_is_bounded_and_can_be_switched_off():
+    cfg = ModelConfig(landmark_prior=PriorConfig(view=False))
+    model = LAPModel(cfg)
+    assert model.view_net.net[-1].weight.abs().sum() > 0  # not a residual: a normally initialised net
+    with pytest.raises(Exception, match="model.prior"):
+        ModelConfig(prior="bfm")
