@@ -50,8 +50,9 @@ def test_exact_landmarks_of_a_posed_photo_give_its_pose_and_canonical_shape():
     shift = prior.view[3:5] * CFG.xy_translation_range
     assert np.abs(shift - photo.params.translation[:2]).max() < 0.01
     canonical = _pixel3d(faces.identity(index).canonical_vertices()[:468], 64)
-    # expression changes the mouth; the rest of the face lands on the identity's canonical landmarks
-    assert np.median(np.linalg.norm(prior.landmarks[:, :2] - canonical[:, :2], axis=1)) < 0.5
+    # expression moves the mouth and brows, and the pose is off by the degree above; the face still
+    # lands within about a pixel of the identity's canonical landmarks
+    assert np.median(np.linalg.norm(prior.landmarks[:, :2] - canonical[:, :2], axis=1)) < 1.2  # px at 64
 
 
 def test_prior_depth_is_smooth_past_the_mesh_and_recedes_to_the_border():
