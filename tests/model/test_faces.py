@@ -7,9 +7,9 @@ import pytest
 from matplotlib import cbook
 from skimage import data
 
-from lap_model.errors import NoFaceError
 from lap_model import faces as faces_module
-from lap_model.faces import CROP_SCALE, crop_matrix, cut_square, detect_and_crop, detect_faces
+from lap_model.errors import NoFaceError
+from lap_model.faces import CROP_SCALE, crop_matrix, cut_square, detect_and_crop
 from lap_model.photos import load_photo
 
 # Eye centres (x, y) in original pixels, read off the photos by eye.
@@ -140,7 +140,8 @@ def test_landmarks_in_the_crop_match_the_original_through_the_crop_matrix(astron
     uv1 = np.c_[info.landmarks_crop[:, :2], np.ones(478)]
     back = uv1 @ info.crop_to_original.T
     assert np.allclose(back[:, :2], info.landmarks[:, :2], atol=1e-3)
-    assert np.allclose(info.landmarks_crop[:, 2] * info.crop_to_original[0, 0], info.landmarks[:, 2], atol=1e-3)
+    k = info.crop_to_original[0, 0]
+    assert np.allclose(info.landmarks_crop[:, 2] * k, info.landmarks[:, 2], atol=1e-3)
 
 
 def test_haar_is_the_fallback_when_mediapipe_cannot_be_loaded(astronaut, monkeypatch):

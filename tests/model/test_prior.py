@@ -111,7 +111,8 @@ def test_without_the_prior_the_model_is_paper_pure_and_ignores_a_prior():
     photos = torch.rand(1, 2, 3, 64, 64) * 2 - 1
     with torch.no_grad():
         a = model(photos, render_set=False)
-        b = model(photos, render_set=False, prior=P.prior_tensors([P.set_prior([P.photo_prior(None, 64, CFG)] * 2, CFG)]))
+        mean_face = P.prior_tensors([P.set_prior([P.photo_prior(None, 64, CFG)] * 2, CFG)])
+        b = model(photos, render_set=False, prior=mean_face)
     assert torch.equal(a.canon_depth, b.canon_depth)
 
 
