@@ -53,7 +53,7 @@ class LAPOutput:
     target_conf: torch.Tensor  # (B, 2, R, R)
     target_conf_struct: torch.Tensor  # (B, 2, R/4, R/4)
     target_recon: torch.Tensor  # (B, 3, R, R)
-    target_recon_flip: torch.Tensor  # (B, 3, R, R)
+    target_recon_flip: torch.Tensor | None  # (B, 3, R, R); None when forward(render_flip=False)
     target_mask: torch.Tensor  # (B, R, R) bool
     target_view_depth: torch.Tensor  # (B, R, R) depth in the target photo's view (fill outside the mask)
     attention: tuple[torch.Tensor, ...]  # filtered-connection masks A of the depth refiner, (B, 1, h, w)
@@ -240,8 +240,14 @@ class LAPModel(nn.Module):
         depth_t = apply_border(rescale_depth(depth_norm_t[:, 0], self.cfg.renderer), self.cfg.renderer)
         return albedo_t, depth_t, tuple(attention)
 
-    def _render_pair(self, albedo, depth, light, view, out_size=None):
-        """Render (a, d) and the flipped (a', d') under the same light and view (eqs. 1 and 2)."""
+    def _render_pair(self, albedo, depth, light, view, out_size=None, flip: bool = True):
+        """Render (a, d) and the flipped (a', d') under the same light and view (eqs. 1 and 2).
+
+        ``flip=False`` (inference: only the losses need the flipped branch) renders (a, d) alone and
+        returns None for the flipped image; the mask is then the plain branch's."""
+        if not flip:
+            result = self.renderer.render(albedo, depth, light, view, out_size)
+            return result.image, None, result.mask, result
         albedo2 = torch.cat([albedo, albedo.flip(-1)], 0)
         depth2 = torch.cat([depth, depth.flip(-1)], 0)
         result = self.renderer.render(albedo2, depth2, light.repeat(2, 1), view.repeat(2, 1), out_size)
@@ -259,13 +265,15 @@ class LAPModel(nn.Module):
         personalize: bool = True,
         render_set: bool = True,
         prior: PriorInputs | None = None,
+        render_flip: bool = True,
     ) -> LAPOutput:
         """photos (B, N, 3, 64, 64) in [-1, 1]; target (B, 3, R, R) is only needed by the losses.
 
         ``render_set`` rebuilds every photo of the set from (a_c, d_c) (stage 1 needs it; inference
         does not).  ``personalize=False`` uses the upsampled canonical maps as the target maps.
         ``prior``: the photos' landmark prior (a model with ``prior="landmarks"`` takes the mean face
-        when it is None); ignored by a model without the prior.
+        when it is None); ignored by a model without the prior.  ``render_flip=False`` skips the
+        flipped rendering of the target, which only the losses use (``target_recon_flip`` is None).
         """
         self._check_inputs(photos, resolution, set_mask)
         b, n, _, s, _ = photos.shape
@@ -304,7 +312,7 @@ class LAPModel(nn.Module):
         )
         view_t, light_t = view[pick, target_index], light[pick, target_index]
         t_recon, t_recon_flip, t_mask, t_result = self._render_pair(
-            albedo_t, depth_t, light_t, view_t, resolution
+            albedo_t, depth_t, light_t, view_t, resolution, render_flip
         )
         t_conf = conf[pick, target_index]
         t_conf_struct = conf_struct[pick, target_index]

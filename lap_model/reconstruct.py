@@ -414,8 +414,9 @@ def _valid(targets: Sequence[int], count: int) -> Sequence[int]:
 def _predict(loaded: LoadedModel, photo_tensor: torch.Tensor, target: int, resolution: int, prior=None):
     with torch.inference_mode():
         return loaded.model(
-            photo_tensor, target_index=target, resolution=resolution, render_set=False, prior=prior
-        )
+            photo_tensor, target_index=target, resolution=resolution, render_set=False, prior=prior,
+            render_flip=False,
+        )  # fmt: skip
 
 
 def reconstruct_all(
