@@ -59,9 +59,14 @@ TORCH_REQUIREMENTS = (
     "sympy",
     "mpmath",
     "typing-extensions",
+    "tqdm",  # lap_model's console scripts
 )
 # opencv-python-headless 4.12+ needs numpy >= 2, but Blender 4.2 to 5.0 ship numpy 1.26.
-OTHER_REQUIREMENTS = ("opencv-python-headless>=4.8,<4.12", "pillow", "safetensors")
+# MediaPipe 0.10.21 bundles its face detector and FaceMesh models (the landmark prior).  Its declared
+# requirements (opencv-contrib, jax, ...) are not what it imports: like everything here it is fetched
+# with --no-deps, beside the few packages it really imports.
+MEDIAPIPE_REQUIREMENTS = ("mediapipe==0.10.21", "protobuf>=4.25.3,<5", "absl-py", "flatbuffers", "attrs")
+OTHER_REQUIREMENTS = ("opencv-python-headless>=4.8,<4.12", "pillow", "safetensors", *MEDIAPIPE_REQUIREMENTS)
 REQUIRED_DISTS = ("torch", *[re.split(r"[<>=]", r)[0] for r in TORCH_REQUIREMENTS + OTHER_REQUIREMENTS])
 
 # Blender platform -> pip --platform tags (newest first is not needed: pip tries them all).
@@ -130,7 +135,9 @@ def build_model_wheel(out_dir: Path) -> Path:
         "License: GPL-3.0-or-later\nRequires-Python: >=3.11\n"
         f"Requires-Dist: torch=={TORCH_VERSION}\nRequires-Dist: numpy<2,>=1.26\n"
         "Requires-Dist: opencv-python-headless<5,>=4.8\nRequires-Dist: pillow>=10\n"
-        "Requires-Dist: safetensors>=0.4\n"
+        "Requires-Dist: safetensors>=0.4\nRequires-Dist: tqdm>=4.66\n"
+        "Requires-Dist: protobuf<5,>=4.25.3\nRequires-Dist: absl-py\nRequires-Dist: flatbuffers\n"
+        "Requires-Dist: attrs\n"
     )
     wheel_meta = (
         "Wheel-Version: 1.0\nGenerator: lap-face build_extension.py\n"

@@ -5,8 +5,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PIP="python -m pip install --quiet --disable-pip-version-check"
 $PIP -e ".[blender,test]"
-# MediaPipe 0.10.21 bundles its FaceMesh model (region masks for real photo collections).  Its
-# declared requirements would replace opencv-python-headless with opencv-contrib and pull jax, so it
-# is installed without them, with the few it really imports.
+# MediaPipe 0.10.21 is a required part of the install: it finds and frames the face and gives the
+# landmark prior (its face detector and FaceMesh models ship in the wheel).  Its declared
+# requirements would replace opencv-python-headless with opencv-contrib and pull jax, so it is
+# installed without them; the few it really imports are lap-face's own dependencies (pyproject.toml).
 $PIP --no-deps "mediapipe==0.10.21"
-$PIP "protobuf>=4.25.3,<5" absl-py flatbuffers attrs
+python -c "import mediapipe" || { echo "setup: mediapipe 0.10.21 does not import" >&2; exit 1; }

@@ -130,6 +130,10 @@ def test_wheel_selection_per_platform(tmp_path):
         "pillow-11.0.0-cp311-cp311-win_amd64.whl",
         "safetensors-0.5.0-cp38-abi3-manylinux_2_17_x86_64.manylinux2014_x86_64.whl",
         "safetensors-0.5.0-cp38-abi3-win_amd64.whl",
+        "mediapipe-0.10.21-cp311-cp311-manylinux_2_28_x86_64.whl",
+        "mediapipe-0.10.21-cp311-cp311-win_amd64.whl",
+        "protobuf-4.25.8-cp37-abi3-manylinux2014_x86_64.whl",
+        "protobuf-4.25.8-cp310-abi3-win_amd64.whl",
         *[
             f"{d}-1.0-py3-none-any.whl"
             for d in (
@@ -141,6 +145,10 @@ def test_wheel_selection_per_platform(tmp_path):
                 "sympy",
                 "mpmath",
                 "typing_extensions",
+                "absl_py",
+                "tqdm",
+                "flatbuffers",
+                "attrs",
             )
         ],
         "MarkupSafe-3.0.2-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl",
