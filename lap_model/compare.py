@@ -176,3 +176,44 @@ def format_table(summaries: list[dict], n_targets: int) -> str:
             f"{s['mad_deg'][0]:.2f} ± {s['mad_deg'][1]:.2f} | {s['coverage']:.1%} | {s['count']} |"
         )
     return "\n".join(lines)
+
+
+def standard_rows(ours, baseline=None, counts=(1, 2, 4, 6), extra=()) -> list:
+    """Issue 9's rows: MediaPipe alone, the prior alone (1 and max photos), LAP with the prior at each
+    count, LAP without it (``baseline``), then ``extra`` (name, model) rows at one photo."""
+    rows = [MediaPipeRow(), PriorRow(1), PriorRow(max(counts))]
+    rows += [ModelRow(ours, f"LAP with the landmark prior, {k} photo(s)", k) for k in counts]
+    if baseline is not None:
+        rows.append(ModelRow(baseline, "LAP without the prior (lap-noprior), 1 photo", 1))
+    rows += [ModelRow(model, name, 1) for name, model in extra]
+    return rows
+
+
+def load_row_model(weights: str | None = None, checkpoint: str | None = None, registered: str | None = None):
+    """A LAPModel from a weights file (None: the shipped default), a registered id, or a training
+    checkpoint (``lap_model.train`` writes one into every run folder)."""
+    if checkpoint:
+        import json
+        from pathlib import Path
+
+        from .config import ModelConfig, from_dict
+        from .model import LAPModel
+        from .train import CheckpointIO
+
+        state, _, _, meta = CheckpointIO.load(Path(checkpoint))
+        model = LAPModel(from_dict(json.loads(meta["config"])["model"], ModelConfig))
+        model.load_state_dict(state)
+        return model.eval()
+    from .reconstruct import load_model
+
+    if registered:
+        from .weights import registry_entry
+
+        weights = str(registry_entry(registered).path)
+    return load_model(weights).model
+
+
+def run_comparison(dataset, ours, baseline=None, counts=(1, 2, 4, 6), extra=(), max_identities=None):
+    """The table of :func:`standard_rows` on ``dataset`` (the evaluation format): (summaries, targets)."""
+    targets = targets_from_evalset(dataset, max(counts), max_identities)
+    return compare(targets, standard_rows(ours, baseline, counts, extra)), len(targets)

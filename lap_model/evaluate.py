@@ -122,7 +122,16 @@ def main(argv=None) -> int:
     p.add_argument("--max-identities", type=int, default=None)
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    p.add_argument(
+        "--compare",
+        action="store_true",
+        help="the side-by-side table on the same pixels: MediaPipe alone, the landmark prior, this model "
+        "at 1, 2, 4 and 6 photos and LAP without the prior (lap_model/compare.py)",
+    )
+    p.add_argument("--checkpoint", default=None, help="score a training checkpoint instead of --weights")
     args = p.parse_args(argv)
+    if args.compare:
+        return _compare_main(args)
     try:
         from .reconstruct import load_model
 
@@ -146,6 +155,23 @@ def main(argv=None) -> int:
     )
     if args.json:
         Path(args.json).write_text(json.dumps(res.as_dict(), indent=2))
+    return 0
+
+
+def _compare_main(args) -> int:
+    from .compare import format_table, load_row_model, run_comparison
+    from .errors import LapError
+
+    try:
+        ours = load_row_model(args.weights, args.checkpoint)
+        baseline = load_row_model(registered="lap-noprior")
+        table, count = run_comparison(args.dataset, ours, baseline, max_identities=args.max_identities)
+    except (LapError, ValueError) as exc:
+        print(f"lap-eval: {exc}", file=sys.stderr)
+        return 2
+    print(format_table(table, count))
+    if args.json:
+        Path(args.json).write_text(json.dumps(table, indent=2))
     return 0
 
 
