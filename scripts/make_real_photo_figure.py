@@ -1,10 +1,11 @@
-"""What the shipped model does on real photos: crop, re-rendering, albedo, shaded depth, side view.
+"""What the shipped model does on real photos: the landmark prior's mesh beside the final one.
 
     python scripts/make_real_photo_figure.py [--weights FILE] [--out docs/img/real_photos.png]
 
-Columns: the face crop the model saw, the model's re-rendering of it, the personalised albedo, the
-personalised depth shaded frontally (canonical view), the same depth shaded from 45 degrees to the
-side, and the depth in the photo's own view (near = bright).  The photos are the public-domain
+Columns: the face crop the model saw, the model's re-rendering of it, the albedo (the photo texture),
+the MediaPipe landmark prior's depth shaded frontally and from 45 degrees to the side, the model's
+final (personalised) depth shaded the same two ways, and the final depth in the photo's own view
+(near = bright).  The photos are the public-domain
 samples in samples/ (see samples/SOURCES.md).
 """
 
@@ -49,6 +50,12 @@ def depth_image(depth_view: np.ndarray) -> np.ndarray:
     return out
 
 
+def _prior_at(rec, size: int) -> np.ndarray:
+    """The aggregated landmark prior depth at the reconstruction's resolution (bilinear)."""
+    prior = torch.from_numpy(rec.prior_depth)[None, None]
+    return torch.nn.functional.interpolate(prior, size=(size, size), mode="bilinear")[0, 0].numpy()
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--weights", default=None)
@@ -58,14 +65,20 @@ def main() -> int:
     loaded = load_model(args.weights)
     rcfg = loaded.config.renderer
     photos = [ROOT / "samples" / "astronaut.png", ROOT / "samples" / "grace_hopper.jpg"]
-    titles = ["photo crop", "re-rendering", "albedo", "depth (front)", "depth (45° side)", "depth in view"]
+    titles = ["photo crop", "re-rendering", "texture", "prior (front)", "prior (45°)", "final (front)",
+              "final (45°)", "final in view"]  # fmt: skip
     rows = []
     for photo in photos:
         rec = reconstruct([photo], resolution=args.resolution, model=loaded)
+        prior = _prior_at(rec, args.resolution)
+        texture = np.asarray(Image.fromarray((rec.texture * 255).astype(np.uint8)).resize(
+            (args.resolution, args.resolution), Image.LANCZOS), np.float32) / 255  # fmt: skip
         cols = [
             rec.image,
             rec.rerender,
-            rec.albedo,
+            texture,
+            shaded(prior, rec.fov_deg),
+            shaded(prior, rec.fov_deg, 45.0, rcfg),
             shaded(rec.depth, rec.fov_deg),
             shaded(rec.depth, rec.fov_deg, 45.0, rcfg),
             depth_image(rec.depth_view),
