@@ -58,7 +58,8 @@ def recipe(stage1: int, stage2: int, batch: int) -> dict:
             "batch_identities": batch, "threads": 2, "log_every": 20, "sample_every": 100000,
             "checkpoint_every": 50, "pool_initial": 16,
             "stages": [
-                {"name": "aggregate", "steps": stage1, "lr": 2e-4, "difficulty_start": 0.0, "difficulty_end": 1.0},
+                {"name": "aggregate", "steps": stage1, "lr": 2e-4, "difficulty_start": 0.0,
+                 "difficulty_end": 1.0},
                 {"name": "joint", "steps": stage2, "lr": 1e-4, "difficulty_start": 0.4, "difficulty_end": 1.0},
             ],
         },
