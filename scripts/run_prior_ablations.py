@@ -60,7 +60,8 @@ def recipe(stage1: int, stage2: int, batch: int) -> dict:
             "stages": [
                 {"name": "aggregate", "steps": stage1, "lr": 2e-4, "difficulty_start": 0.0,
                  "difficulty_end": 1.0},
-                {"name": "joint", "steps": stage2, "lr": 1e-4, "difficulty_start": 0.4, "difficulty_end": 1.0},
+                {"name": "joint", "steps": stage2, "lr": 1e-4, "difficulty_start": 0.4,
+                 "difficulty_end": 1.0},
             ],
         },
     }  # fmt: skip
