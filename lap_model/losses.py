@@ -221,25 +221,6 @@ def depth_supervision(out, gt_canonical_depth: torch.Tensor, half_range: float =
     return (err * finite).sum() / finite.sum().clamp_min(1)
 
 
-def unsupervised_loss(
-    out, photos, target, loss_cfg: LossConfig, set_mask=None, regions=None, stage="joint", target_face=None
-):
-    """The paper's unsupervised objective for a stage ("aggregate", "personalize" or "joint").
-
-    Used by training and by per-subject refinement at test time.  ``regions`` (B, N, S, S) labels
-    the set's photos (0 background, 1 face, 2-4 eyes/brows/mouth); ``target_face`` (B, R, R) bool
-    is the target's face.  Returns a scalar tensor.
-    """
-    if set_mask is None:
-        set_mask = torch.ones(photos.shape[:2], dtype=torch.bool, device=photos.device)
-    total = photos.new_zeros(())
-    if stage in ("aggregate", "joint"):
-        total = total + aggregation_loss(out, photos, set_mask, loss_cfg, regions)[0]
-    if stage in ("personalize", "joint"):
-        total = total + personalization_loss(out, target, loss_cfg, target_face)[0]
-    return total
-
-
 def view_depth_supervision(out, gt_view_depth: torch.Tensor, fov_deg: float):
     """Documented deviation (docs/training.md): the target's depth in its own view against the photo's
     ground truth, on what SIDE and MAD score.

@@ -250,26 +250,27 @@ def refine_model(
     span: tuple[float, float] = (0.0, 1.0),
     prior=None,
 ) -> LoadedModel:
-    """A copy of the model fine-tuned on these photos for ``steps`` Adam steps of the unsupervised loss.
+    """A copy of the model fine-tuned on these photos for ``steps`` Adam steps of training's joint-stage
+    objective (:mod:`lap_model.training.objective`), the face labels taken from the face prior.
 
     Step k takes photo k mod N as the target, so every photo is personalised against.  The
     original model is left untouched.
     """
-    from .losses import unsupervised_loss
+    from .training.objective import stage_forward, stage_objective
 
     model = copy.deepcopy(loaded.model).train()
     optimiser = torch.optim.Adam(model.parameters(), lr=lr)
     count = photos.shape[1]
+    set_mask = torch.ones(photos.shape[:2], dtype=torch.bool, device=photos.device)
     for step in range(steps):
         if steps_report is not None:
             fraction = span[0] + (span[1] - span[0]) * step / steps
             steps_report.report(fraction, f"refining on the photos: step {step + 1}/{steps}")
         index = step % count
-        out = model(photos, target=targets[index], target_index=index, resolution=resolution, render_set=True,
-                    prior=prior)  # fmt: skip
-        regions, face = _prior_labels(out, loaded.config, resolution)
-        loss = unsupervised_loss(out, photos, targets[index], loaded.config.loss, regions=regions, stage="joint",  # noqa: E501
-                                 target_face=face)
+        batch = {"photos": photos, "set_mask": set_mask, "target": targets[index], "prior": prior}
+        out = stage_forward(model, batch, "joint", resolution, target_index=index)
+        batch["regions"], batch["target_face"] = _prior_labels(out, loaded.config, resolution)
+        loss, _ = stage_objective(out, batch, "joint", loaded.config)
         if not torch.isfinite(loss):
             raise LapError(f"per-subject refinement diverged at step {step + 1} (loss {float(loss)})")
         optimiser.zero_grad(set_to_none=True)
