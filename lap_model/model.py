@@ -276,79 +276,98 @@ class LAPModel(nn.Module):
         flipped rendering of the target, which only the losses use (``target_recon_flip`` is None).
         """
         self._check_inputs(photos, resolution, set_mask)
-        b, n, _, s, _ = photos.shape
-        device = photos.device
+        b, n = photos.shape[:2]
         if set_mask is None:
-            set_mask = torch.ones(b, n, dtype=torch.bool, device=device)
+            set_mask = torch.ones(b, n, dtype=torch.bool, device=photos.device)
         if isinstance(target_index, int):
-            target_index = torch.full((b,), target_index, dtype=torch.long, device=device)
+            target_index = torch.full((b,), target_index, dtype=torch.long, device=photos.device)
         if not self.uses_prior:
             prior = None
         elif prior is None:
             prior = mean_face_prior(b, n, photos, self.cfg.renderer)
-        valid = set_mask.flatten()
-        flat = photos.flatten(0, 1)[valid]  # padded photos cost nothing; their outputs stay zero
-        view = self._views(flat, valid, b, n, prior)
-        light = _scatter(self.light_net(flat), valid).view(b, n, 4)
-        conf, conf_struct = (_scatter(t, valid) for t in self.conf_net(flat))
-        conf = conf.view(b, n, 2, s, s)
-        conf_struct = conf_struct.view(b, n, 2, s // 4, s // 4)
+        nets = self._photo_nets(photos, set_mask, prior)
         albedo_c, depth_c, weights_a, weights_d = self.aggregate(photos, set_mask, prior)
-
-        recon = recon_flip = recon_mask = None
-        if render_set:
-            rep = lambda x: x[:, None].expand(b, n, *x.shape[1:]).flatten(0, 1)[valid]  # noqa: E731
-            recon, recon_flip, recon_mask, _ = self._render_pair(
-                rep(albedo_c), rep(depth_c), light.flatten(0, 1)[valid], view.flatten(0, 1)[valid]
-            )
-            recon = _scatter(recon, valid).view(b, n, 3, s, s)
-            recon_flip = _scatter(recon_flip, valid).view(b, n, 3, s, s)
-            recon_mask = _scatter(recon_mask, valid).view(b, n, s, s)
-
-        pick = torch.arange(b, device=device)
-        target_photo = photos[pick, target_index]
-        albedo_t, depth_t, attention = self.personalize(
-            albedo_c, depth_c, target_photo, resolution, personalize
+        recon = self._render_set(albedo_c, depth_c, nets, set_mask) if render_set else (None, None, None)
+        target_out = self._target(
+            photos, albedo_c, depth_c, nets, target_index, resolution, personalize, render_flip
         )
-        view_t, light_t = view[pick, target_index], light[pick, target_index]
-        t_recon, t_recon_flip, t_mask, t_result = self._render_pair(
-            albedo_t, depth_t, light_t, view_t, resolution, render_flip
-        )
-        t_conf = conf[pick, target_index]
-        t_conf_struct = conf_struct[pick, target_index]
-        if resolution != s:
-            t_conf = F.interpolate(
-                t_conf, size=(resolution, resolution), mode="bilinear", align_corners=False
-            )
-            t_conf_struct = F.interpolate(
-                t_conf_struct, size=(resolution // 4,) * 2, mode="bilinear", align_corners=False
-            )
-        photo_weights = 0.5 * (weights_a.mean(-1) + weights_d.mean(-1))
         return LAPOutput(
             canon_depth=depth_c,
             canon_albedo=albedo_c,
             weights_albedo=weights_a,
             weights_depth=weights_d,
-            photo_weights=photo_weights,
-            view=view,
-            light=light,
-            conf=conf,
-            conf_struct=conf_struct,
-            recon=recon,
-            recon_flip=recon_flip,
-            recon_mask=recon_mask,
+            photo_weights=0.5 * (weights_a.mean(-1) + weights_d.mean(-1)),
+            view=nets["view"],
+            light=nets["light"],
+            conf=nets["conf"],
+            conf_struct=nets["conf_struct"],
+            recon=recon[0],
+            recon_flip=recon[1],
+            recon_mask=recon[2],
             target_index=target_index,
-            target_depth=depth_t,
-            target_albedo=albedo_t,
-            target_normal=t_result.normals[:b],
-            target_shading=t_result.shading[:b],
-            target_view=view_t,
-            target_light=light_t,
-            target_conf=t_conf,
-            target_conf_struct=t_conf_struct,
-            target_recon=t_recon,
-            target_recon_flip=t_recon_flip,
-            target_mask=t_mask,
-            target_view_depth=t_result.view_depth[:b],
-            attention=attention,
+            **target_out,
         )
+
+    def _photo_nets(self, photos: torch.Tensor, set_mask, prior: PriorInputs | None) -> dict:
+        """Each photo's own view (B, N, 6), light (B, N, 4), confidence (B, N, 2, S, S) and structural
+        confidence (B, N, 2, S/4, S/4); padded photos cost nothing and their outputs stay zero."""
+        b, n, _, s, _ = photos.shape
+        valid = set_mask.flatten()
+        flat = photos.flatten(0, 1)[valid]
+        conf, conf_struct = (_scatter(t, valid) for t in self.conf_net(flat))
+        return {
+            "view": self._views(flat, valid, b, n, prior),
+            "light": _scatter(self.light_net(flat), valid).view(b, n, 4),
+            "conf": conf.view(b, n, 2, s, s),
+            "conf_struct": conf_struct.view(b, n, 2, s // 4, s // 4),
+        }
+
+    def _render_set(self, albedo_c, depth_c, nets: dict, set_mask):
+        """Every valid photo rebuilt from (a_c, d_c) and its flipped twin under the photo's light and
+        view (eqs. 1 and 2): (recon, recon_flip (B, N, 3, S, S), recon_mask (B, N, S, S))."""
+        b, n = set_mask.shape
+        s = albedo_c.shape[-1]
+        valid = set_mask.flatten()
+        rep = lambda x: x[:, None].expand(b, n, *x.shape[1:]).flatten(0, 1)[valid]  # noqa: E731
+        light, view = nets["light"].flatten(0, 1)[valid], nets["view"].flatten(0, 1)[valid]
+        recon, recon_flip, recon_mask, _ = self._render_pair(rep(albedo_c), rep(depth_c), light, view)
+        return (
+            _scatter(recon, valid).view(b, n, 3, s, s),
+            _scatter(recon_flip, valid).view(b, n, 3, s, s),
+            _scatter(recon_mask, valid).view(b, n, s, s),
+        )
+
+    def _target(self, photos, albedo_c, depth_c, nets: dict, target_index, resolution: int,
+                personalize: bool, render_flip: bool) -> dict:  # fmt: skip
+        """The target branch: (a_t, d_t) refined at R, rendered under the target photo's light and view;
+        the ``target_*`` fields (and ``attention``) of :class:`LAPOutput`."""
+        b, s = photos.shape[0], photos.shape[-1]
+        pick = torch.arange(b, device=photos.device)
+        albedo_t, depth_t, attention = self.personalize(
+            albedo_c, depth_c, photos[pick, target_index], resolution, personalize
+        )
+        view_t, light_t = nets["view"][pick, target_index], nets["light"][pick, target_index]
+        recon, recon_flip, mask, result = self._render_pair(
+            albedo_t, depth_t, light_t, view_t, resolution, render_flip
+        )
+        conf, conf_struct = nets["conf"][pick, target_index], nets["conf_struct"][pick, target_index]
+        if resolution != s:
+            conf = F.interpolate(conf, size=(resolution, resolution), mode="bilinear", align_corners=False)
+            conf_struct = F.interpolate(
+                conf_struct, size=(resolution // 4,) * 2, mode="bilinear", align_corners=False
+            )
+        return {
+            "target_depth": depth_t,
+            "target_albedo": albedo_t,
+            "target_normal": result.normals[:b],
+            "target_shading": result.shading[:b],
+            "target_view": view_t,
+            "target_light": light_t,
+            "target_conf": conf,
+            "target_conf_struct": conf_struct,
+            "target_recon": recon,
+            "target_recon_flip": recon_flip,
+            "target_mask": mask,
+            "target_view_depth": result.view_depth[:b],
+            "attention": attention,
+        }
