@@ -3,7 +3,7 @@
 Two halves, so that the model can run on a worker thread while only the main thread touches Blender:
 
 * :func:`compute` (no bpy data touched): loads the model (cached), calls
-  ``lap_model.reconstruct.reconstruct`` and ``lap_model.mesh.depth_to_mesh``;
+  ``lap_model.reconstruct.reconstruct`` (which times its stages) and :func:`assemble` (the mesh);
 * :func:`build` (main thread): hands the arrays to :mod:`.scene`.
 
 :func:`reconstruct_photos` does both in one call; the ``lap.reconstruct`` operator does the same two
@@ -92,74 +92,60 @@ def compute(
     ``progress(fraction, message)`` is called from this thread; ``cancel`` is a threading.Event.
     Raises lap_model.errors.LapError subclasses (PhotoError, NoFaceError, WeightsError, CancelledError,
     ConfigError).  ``timings`` (filled as the stages run, so it survives an error) gets seconds per
-    stage: load model, load photos, detect, model, mesh.
+    stage: load model, load photos, detect, model (lap_model.reconstruct's), mesh.
     """
-    from lap_model.errors import CancelledError
-    from lap_model.faces import detect_and_crop
-    from lap_model.mesh import depth_to_mesh, face_mesh
-    from lap_model.photos import load_photo
-    from lap_model.reconstruct import PreparedPhoto, reconstruct
-
-    def step(fraction, message):
-        if cancel is not None and cancel.is_set():
-            raise CancelledError("reconstruction cancelled")
-        if progress is not None:
-            progress(fraction, message)
+    from lap_model.reconstruct import reconstruct
 
     timings = timings if timings is not None else {}
-    timings.update({"load model": 0.0, "load photos": 0.0, "detect": 0.0})
-    t = time.perf_counter()
-    step(0.0, "Loading the model")
-    model = get_model(request.weights_path, request.device)
-    timings["load model"] = time.perf_counter() - t
-
-    # Load and crop each photo here (the same steps as lap_model.reconstruct.prepare_photo), so that
-    # loading and detection are timed apart from the model.
-    prepared = []
-    n = len(request.photos)
-    for i, path in enumerate(request.photos):
-        step(0.05 + 0.25 * i / n, f"Finding the face in photo {i + 1}/{n}")
-        t = time.perf_counter()
-        try:
-            image = load_photo(path)
-        finally:
-            t2 = time.perf_counter()
-            timings["load photos"] += t2 - t
-        try:
-            crop, info = detect_and_crop(image, request.resolution, path=str(path), detect=request.detect)
-        finally:
-            timings["detect"] += time.perf_counter() - t2
-        prepared.append(PreparedPhoto(crop, info, image))
-
-    step(0.3, "Running the model")
-    t = time.perf_counter()
-    lo, hi = 0.3, 0.9
+    timings.update(dict.fromkeys(("load model", "load photos", "detect"), 0.0))
+    _step(progress, cancel, 0.0, "Loading the model")
+    started = time.perf_counter()
+    model = get_model(request.weights_path, request.device)  # cached here, so timed here
+    timings["load model"] = time.perf_counter() - started
     rec = reconstruct(
-        prepared,
-        target=request.target,
-        resolution=request.resolution,
-        detect=request.detect,
-        refine_steps=request.refine_steps,
-        model=model,
-        device=request.device,
-        progress=_scaled(progress, lo, hi),
-        cancel=cancel,
-    )
-    timings["model"] = time.perf_counter() - t
+        list(request.photos), target=request.target, resolution=request.resolution, detect=request.detect,
+        refine_steps=request.refine_steps, model=model, device=request.device,
+        progress=_scaled(progress, 0.05, 0.9), cancel=cancel, timings=timings,
+    )  # fmt: skip
+    _step(progress, cancel, 0.92, "Building the mesh")
+    computed = assemble(rec, request, timings)
+    _step(progress, cancel, 0.97, "Building the scene")
+    return computed
 
-    step(0.92, "Building the mesh")
-    t = time.perf_counter()
+
+def _step(progress, cancel: threading.Event | None, fraction: float, message: str) -> None:
+    from lap_model.errors import CancelledError
+
+    if cancel is not None and cancel.is_set():
+        raise CancelledError("reconstruction cancelled")
+    if progress is not None:
+        progress(fraction, message)
+
+
+def assemble(rec, request: Request, timings: dict | None = None) -> Computed:
+    """A reconstruction (``lap_model.results.Reconstruction``) -> the mesh arrays :func:`build` needs,
+    at the request's density and relief scale; ``timings`` gets the "mesh" seconds."""
+    from lap_model.mesh import depth_to_mesh, face_mesh
+
+    timings = timings if timings is not None else {}
+    started = time.perf_counter()
     mask = face_mask(rec)
     depth = geometry.scale_relief(rec.depth, mask, request.depth_scale)
     if rec.face_mask is not None:  # the artist-ready mesh: oval rim, smooth surface (lap_model.mesh)
         mesh = face_mesh(depth, rec.fov_deg, rec.face_mask, density=max(4, rec.resolution // request.step))
         scale = mesh.scale
-    else:
+    else:  # a reconstruction without the face prior (hand-made ones): the plain grid mesh
         mesh = depth_to_mesh(depth, rec.fov_deg, mask=mask, step=request.step)
-        scale = mesh_scale(mesh, depth)
-    timings["mesh"] = time.perf_counter() - t
-    step(0.97, "Building the scene")
+        scale = _grid_scale(mesh, depth)
+    timings["mesh"] = time.perf_counter() - started
     return Computed(request, rec, mesh, mask, scale, timings)
+
+
+def _grid_scale(mesh, depth: np.ndarray) -> float:
+    """Mesh units per model unit of a ``depth_to_mesh`` grid, read back from its vertices: unlike
+    ``face_mesh``, ``depth_to_mesh`` leaves ``MeshArrays.scale`` at 1."""
+    z_model = np.asarray(depth, dtype=np.float64).ravel()[mesh.grid_index]
+    return float(np.median(mesh.vertices[:, 2].astype(np.float64) / z_model))
 
 
 def face_mask(rec) -> np.ndarray:
@@ -170,12 +156,6 @@ def face_mask(rec) -> np.ndarray:
     )
     # the model's face prior cuts the hair and background margin away (see lap_model.results)
     return visible if rec.face_mask is None else visible & rec.face_mask
-
-
-def mesh_scale(mesh, depth: np.ndarray) -> float:
-    """Mesh units per model unit: depth_to_mesh scales the back-projected depth about the camera."""
-    z_model = np.asarray(depth, dtype=np.float64).ravel()[mesh.grid_index]
-    return float(np.median(mesh.vertices[:, 2].astype(np.float64) / z_model))
 
 
 def build(computed: Computed, scene=None):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +29,7 @@ from .faces import detect_and_crop
 from .photos import load_photo
 from .phototexture import TextureOptions, texture_fields
 from .results import Crop, Light, Reconstruction, View
+from .timing import StageClock
 
 ProgressCallback = Callable[[float, str], None]
 
@@ -137,16 +139,22 @@ def _photo_name(source, index: int) -> str:
     return str(source) if isinstance(source, (str, Path)) else f"<array {index}>"
 
 
-def prepare_photo(source, resolution: int, detect: bool = True, index: int = 0) -> PreparedPhoto:
+def prepare_photo(
+    source, resolution: int, detect: bool = True, index: int = 0, clock: StageClock | None = None
+) -> PreparedPhoto:
     """Load, orient and crop one photo (path or array) to (resolution, resolution).
 
-    Raises :class:`PhotoError` / :class:`NoFaceError` naming it.
+    Raises :class:`PhotoError` / :class:`NoFaceError` naming it.  ``clock`` counts the seconds of
+    "load photos" and "detect".
     """
     if isinstance(source, PreparedPhoto):
         return source
+    clock = clock or StageClock()
     name = _photo_name(source, index)
-    image = load_photo(source, name=name)
-    crop, info = detect_and_crop(image, resolution, path=name, detect=detect)
+    with clock.stage("load photos"):
+        image = load_photo(source, name=name)
+    with clock.stage("detect"):
+        crop, info = detect_and_crop(image, resolution, path=name, detect=detect)
     return PreparedPhoto(crop, info, image)
 
 
@@ -395,12 +403,12 @@ def _check_resolution(loaded: LoadedModel, resolution: int) -> None:
 
 
 def _prepare_all(
-    sources: list, resolution: int, detect: bool, steps: _Steps, span: float
+    sources: list, resolution: int, detect: bool, steps: _Steps, span: float, clock: StageClock
 ) -> list[PreparedPhoto]:
     prepared = []
     for i, source in enumerate(sources):
         steps.report(span * i / len(sources), f"finding the face in photo {i + 1}/{len(sources)}")
-        prepared.append(prepare_photo(source, resolution, detect, index=i))
+        prepared.append(prepare_photo(source, resolution, detect, index=i, clock=clock))
     return prepared
 
 
@@ -434,16 +442,21 @@ def reconstruct_all(
     texture: str = "photos",
     texture_size: int = 512,
     texture_exclude: Sequence[int] = (),
+    timings: dict[str, float] | None = None,
 ) -> list[Reconstruction]:
     """One :class:`Reconstruction` per photo of the collection, each photo the target in turn
     (or only those in ``targets``).  Photos are loaded, cropped (and the model refined) once.
 
     ``texture``: "photos" (default; the albedo texture projected from the photos, see
     :mod:`lap_model.phototexture`) or "model" (the network's albedo); ``texture_size``: its side (16 to
-    2048); ``texture_exclude``: photo indices left out of the texture (the held-out-photo check)."""
+    2048); ``texture_exclude``: photo indices left out of the texture (the held-out-photo check).
+    ``timings`` gets the seconds of each stage as it ends ("load model" (about 0 when a model is
+    given), "load photos", "detect", "model"); every result carries them as ``timings``."""
     steps = _Steps(progress, cancel)
     steps.check()
-    loaded = model if model is not None else load_model(device=device)
+    clock = StageClock(timings)
+    with clock.stage("load model"):
+        loaded = model if model is not None else load_model(device=device)
     loaded.model.to(device)
     _check_resolution(loaded, resolution)
     if refine_steps < 0:
@@ -453,7 +466,8 @@ def reconstruct_all(
     targets = (
         list(range(len(sources))) if targets is None else [int(t) for t in _valid(targets, len(sources))]
     )
-    prepared = _prepare_all(sources, resolution, detect, steps, span=0.2)
+    prepared = _prepare_all(sources, resolution, detect, steps, span=0.2, clock=clock)
+    started = time.perf_counter()  # "model": all that follows (refinement and texture included)
     photo_tensor = _photo_tensor(prepared, loaded.config.network.image_size, device)
     landmark_prior = _set_prior(prepared, loaded.config)
     prior = _prior_tensors(landmark_prior, device)
@@ -471,7 +485,8 @@ def reconstruct_all(
         rec = _to_reconstruction(out, prepared, t, resolution, loaded, options)
         results.append(_with_prior(rec, landmark_prior))
     steps.report(1.0, "done")
-    return results
+    clock.add("model", started)
+    return [dataclasses.replace(rec, timings=dict(clock.seconds)) for rec in results]
 
 
 def reconstruct(
@@ -488,6 +503,7 @@ def reconstruct(
     texture: str = "photos",
     texture_size: int = 512,
     texture_exclude: Sequence[int] = (),
+    timings: dict[str, float] | None = None,
 ) -> Reconstruction:
     """Reconstruct the face of photo ``target`` of a collection of photos of one person (N >= 1).
 
@@ -496,5 +512,5 @@ def reconstruct(
     """
     return reconstruct_all(
         photos, resolution, detect, refine_steps, model, device, progress, cancel, [target], refine_lr,
-        texture=texture, texture_size=texture_size, texture_exclude=texture_exclude,
+        texture=texture, texture_size=texture_size, texture_exclude=texture_exclude, timings=timings,
     )[0]

@@ -108,3 +108,6 @@ class Reconstruction:
     texture_photos: tuple[int, ...] = ()  # the photos the texture was made from (texture_exclude left out)
     views: tuple[View, ...] = ()  # every photo's predicted view (held-out photos included)
     lights: tuple[Light, ...] = ()  # every photo's predicted light
+    # seconds per stage of the call that made it ("load model", "load photos", "detect", "model"),
+    # shared by every target of one reconstruct_all call
+    timings: dict[str, float] = field(default_factory=dict)

@@ -10,16 +10,12 @@ from synthetic import make_reconstruction
 
 from lap_blender_addon import api, geometry
 from lap_blender_addon import scene as scene_mod
-from lap_model.mesh import depth_to_mesh
 
 
 def _computed(rec, **request):
+    """The add-on's own mesh step (``api.assemble``) on a hand-made reconstruction."""
     request.setdefault("photos", ("/photos/a.png", "/photos/b.png"))
-    req = api.Request(**request)
-    mask = api.face_mask(rec)
-    depth = geometry.scale_relief(rec.depth, mask, req.depth_scale)
-    mesh = depth_to_mesh(depth, rec.fov_deg, mask=mask, step=req.step)
-    return api.Computed(req, rec, mesh, mask, api.mesh_scale(mesh, depth))
+    return api.assemble(rec, api.Request(**request))
 
 
 def _world_verts(obj) -> np.ndarray:

@@ -44,4 +44,4 @@ def test_refinement_loss_is_the_training_joint_stage_loss(prior, monkeypatch):
         batch["regions"], batch["target_face"] = reconstruct._prior_labels(out, model.cfg, 64)
     cfg = Config(model=model.cfg)
     total, logs, _ = objective.stage_losses(model, batch, StageConfig(name="joint", target_size=64), cfg, 0.0)
-    assert seen == [float(total)] and set(logs) >= {"agg_photo", "per_photo", "total"}
+    assert seen == [float(total.detach())] and set(logs) >= {"agg_photo", "per_photo", "total"}

@@ -190,6 +190,20 @@ def test_progress_reaches_one_and_cancel_stops(model):
         )
 
 
+def test_stage_timings_fill_the_callers_dict_and_the_results(model):
+    timings = {}
+    recs = reconstruct_all([data.astronaut(), data.astronaut()], resolution=64, model=model, timings=timings)
+    assert set(timings) == {"load model", "load photos", "detect", "model"}
+    assert all(timings[k] > 0 for k in ("load photos", "detect", "model"))
+    assert all(r.timings == timings for r in recs)
+    # a failed call keeps what ran before the error
+    spent = {}
+    blank = np.zeros((80, 80, 3), np.uint8)  # no face in it
+    with pytest.raises(NoFaceError):
+        reconstruct([data.astronaut(), blank], resolution=64, model=model, timings=spent)
+    assert spent["detect"] > 0 and "model" not in spent
+
+
 def test_refinement_fine_tunes_a_copy(model):
     before = [p.detach().clone() for p in model.model.parameters()]
     messages = []
