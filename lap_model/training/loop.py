@@ -14,15 +14,8 @@ import torch.distributed as dist
 
 from ..config import Config, StageConfig, to_dict
 from ..model import LAPModel
-from .checkpoint import (
-    CHECKPOINT_NAME,
-    CheckpointIO,
-    Progress,
-    empty_optimizer,
-    export_weights,
-    restore_optimizer,
-    resume,
-)
+from . import checkpoint as ckpt
+from .checkpoint import CHECKPOINT_NAME, CheckpointIO, Progress
 from .logging import StageBar, TrainLog, save_samples
 from .objective import depth_supervision_weight, prepare_batch, stage_difficulty, stage_losses
 
@@ -83,7 +76,7 @@ class _Run:
         torch.manual_seed(cfg.train.seed + self.rank)
         self.model = LAPModel(cfg.model).to(device)
         self.ckpt_path = out_dir / CHECKPOINT_NAME
-        self.progress, self.opt_state = resume(self.ckpt_path, self.model)
+        self.progress, self.opt_state = ckpt.resume(self.ckpt_path, self.model)
         self.sources = {}  # one pool per photo size; stages with 128 px targets render 128 px photos
         self.log = TrainLog(out_dir, self.main)
         self.bar = StageBar(self.main and not quiet)
@@ -103,7 +96,7 @@ class _Run:
         if self.world > 1:
             net = torch.nn.parallel.DistributedDataParallel(self.model, find_unused_parameters=True)
         optimizer = torch.optim.Adam(params, lr=stage.lr, betas=(0.9, 0.999))
-        restore_optimizer(optimizer, self.opt_state)
+        ckpt.restore_optimizer(optimizer, self.opt_state)
         self.opt_state = {}  # only the stage the checkpoint was written in resumes its Adam state
         return net, optimizer
 
@@ -156,10 +149,10 @@ class _Run:
         progress = self.progress
         progress.seconds = self.base_seconds + time.time() - self.started
         if self.main:
-            optimizer = optimizer if optimizer is not None else empty_optimizer()
+            optimizer = optimizer if optimizer is not None else ckpt.empty_optimizer()
             CheckpointIO.save(self.ckpt_path, self.model, optimizer, progress, self.cfg)
             self.log.plot()
-            export_weights(self.model, self.cfg, self.ckpt_path.parent / "model.safetensors", progress)
+            ckpt.export_weights(self.model, self.cfg, self.ckpt_path.parent / "model.safetensors", progress)
         return progress
 
 
@@ -185,7 +178,7 @@ def train(
         progress.stage += 1
         progress.step = 0
         if run.main:  # the next stage has its own optimiser: store none, so a resume starts it fresh
-            CheckpointIO.save(run.ckpt_path, run.model, empty_optimizer(), progress, cfg)
+            CheckpointIO.save(run.ckpt_path, run.model, ckpt.empty_optimizer(), progress, cfg)
     return run.finish(None)
 
 
