@@ -28,7 +28,7 @@ def main(argv=None) -> None:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    from lap_model.data.face_prior import canonical_face_mask
+    from lap_model.inference.face_region import canonical_face_mask
     from lap_model.phototexture import TextureOptions, texture_fields
     from lap_model.reconstruct import _photo_tensor, _predict, load_model, prepare_photo
 

@@ -95,8 +95,8 @@ class ModelRow:
 
     @torch.no_grad()
     def predict(self, target: Target) -> tuple[np.ndarray, np.ndarray] | None:
-        from .data.face_prior import canonical_face_mask
         from .evaluate import _to_tensor
+        from .inference.face_region import canonical_face_mask
         from .renderer import warp_canonical
 
         images = target.images[: self.photos]

@@ -84,7 +84,7 @@ def test_asset_folder_holds_every_file_readable(weights, astronaut_file, tmp_pat
     trimesh = pytest.importorskip("trimesh")
     mesh = trimesh.load(folder / "mesh.obj", process=False, force="mesh")
     # the mesh is cut along the face oval (lap_model.mesh.face_mesh): about the face prior's pixels
-    from lap_model.data.face_prior import canonical_face_mask
+    from lap_model.inference.face_region import canonical_face_mask
 
     prior = int(canonical_face_mask(128).sum())
     assert 0.85 * prior < len(mesh.vertices) < 1.25 * prior and len(mesh.faces) > 0.9 * 2 * len(mesh.vertices)

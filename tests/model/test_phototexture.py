@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from lap_model import surface
-from lap_model.data.face_prior import canonical_face_mask
 from lap_model.errors import ConfigError
+from lap_model.inference.face_region import canonical_face_mask
 from lap_model.mesh import face_mesh
 from lap_model.phototexture import blend, render_photo
 from lap_model.reconstruct import load_model, prepare_photo, reconstruct

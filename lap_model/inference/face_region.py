@@ -1,4 +1,6 @@
-"""Where the face lies in the canonical frame: the prior the mesh uses to cut the background away.
+"""Where the face lies in the canonical frame: the region the mesh keeps and the texture fills.
+
+(Inference's face region; not to be confused with the landmark *shape* prior of :mod:`lap_model.prior`.)
 
 The model predicts depth for the whole canonical grid (hair, wall and all); the canonical frame is
 fixed by the training framing (docs/data.md), so the face occupies the same region of it for every
@@ -13,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-ASSET = Path(__file__).parent / "assets" / "canonical_face_prior.npy"
+ASSET = Path(__file__).parents[1] / "data" / "assets" / "canonical_face_prior.npy"
 
 
 def build_face_prior(identities: int = 200, seed: int = 0) -> np.ndarray:
     """Mean canonical face mask (64, 64) float32 in [0, 1] over ``identities`` synthetic people."""
-    from .synthetic import SyntheticFaces
+    from ..data.synthetic import SyntheticFaces
 
     faces = SyntheticFaces(seed=seed)
     masks = [faces.identity(i).canonical_mask.astype(np.float32) for i in range(identities)]

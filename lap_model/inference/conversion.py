@@ -1,0 +1,118 @@
+"""Output conversion: the model's tensors -> the numpy :class:`~lap_model.results.Reconstruction`."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from ..config import ModelConfig
+from ..phototexture import TextureOptions, texture_fields
+from ..results import Light, Reconstruction, View
+from .loading import LoadedModel
+from .preparation import PreparedPhoto
+
+# ---------------------------------------------------------------------------------------------------
+# Output conversion
+
+
+def _image(tensor: torch.Tensor) -> np.ndarray:
+    """(3, H, W) in [-1, 1] -> (H, W, 3) float32 in [0, 1]."""
+    return np.ascontiguousarray(
+        (tensor.detach().float().clamp(-1, 1) / 2 + 0.5).permute(1, 2, 0).cpu().numpy()
+    )
+
+
+def _numpy(tensor: torch.Tensor) -> np.ndarray:
+    return np.ascontiguousarray(tensor.detach().float().cpu().numpy())
+
+
+def _light(raw: torch.Tensor, config: ModelConfig) -> Light:
+    from ..renderer import light_from_raw
+
+    ambient, diffuse, direction = light_from_raw(raw[None].float(), config.renderer)
+    return Light(float(ambient[0, 0]), float(diffuse[0, 0]), tuple(float(v) for v in direction[0]))
+
+
+def _view(raw: torch.Tensor, config: ModelConfig) -> View:
+    r = config.renderer
+    raw = raw.detach().float().cpu()
+    rotation = tuple(float(v) * r.xyz_rotation_range_deg for v in raw[:3])
+    translation = (
+        float(raw[3]) * r.xy_translation_range,
+        float(raw[4]) * r.xy_translation_range,
+        float(raw[5]) * r.z_translation_range,
+    )
+    return View(rotation, translation)
+
+
+def _face_masks(out, resolution: int, config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The canonical face prior at R, and the same region seen from the target's predicted view."""
+    from ..renderer import warp_canonical
+    from .face_region import canonical_face_mask
+
+    canonical = canonical_face_mask(resolution)
+    prior = torch.from_numpy(canonical.astype(np.float32))[None, None].to(out.target_depth)
+    with torch.no_grad():
+        warped, _, _ = warp_canonical(prior, out.target_depth[:1], out.target_view[:1], config.renderer)
+    return canonical.copy(), _numpy(warped[0, 0]) > 0.5
+
+
+def _to_reconstruction(
+    out, prepared: Sequence[PreparedPhoto], target: int, resolution: int, loaded: LoadedModel,
+    texture: TextureOptions | None = None,
+) -> Reconstruction:
+    mask = _numpy(out.target_mask[0]).astype(bool)
+    face_mask, face_view = _face_masks(out, resolution, loaded.config)
+    face_view &= mask
+    depth_view = _numpy(out.target_view_depth[0])
+    depth_view[~face_view] = np.nan
+    crops = tuple(p.info for p in prepared)
+    warnings = tuple(w for c in crops for w in c.warnings)
+    albedo = _image(out.target_albedo[0])
+    textured = texture_fields(out, prepared, target, loaded.config.renderer, albedo, face_mask, texture)
+    return Reconstruction(
+        resolution=resolution,
+        canonical_depth=_numpy(out.canon_depth[0]),
+        canonical_albedo=_image(out.canon_albedo[0]),
+        depth=_numpy(out.target_depth[0]),
+        albedo=albedo,
+        normal=_numpy(out.target_normal[0]),
+        confidence=_numpy(out.target_conf[0, 0]),
+        light=_light(out.target_light[0], loaded.config),
+        view=_view(out.target_view[0], loaded.config),
+        depth_view=depth_view.astype(np.float32),
+        mask_view=mask,
+        rerender=_image(out.target_recon[0]),
+        shading=_numpy(out.target_shading[0, 0]),
+        image=prepared[target].crop,
+        photo_weights=_numpy(out.photo_weights[0]),
+        target_index=target,
+        crops=crops,
+        fov_deg=float(loaded.config.renderer.fov_deg),
+        rot_center_depth=float(loaded.config.renderer.rot_center_depth),
+        model_id=loaded.model_id,
+        model_version=loaded.version,
+        warnings=warnings,
+        face_mask=face_mask,
+        face_mask_view=face_view,
+        **textured,
+        views=tuple(_view(out.view[0, i], loaded.config) for i in range(len(prepared))),
+        lights=tuple(_light(out.light[0, i], loaded.config) for i in range(len(prepared))),
+    )
+
+
+def _with_prior(rec: Reconstruction, landmark_prior) -> Reconstruction:
+    """The landmark prior the model stood on, for showing beside its result (None without one)."""
+    if landmark_prior is None:
+        return rec
+    return dataclasses.replace(
+        rec,
+        prior_depth=landmark_prior.depth.copy(),
+        prior_mask=landmark_prior.mask.copy(),
+        prior_found=landmark_prior.found.copy(),
+    )
+
+
