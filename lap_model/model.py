@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .config import ModelConfig, RendererConfig
+from .config import SUPPORTED_TARGET_SIZES, ModelConfig, RendererConfig
 from .errors import ConfigError
 from .networks import (
     AttributeRefiner,
@@ -174,11 +174,7 @@ class LAPModel(nn.Module):
         s = self.cfg.network.image_size
         if photos.shape[-2:] != (s, s):
             raise ConfigError(f"photos must be {s}x{s}, got {tuple(photos.shape[-2:])}")
-        if str(resolution) not in self.albedo_refiners:
-            raise ConfigError(
-                f"resolution {resolution} is not supported by this model; choose from "
-                f"{sorted(int(k) for k in self.albedo_refiners)}"
-            )
+        self.refine_size(resolution)  # ConfigError for a size no refiner serves
         if set_mask is not None and bool((set_mask.sum(1) == 0).any()):
             raise ConfigError("every set needs at least one valid photo (set_mask has an empty row)")
 
@@ -217,8 +213,32 @@ class LAPModel(nn.Module):
         depth = self._canonical_depth(self.depth_decoder(code_d)[:, 0], prior)
         return albedo, depth, weights_a, weights_d
 
+    def refine_size(self, resolution: int) -> int:
+        """The refiner that serves ``resolution``: its own, or else the largest smaller one, whose
+        result is then upsampled (a model trained at 64 px only still answers 128 and 256 px)."""
+        sizes = sorted(int(k) for k in self.albedo_refiners)
+        if resolution in sizes:
+            return resolution
+        smaller = [s for s in sizes if s < resolution]
+        if resolution in SUPPORTED_TARGET_SIZES and smaller:
+            return smaller[-1]
+        raise ConfigError(
+            f"resolution {resolution} is not supported by this model; choose from "
+            f"{sorted(s for s in SUPPORTED_TARGET_SIZES if s >= sizes[0])}"
+        )
+
     def personalize(self, albedo_c, depth_c, target_photo, resolution: int, enabled: bool):
         """(a_c, d_c) at S and the target photo at S -> (a_t (B, 3, R, R), d_t (B, R, R), attention)."""
+        size = self.refine_size(resolution)
+        albedo_t, depth_t, attention = self._personalize_at(albedo_c, depth_c, target_photo, size, enabled)
+        if size != resolution:  # bilinear, as the canonical maps are upsampled (no stair-steps)
+            up = lambda x: F.interpolate(x, size=(resolution,) * 2, mode="bilinear", align_corners=True)  # noqa: E731
+            depth_norm = up(normalise_depth(depth_t, self.cfg.renderer)[:, None])[:, 0]
+            albedo_t = up(albedo_t)
+            depth_t = apply_border(rescale_depth(depth_norm, self.cfg.renderer), self.cfg.renderer)
+        return albedo_t, depth_t, attention
+
+    def _personalize_at(self, albedo_c, depth_c, target_photo, resolution: int, enabled: bool):
         up = (
             (lambda x: x)
             if resolution == albedo_c.shape[-1]

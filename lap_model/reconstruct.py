@@ -51,11 +51,8 @@ __all__ = [
 
 
 def _check_resolution(loaded: LoadedModel, resolution: int) -> None:
-    sizes = loaded.config.network.target_sizes
-    if resolution not in sizes:
-        raise ConfigError(
-            f"resolution {resolution} is not supported by this model; choose from {sorted(sizes)}"
-        )
+    """ConfigError unless the model serves ``resolution`` (its own refiner, or a smaller one upsampled)."""
+    loaded.model.refine_size(resolution)
 
 
 def _predict(loaded: LoadedModel, photo_tensor: torch.Tensor, target: int, resolution: int, prior=None):

@@ -167,12 +167,27 @@ def test_bad_configuration_fails_clearly():
     with pytest.raises(ConfigError, match="aggregation"):
         NetworkConfig(aggregation="max")
     m = LAPModel(small_cfg(target_sizes=(64,)))
-    with pytest.raises(ConfigError, match="resolution 128"):
-        m(photos(1, 1), resolution=128)
+    with pytest.raises(ConfigError, match="resolution 96"):
+        m(photos(1, 1), resolution=96)
     with pytest.raises(ConfigError, match="N = 0"):
         m(torch.zeros(1, 0, 3, 64, 64))
     with pytest.raises(ConfigError, match="64x64"):
         m(torch.zeros(1, 1, 3, 32, 32))
+
+
+def test_a_64_px_model_serves_128_px_by_upsampling_its_64_px_personalisation():
+    m = LAPModel(small_cfg(target_sizes=(64,))).eval()
+    x = photos(1, 2)
+    with torch.no_grad():
+        small = m(x, resolution=64, render_set=False)
+        big = m(x, resolution=128, render_set=False)
+    assert big.target_depth.shape == (1, 128, 128) and big.target_albedo.shape == (1, 3, 128, 128)
+    up = torch.nn.functional.interpolate(small.target_albedo, size=(128, 128), mode="bilinear",
+                                         align_corners=True)  # fmt: skip
+    assert torch.allclose(big.target_albedo, up, atol=1e-6)
+    inner = big.target_depth[:, :, 4:-4]  # the 2-pixel border is pinned again at 128 px
+    gap = abs(float(inner.mean() - small.target_depth[:, :, 2:-2].mean()))
+    assert torch.isfinite(inner).all() and gap < 0.01
 
 
 def test_default_width_is_small_enough_to_ship():

@@ -218,8 +218,8 @@ def test_refinement_fine_tunes_a_copy(model):
 
 
 def test_bad_requests_are_refused(model):
-    with pytest.raises(ConfigError, match="resolution 256 is not supported"):
-        reconstruct(data.astronaut(), resolution=256, model=model)
+    with pytest.raises(ConfigError, match="resolution 100 is not supported"):
+        reconstruct(data.astronaut(), resolution=100, model=model)
     with pytest.raises(ConfigError, match="target 3 is not a photo index; the collection has 1 photo"):
         reconstruct(data.astronaut(), target=3, resolution=64, model=model)
     with pytest.raises(ConfigError, match="target 2 is not a photo index"):  # checked before any loading
