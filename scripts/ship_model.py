@@ -37,6 +37,16 @@ def describe_hardware() -> str:
     return f"{cpu}, {cores} CPU cores, {gpu}"
 
 
+def keep_refiners(state: dict, config: dict, sizes: list[int]) -> tuple[dict, dict]:
+    """Drop the attribute refiners of other sizes (a run that trained only at 64 px leaves its 128 and
+    256 px refiners at their identity initialisation: shipping them would only cost time and bytes)."""
+    drop = [s for s in config["model"]["network"]["target_sizes"] if s not in sizes]
+    prefixes = tuple(f"{kind}_refiners.{s}." for s in drop for kind in ("albedo", "depth"))
+    config = json.loads(json.dumps(config))
+    config["model"]["network"]["target_sizes"] = sizes
+    return {k: v for k, v in state.items() if not k.startswith(prefixes)}, config
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run", help="a lap-train run folder")
@@ -45,11 +55,17 @@ def main() -> int:
     p.add_argument(
         "--hardware", default=None, help="where the run trained (default: this machine, detected)"
     )
+    p.add_argument(
+        "--target-sizes", default=None,
+        help="keep only these attribute refiners (e.g. 64): sizes above serve by upsampling the largest",
+    )  # fmt: skip
     args = p.parse_args()
     args.hardware = args.hardware or describe_hardware()
     run = Path(args.run)
     state, _, progress, meta = CheckpointIO.load(run / CHECKPOINT_NAME)
     config = json.loads(meta["config"])
+    if args.target_sizes:
+        state, config = keep_refiners(state, config, [int(v) for v in args.target_sizes.split(",")])
     half = {k: (v.half() if v.is_floating_point() else v) for k, v in state.items()}
     recipe = {
         "run_config": config["train"],

@@ -47,7 +47,7 @@ def test_zip_layout_and_manifest(package):
         wheel_bytes = zf.read(wheel_name)
     assert {"blender_manifest.toml", "__init__.py", "panels.py", "operators/reconstruct.py"} <= names
     assert not any("__pycache__" in n for n in names)
-    assert manifest["id"] == "lap_face" and manifest["version"] == "0.1.0" and manifest["type"] == "add-on"
+    assert manifest["id"] == "lap_face" and manifest["version"] == "0.2.0" and manifest["type"] == "add-on"
     assert manifest["schema_version"] == "1.0.0" and manifest["blender_version_min"] == "4.2.0"
     assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
     assert set(manifest["permissions"]) == {"files"}  # no network

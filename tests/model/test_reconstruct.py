@@ -53,7 +53,7 @@ def astronaut_rec(model):
 
 
 def test_load_model_reports_id_and_version(model, weights_file):
-    assert model.model_id == "test-small" and model.version.startswith("0.1.0+")
+    assert model.model_id == "test-small" and model.version.startswith("0.2.0+")
     assert model.config == SMALL and not model.model.training and model.path == str(weights_file)
 
 
