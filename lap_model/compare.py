@@ -196,12 +196,12 @@ def load_row_model(weights: str | None = None, checkpoint: str | None = None, re
         import json
         from pathlib import Path
 
-        from .config import ModelConfig, from_dict
+        from .config import model_config_from_stored
         from .model import LAPModel
         from .train import CheckpointIO
 
         state, _, _, meta = CheckpointIO.load(Path(checkpoint))
-        model = LAPModel(from_dict(json.loads(meta["config"])["model"], ModelConfig))
+        model = LAPModel(model_config_from_stored(json.loads(meta["config"])["model"]))
         model.load_state_dict(state)
         return model.eval()
     from .reconstruct import load_model

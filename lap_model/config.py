@@ -141,6 +141,10 @@ class PriorConfig:
     depth_residual: float = 0.05  # tanh residual range on the prior depth, model units
     view: bool = True  # the view net refines the landmark pose (False: it predicts the view alone)
     view_residual: float = 0.25  # of the raw (tanh) view range: 0.25 x 60 deg = +-15 deg
+    # Personalisation sees the target's own landmark depth against the aggregated prior (its
+    # expression and pose-specific shape, which the set's median smooths away): one guide channel
+    # of the depth refiners.
+    target_guide: bool = True
 
 
 @dataclass(frozen=True)
@@ -197,6 +201,17 @@ def _build(cls, data: Any, where: str):
 def from_dict(data: dict, cls=Config):
     """Build ``cls`` from nested overrides; unknown keys raise :class:`ConfigError`."""
     return _build(cls, data, "")
+
+
+def model_config_from_stored(stored: dict) -> ModelConfig:
+    """The :class:`ModelConfig` a weights file was written with.  Keys it predates take the values its
+    architecture had: no ``prior`` means paper-pure LAP (v0.1.0), and a landmark prior without
+    ``target_guide`` had no guide channel."""
+    data = json.loads(json.dumps(stored))
+    data.setdefault("prior", "none")
+    if data["prior"] == "landmarks":
+        data.setdefault("landmark_prior", {}).setdefault("target_guide", False)
+    return from_dict(data, ModelConfig)
 
 
 def to_dict(cfg) -> dict:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import torch
 
-from ..config import ModelConfig, from_dict
+from ..config import ModelConfig, model_config_from_stored
 from ..errors import ConfigError, WeightsError
 
 
@@ -73,9 +73,7 @@ def load_model(path: str | Path | None = None, device: str = "cpu") -> LoadedMod
     state, meta = load_model_file(path) if path is not None else _default_weights()
     shown = str(path if path is not None else DEFAULT_WEIGHTS_PATH)
     try:
-        # weights written before the landmark prior existed are paper-pure LAP models
-        stored = {"prior": "none", **meta.config}
-        config = from_dict(stored, ModelConfig)
+        config = model_config_from_stored(meta.config)  # older files: the architecture they had
     except ConfigError as exc:
         raise WeightsError(
             f"{shown}: its model config is not one this LAP Face understands ({exc})"

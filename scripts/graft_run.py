@@ -1,0 +1,55 @@
+"""Start a run from another run's weights under a changed architecture (new inputs start at zero).
+
+    python scripts/graft_run.py runs/prior_v3 configs/ship_prior_guide.json runs/prior_v4
+    lap-train --config configs/ship_prior_guide.json --out runs/prior_v4
+
+Every tensor of the source checkpoint that the new model has is copied; where the new tensor is
+larger (an input channel added, such as the depth refiners' guide), the source fills its leading
+part and the rest keeps the new model's initialisation (zero for the guide, so the grafted model
+computes exactly what the source did).  Tensors the new model lacks (refiners of dropped sizes) are
+left out.  Writes ``<out>/checkpoint.safetensors`` at step 0 of the new config's stages.
+"""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import torch  # noqa: E402
+
+from lap_model.config import load_config  # noqa: E402
+from lap_model.model import LAPModel  # noqa: E402
+from lap_model.train import CHECKPOINT_NAME, CheckpointIO, Progress  # noqa: E402
+
+
+def graft(source: dict, model: torch.nn.Module) -> list[str]:
+    own = model.state_dict()
+    grown = []
+    for key, value in source.items():
+        if key not in own:
+            continue
+        if own[key].shape == value.shape:
+            own[key] = value
+        else:
+            lead = tuple(slice(0, n) for n in value.shape)
+            own[key][lead] = value
+            grown.append(key)
+    model.load_state_dict(own)
+    return grown
+
+
+def main(argv=None) -> int:
+    src_run, config_path, out = (Path(a) for a in (argv or sys.argv[1:]))
+    cfg = load_config(config_path)
+    state, _, _, _ = CheckpointIO.load(src_run / CHECKPOINT_NAME)
+    model = LAPModel(cfg.model)
+    grown = graft(state, model)
+    out.mkdir(parents=True, exist_ok=True)
+    optimiser = torch.optim.Adam([torch.zeros(1, requires_grad=True)])
+    CheckpointIO.save(out / CHECKPOINT_NAME, model, optimiser, Progress(), cfg)
+    print(f"grafted {src_run} into {out}; grown: {grown}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
