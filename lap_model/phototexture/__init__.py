@@ -29,13 +29,13 @@ import torch
 from ..config import RendererConfig
 from ..surface import face_oval, point_normals, surface_depth, texel_points, upsample
 from . import blend
-from .project import Surface, sample_photo
+from .project import Surface, coarse_albedo, photo_geometry, sample_geometry
 
 TEXTURE_SOURCES = ("photos", "model")
 DEFAULT_TEXTURE_SIZE = 512
 MAX_TEXTURE_SIZE = 2048
 TARGET_BOOST = 4.0  # the target photo's weight factor: the asset should look most like the target
-COARSE_GRID = 64  # the z-buffer is rasterised from the surface at this grid size
+SPLAT_FACTOR = 2  # the z-buffer is splatted from surface points on a grid this many times the depth's
 GEOMETRY_FACTOR = 2  # the geometry grid is at most this many times the depth's resolution
 REGION_MARGIN = 0.06  # the photo-textured region: the face oval grown by this fraction of the frame
 
@@ -94,8 +94,10 @@ def make_surface(depth: np.ndarray, face: np.ndarray | None, size: int, fov_deg:
     base = surface_depth(depth, face)
     grid = min(size, GEOMETRY_FACTOR * resolution)
     points = texel_points(upsample(base, grid), resolution, fov_deg).astype(np.float32)
-    coarse = texel_points(upsample(base, COARSE_GRID), resolution, fov_deg).astype(np.float32)
-    return Surface(points, point_normals(points), coarse, resolution, fov_deg, size)
+    splat = SPLAT_FACTOR * resolution
+    dense = points if grid == splat else texel_points(upsample(base, splat), resolution, fov_deg)
+    dense = dense.astype(np.float32, copy=False)
+    return Surface(points, point_normals(points), dense, resolution, fov_deg, size)
 
 
 def oval_region(face: np.ndarray | None, size: int) -> np.ndarray:
@@ -133,17 +135,21 @@ def photo_texture(
     keep = [i for i in range(len(prepared)) if i not in set(exclude)]
     if not keep:
         return model_texture(albedo_r, surface)
-    samples = [
-        sample_photo(surface, prepared[i], out.view[0, i], out.light[0, i], _sigma(out, i), cfg) for i in keep
-    ]
-    weights = [s.weight * (TARGET_BOOST if i == target else 1.0) for s, i in zip(samples, keep, strict=True)]
-    albedos = [s.albedo for s in samples]
+    geometries = [photo_geometry(surface, prepared[i], out.view[0, i], out.light[0, i], _sigma(out, i), cfg)
+                  for i in keep]
+    boosts = [TARGET_BOOST if i == target else 1.0 for i in keep]
+    weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
     reference = keep.index(target) if target in keep else int(np.argmax([w.sum() for w in weights]))
-    if len(keep) > 1:
-        albedos = blend.equalise(albedos, weights, reference)
-        mixed, total = blend.blend(albedos, weights)
-    else:  # one photo: the blend is the identity
-        mixed, total = albedos[0], weights[0]
+    gains = blend.gains([coarse_albedo(g) for g in geometries], weights, reference) if len(keep) > 1 else None
+    if len(keep) == 1:  # one photo: the blend is the identity
+        sample = sample_geometry(geometries[0], surface.size)
+        mixed, total = sample.albedo, sample.weight * np.float32(boosts[0])
+    else:
+        blender = blend.Blender(surface.size)
+        for geometry, boost, gain in zip(geometries, boosts, gains, strict=True):
+            sample = sample_geometry(geometry, surface.size, gain)
+            blender.add(sample.albedo, sample.weight * np.float32(boost))
+        mixed, total = blender.result()
     size = surface.size
     region = oval_region(face, size)
     alpha = blend.coverage(total) * region

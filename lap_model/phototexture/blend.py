@@ -25,37 +25,53 @@ FULL_WEIGHT = 0.33  # a texel with this total weight (cos^2 of 55 deg, full conf
 
 
 def _blur(image: np.ndarray, sigma: float) -> np.ndarray:
-    """A Gaussian blur computed at a quarter of the size when sigma is large (same result, faster)."""
-    h, w = image.shape[:2]
-    if sigma >= 4.0 and min(h, w) >= 64:
-        small = cv2.resize(image, (w // 4, h // 4), interpolation=cv2.INTER_AREA)
-        small = cv2.GaussianBlur(small, (0, 0), sigma / 4.0, borderType=cv2.BORDER_REPLICATE)
-        return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
     return cv2.GaussianBlur(image, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
 
 
-def low_pass(values: np.ndarray, weight: np.ndarray, sigma: float) -> np.ndarray:
-    """Normalised convolution: blur(w * v) / blur(w), the local weighted mean of (T, T, 3) ``values``."""
-    num = _blur(values * weight[..., None], sigma)
-    den = _blur(weight, sigma)
-    return num / np.maximum(den, 1e-8)[..., None]
+def _channels(values: np.ndarray) -> np.ndarray:
+    """(H, W) -> (H, W, 3): per-pixel factors as an image cv2 multiplies channel by channel (numpy's
+    broadcast over a last axis of 3 is several times slower)."""
+    return cv2.merge([values, values, values])
+
+
+def _factor(size: int, sigma: float) -> int:
+    """The low frequencies are computed at 1 / factor of the size (the same result, much cheaper)."""
+    return 4 if sigma >= 4.0 and size >= 64 else 1
+
+
+def _shrink(values: np.ndarray, factor: int) -> np.ndarray:
+    if factor == 1:
+        return values
+    h, w = values.shape[:2]
+    return cv2.resize(values, (max(1, w // factor), max(1, h // factor)), interpolation=cv2.INTER_AREA)
+
+
+def _grow(values: np.ndarray, size: int) -> np.ndarray:
+    if values.shape[0] == size:
+        return values
+    return cv2.resize(values, (size, size), interpolation=cv2.INTER_LINEAR)
+
+
+def gains(albedos: list[np.ndarray], weights: list[np.ndarray], reference: int) -> list[np.ndarray]:
+    """Per-channel gains bringing each photo's colours onto the reference photo's over the texels both
+    see (``GAIN_RANGE``); 1 where they share none."""
+    ref = albedos[reference].reshape(-1, 3).astype(np.float64)
+    ref_w = weights[reference].ravel()
+    out = []
+    for i, (a, w) in enumerate(zip(albedos, weights, strict=True)):
+        both = np.minimum(w.ravel(), ref_w).astype(np.float64)
+        if i == reference or float(both.sum()) <= 1e-6:
+            out.append(np.ones(3, np.float32))
+            continue
+        num, den = both @ ref, np.maximum(both @ a.reshape(-1, 3).astype(np.float64), 1e-6)
+        out.append(np.clip(num / den, *GAIN_RANGE).astype(np.float32))
+    return out
 
 
 def equalise(albedos: list[np.ndarray], weights: list[np.ndarray], reference: int) -> list[np.ndarray]:
-    """Per-channel gains bringing each photo's colours onto the reference photo's over shared texels."""
-    ref, ref_w = albedos[reference], weights[reference]
-    out = []
-    for a, w in zip(albedos, weights, strict=True):
-        both = np.minimum(w, ref_w)
-        total = float(both.sum())
-        if total <= 1e-6 or a is ref:
-            out.append(a)
-            continue
-        num = (ref * both[..., None]).sum((0, 1))
-        den = np.maximum((a * both[..., None]).sum((0, 1)), 1e-6)
-        gain = np.clip(num / den, *GAIN_RANGE).astype(np.float32)
-        out.append(np.clip(a * gain, 0.0, 1.0))
-    return out
+    """The albedos times their :func:`gains`, clipped to [0, 1]."""
+    return [a if i == reference else np.clip(a * g, 0.0, 1.0)
+            for i, (a, g) in enumerate(zip(albedos, gains(albedos, weights, reference), strict=True))]
 
 
 def _sharpen(weight: np.ndarray) -> np.ndarray:
@@ -66,76 +82,111 @@ def _sharpen(weight: np.ndarray) -> np.ndarray:
     return out
 
 
+class Blender:
+    """Photos are added one at a time; :meth:`result` gives weighted-mean low frequencies + best-facing
+    detail (the module docstring).  The detail of each photo is its colours minus its own low-pass; the
+    low-passes are computed and mixed at 1 / ``_factor`` of the size, so a photo costs a handful of
+    full-size passes."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self.sigma = max(1.0, LOW_PASS_FRACTION * size)
+        self.factor = _factor(size, self.sigma)
+        self.total = np.zeros((size, size), np.float32)
+        self.mean = np.zeros((size, size, 3), np.float32)  # sum of w * a
+        self.sharp_total = np.full((size, size), 1e-30, np.float32)
+        self.sharp = np.zeros((size, size, 3), np.float32)  # sum of w^8 * a
+        small = size // self.factor
+        self.low_total = np.full((small, small), 1e-30, np.float32)
+        self.low = np.zeros((small, small, 3), np.float32)  # sum of w^8 * low-pass(a), small
+
+    def add(self, albedo: np.ndarray, weight: np.ndarray) -> None:
+        weighted = cv2.multiply(albedo, _channels(weight))
+        self.mean += weighted
+        self.total += weight
+        sharp = _sharpen(weight)
+        self.sharp_total += sharp
+        cv2.accumulateProduct(albedo, _channels(sharp), self.sharp)
+        sigma = self.sigma / self.factor
+        num = _blur(_shrink(weighted, self.factor), sigma)
+        den = np.maximum(_blur(_shrink(weight, self.factor), sigma), 1e-8)
+        sharp_small = _shrink(sharp, self.factor)
+        self.low += num * (sharp_small / den)[..., None]
+        self.low_total += sharp_small
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """(albedo (T, T, 3) in [0, 1], total weight (T, T))."""
+        sigma = self.sigma / self.factor
+        num = _blur(_shrink(self.mean, self.factor), sigma)
+        den = np.maximum(_blur(_shrink(self.total, self.factor), sigma), 1e-8)
+        base = num / den[..., None] - self.low / self.low_total[..., None]
+        out = cv2.divide(self.sharp, _channels(self.sharp_total))
+        out += _grow(np.ascontiguousarray(base, dtype=np.float32), self.size)
+        np.clip(out, 0.0, 1.0, out=out)
+        return out, self.total
+
+
 def blend(albedos: list[np.ndarray], weights: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """(albedo (T, T, 3), total weight (T, T)): weighted-mean low frequencies + best-facing detail."""
-    size = albedos[0].shape[0]
-    sigma = max(1.0, LOW_PASS_FRACTION * size)
-    total = np.zeros_like(weights[0])
-    mean = np.zeros_like(albedos[0])
-    sharp_total = np.full_like(weights[0], 1e-30)
-    detail = np.zeros_like(albedos[0])
+    blender = Blender(albedos[0].shape[0])
     for a, w in zip(albedos, weights, strict=True):
-        total += w
-        mean += a * w[..., None]
-        sharp = _sharpen(w)
-        sharp_total += sharp
-        detail += (a - low_pass(a, w, sigma)) * sharp[..., None]
-    mean /= np.maximum(total, 1e-8)[..., None]
-    out = low_pass(mean, total, sigma)
-    out += detail / sharp_total[..., None]
-    np.clip(out, 0.0, 1.0, out=out)
-    return out, total
+        blender.add(np.ascontiguousarray(a, dtype=np.float32), np.ascontiguousarray(w, dtype=np.float32))
+    return blender.result()
+
+
 def coverage(total: np.ndarray) -> np.ndarray:
     """How fully each texel is seen, in [0, 1]: the total weight against ``FULL_WEIGHT`` (one photo
     facing the texel within about 55 deg), feathered so that the seams with the completed parts do not
     show."""
-    seen = total > 0
-    alpha = np.clip(total / FULL_WEIGHT, 0.0, 1.0).astype(np.float32)
+    alpha = np.minimum(total * np.float32(1.0 / FULL_WEIGHT), 1.0).astype(np.float32)
+    np.maximum(alpha, 0.0, out=alpha)
     sigma = max(1.0, FEATHER_FRACTION * total.shape[0])
-    feathered = cv2.GaussianBlur(alpha * seen, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
-    return np.minimum(alpha, feathered).astype(np.float32)
+    feathered = cv2.GaussianBlur(alpha, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    return np.minimum(alpha, feathered)
 
 
-def colour_match(source: np.ndarray, target: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """``source`` times the per-channel gain that matches it to ``target`` where ``weight`` is high
-    (the sums taken at a quarter of the size: the gain is a global statistic)."""
-    h, w = weight.shape
-    small = (max(1, w // 4), max(1, h // 4))
-    s, t, wt = (cv2.resize(np.ascontiguousarray(a), small, interpolation=cv2.INTER_AREA)
-                for a in (source, target, weight))
+def _clip01(values: np.ndarray) -> np.ndarray:
+    np.maximum(values, 0.0, out=values)
+    return np.minimum(values, 1.0, out=values)
+
+
+def colour_match(source: np.ndarray, target_sum: np.ndarray, target_weight: np.ndarray,
+                 weight: np.ndarray) -> np.ndarray:
+    """``source`` times the per-channel gain that matches it to the target colours ``target_sum`` /
+    ``target_weight`` (a weighted sum and its weights) where ``weight`` is high.  The sums are taken at
+    a quarter of the size: the gain is a global statistic."""
+    s, t, tw, wt = (_shrink(np.ascontiguousarray(a), 4) for a in (source, target_sum, target_weight, weight))
     if float(wt.sum()) <= 1e-6:
         return source
-    num = (t * wt[..., None]).sum((0, 1))
-    den = np.maximum((s * wt[..., None]).sum((0, 1)), 1e-6)
-    return np.clip(source * np.clip(num / den, *GAIN_RANGE), 0.0, 1.0).astype(np.float32)
+    wt = (wt / np.maximum(tw, 1e-6)).ravel()  # weights of the target's colours, already weighted by tw
+    num = wt @ t.reshape(-1, 3).astype(np.float64)
+    den = np.maximum((wt * tw.ravel()) @ s.reshape(-1, 3).astype(np.float64), 1e-6)
+    gain = np.clip(num / den, *GAIN_RANGE)
+    return _clip01(cv2.multiply(source, (*gain, 0.0)))
 
 
 def complete(albedo: np.ndarray, alpha: np.ndarray, fallback: np.ndarray, region: np.ndarray):
     """Fill unseen texels by symmetry, then by the colour-matched ``fallback``; push colours out past
     ``region`` (T, T) in [0, 1].  Returns (albedo, coverage by photos or their mirror image)."""
-    alpha_m = alpha[:, ::-1]
-    from_mirror = (1 - alpha) * alpha_m
+    from_mirror = (1 - alpha) * alpha[:, ::-1]
     alpha_total = alpha + from_mirror
-    known = albedo * alpha[..., None]
-    known += albedo[:, ::-1] * from_mirror[..., None]  # weighted by alpha_total, not yet divided
-    fallback = colour_match(fallback, known / np.maximum(alpha_total, 1e-6)[..., None], alpha_total * region)
-    filled = known
-    filled += fallback * (1 - alpha_total)[..., None]
-    out = fill_outside_region(filled, region)
-    np.clip(out, 0.0, 1.0, out=out)
-    return out, alpha_total.astype(np.float32)
+    known = cv2.multiply(albedo, _channels(alpha))
+    cv2.accumulateProduct(cv2.flip(albedo, 1), _channels(from_mirror), known)  # weighted by alpha_total
+    fallback = colour_match(fallback, known, alpha_total, alpha_total * region)
+    cv2.accumulateProduct(fallback, _channels(1 - alpha_total), known)
+    out = fill_outside_region(known, region)
+    return _clip01(out), alpha_total.astype(np.float32)
 
 
 def fill_outside_region(values: np.ndarray, region: np.ndarray) -> np.ndarray:
     """``values`` inside ``region`` (soft, [0, 1]); outside it a push-pull extension of them, computed at
     a quarter of the size (it only has to be smooth)."""
     h, w = region.shape
-    small = (max(1, w // 4), max(1, h // 4))
-    weighted = cv2.resize(values * region[..., None], small, interpolation=cv2.INTER_AREA)
-    weight = cv2.resize(region, small, interpolation=cv2.INTER_AREA)
+    inside = cv2.multiply(values, _channels(region))
+    weighted = _shrink(inside, 4)
+    weight = _shrink(region, 4)
     mean = weighted / np.maximum(weight, 1e-6)[..., None]
     coarse = push_pull_fill(mean, np.minimum(weight * 2.0, 1.0))
     up = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
-    out = values * region[..., None]
-    out += up * (1 - region)[..., None]
-    return out.astype(np.float32, copy=False)
+    cv2.accumulateProduct(up, _channels(1 - region), inside)
+    return inside

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from ..config import RendererConfig
-from ..renderer import light_from_raw, rasterize_depth, view_to_rt
+from ..renderer import light_from_raw, view_to_rt
 
 ANGLE_POWER = 2.0  # view-angle weight cos^p between the texel's normal and the ray to the camera
 MIN_SHADING = 0.05  # de-lighting divides by the shading clamped to at least this
@@ -26,7 +26,8 @@ MIN_CONFIDENCE_SIGMA = 1e-3
 @dataclass(frozen=True)
 class Surface:
     """The surface every photo is projected from, canonical camera space: points and normals (G, G, 3)
-    on the geometry grid, a coarse grid of points for the z-buffer, and the texture size T.
+    on the geometry grid, a grid of points at least twice as fine as the crop for the z-buffer (the
+    same array when the grids agree), and the texture size T.
 
     The surface is a bicubic upsample of the R-pixel depth, so everything geometric (where a texel
     lands in a photo, its shading, its weight) is smooth: it is computed on the geometry grid G and
@@ -34,7 +35,7 @@ class Surface:
 
     points: np.ndarray
     normals: np.ndarray
-    coarse_points: np.ndarray
+    splat_points: np.ndarray
     resolution: int  # R: the camera the views and crops are expressed at
     fov_deg: float
     size: int  # T, the texture's side
@@ -44,7 +45,17 @@ class Surface:
 class PhotoSample:
     albedo: np.ndarray  # (T, T, 3) float32 in [0, 1], the photo de-lit by its predicted shading
     weight: np.ndarray  # (T, T) float32 >= 0: visibility * cos^p * confidence
-    shading: np.ndarray  # (T, T) float32, the photo's predicted shading of the surface
+
+
+@dataclass(frozen=True)
+class PhotoGeometry:
+    """One photo's view of the surface on the geometry grid G: where each point lands in the image to
+    sample, its weight and 1 / its predicted shading."""
+
+    image: np.ndarray  # (H, W, 3) float32: the original photo (or a downscale of it, or the crop)
+    xy: np.ndarray  # (G, G, 2) float32 pixel coordinates in ``image``
+    weight: np.ndarray  # (G, G) float32 >= 0, zero where the point falls outside the image
+    inverse_shading: np.ndarray  # (G, G) float32, 1 / max(shading, MIN_SHADING)
 
 
 def rotation_translation(view_raw: torch.Tensor, cfg: RendererConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -63,7 +74,7 @@ def project(points_view: np.ndarray, resolution: int, fov_deg: float) -> tuple[n
     f = (resolution - 1) / (2.0 * np.tan(np.radians(fov_deg) / 2.0))
     c = (resolution - 1) / 2.0
     z = points_view[..., 2]
-    return points_view[..., :2] / z[..., None] * f + c, z
+    return points_view[..., :2] * (f / z)[..., None] + np.float32(c), z
 
 
 def shading_map(normals: np.ndarray, light_raw: torch.Tensor, cfg: RendererConfig) -> np.ndarray:
@@ -78,18 +89,35 @@ def _remap(image: np.ndarray, uv: np.ndarray, border=cv2.BORDER_REPLICATE) -> np
                      cv2.INTER_LINEAR, borderMode=border)
 
 
-def visibility(surface: Surface, rot, trans, cfg: RendererConfig, uv: np.ndarray, z: np.ndarray):
-    """Texels not hidden behind another part of the face: z-test against the photo's z-buffer of the
-    coarse surface, rendered at the crop's resolution."""
-    coarse = to_view(surface.coarse_points, rot, trans, cfg.rot_center_depth)
-    with torch.no_grad():
-        zbuf, hit = rasterize_depth(torch.from_numpy(coarse[None]), surface.fov_deg, surface.resolution)
-    far = np.float32(cfg.max_depth * 10)
-    zbuf = np.where(hit[0].numpy(), zbuf[0].numpy(), far).astype(np.float32)
-    # The nearest of the 3 x 3 neighbours: conservative at silhouettes, where background lies behind.
-    zmin = cv2.erode(zbuf, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
-    seen = _remap(zmin, uv, border=cv2.BORDER_CONSTANT)
-    return (z <= seen + VISIBILITY_TOLERANCE) & (seen < far * 0.5)
+def _pixels(uv: np.ndarray, resolution: int) -> tuple[np.ndarray, np.ndarray]:
+    """(nearest pixel's flat index, whether it lies in the crop) of (.., 2) pixel coordinates."""
+    pixel = np.rint(uv).astype(np.int32)
+    x, y = pixel[..., 0], pixel[..., 1]
+    inside = (x >= 0) & (x < resolution) & (y >= 0) & (y < resolution)
+    return y * resolution + x, inside
+
+
+def zbuffer(uv: np.ndarray, z: np.ndarray, resolution: int) -> np.ndarray:
+    """(R, R) z-buffer of surface points splatted at the crop's resolution (``uv`` their pixel
+    coordinates, ``z`` their depth): the nearest point falling in each pixel, ``inf`` where none falls.
+    The splatted grid is twice as fine as the crop (a few points per pixel), so the nearer,
+    camera-facing surface leaves no holes."""
+    index, inside = _pixels(uv, resolution)
+    inside &= z > 0
+    buffer = torch.full((resolution * resolution,), float("inf"), dtype=torch.float32)
+    values = torch.from_numpy(np.ascontiguousarray(z[inside], dtype=np.float32))
+    buffer.scatter_reduce_(0, torch.from_numpy(index[inside].astype(np.int64)), values, reduce="amin")
+    return buffer.numpy().reshape(resolution, resolution)
+
+
+def visibility(zbuf: np.ndarray, uv: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Points not hidden behind another part of the face: z-test against the nearest depth of the 3 x 3
+    pixels of ``zbuf`` around the point's own pixel (a splatted point's own splat is among them, so a
+    visible point always passes; nearest-neighbour lookup, so no background mixes in at silhouettes)."""
+    resolution = zbuf.shape[0]
+    zmin = cv2.erode(zbuf, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE).ravel()
+    index, inside = _pixels(uv, resolution)
+    return inside & (z <= zmin[np.where(inside, index, 0)] + VISIBILITY_TOLERANCE)
 
 
 def confidence_weight(sigma: np.ndarray, uv: np.ndarray, resolution: int) -> np.ndarray:
@@ -109,15 +137,15 @@ def _photo_source(photo, uv: np.ndarray, resolution: int, texel_per_crop_px: flo
     image = getattr(photo, "image", None)
     if image is None:
         return photo.crop, uv
-    m = np.asarray(photo.info.crop_to_original, dtype=np.float64)
-    xy = uv * m[0, 0] + m[:2, 2].astype(np.float32)
+    m = np.asarray(photo.info.crop_to_original, dtype=np.float32)
+    xy = uv * m[0, 0] + m[:2, 2]
     footprint = m[0, 0] / max(texel_per_crop_px, 1e-6)  # original pixels per texel
     factor = int(footprint // 1.5) if footprint >= 3.0 else 1
     if factor > 1:
         h, w = image.shape[:2]
         image = cv2.resize(image, (max(1, w // factor), max(1, h // factor)), interpolation=cv2.INTER_AREA)
-        xy = (xy + 0.5) * (image.shape[1] / w) - 0.5
-    return image, xy.astype(np.float32)
+        xy = (xy + 0.5) * np.float32(image.shape[1] / w) - 0.5
+    return np.ascontiguousarray(image, dtype=np.float32), xy.astype(np.float32, copy=False)
 
 
 def _to_texels(values: np.ndarray, size: int) -> np.ndarray:
@@ -126,21 +154,59 @@ def _to_texels(values: np.ndarray, size: int) -> np.ndarray:
     return cv2.resize(np.ascontiguousarray(values), (size, size), interpolation=cv2.INTER_LINEAR)
 
 
-def sample_photo(surface: Surface, photo, view_raw, light_raw, sigma, cfg: RendererConfig) -> PhotoSample:
-    """Project one photo into the texture (see the module docstring)."""
-    rot, trans = rotation_translation(view_raw, cfg)
-    points_view = to_view(surface.points, rot, trans, cfg.rot_center_depth)
+def photo_weight(surface: Surface, rot, trans, cfg: RendererConfig, sigma) -> tuple[np.ndarray, np.ndarray]:
+    """(crop pixel coordinates (G, G, 2), weight (G, G)) of the surface points in one photo, on the
+    geometry grid: visibility * cos^p of the view angle * confidence."""
+    grid = surface.points.shape[:2]
+    points_view = to_view(surface.points.reshape(-1, 3), rot, trans, cfg.rot_center_depth)
     uv, z = project(points_view, surface.resolution, surface.fov_deg)
-    normals_view = surface.normals @ rot.T.astype(np.float32)
-    cosine = np.maximum(-(normals_view * points_view).sum(-1) / np.sqrt((points_view**2).sum(-1)), 0.0)
-    seen = visibility(surface, rot, trans, cfg, uv, z) & (z > 0)
-    weight = seen * cosine**ANGLE_POWER * confidence_weight(sigma, uv, surface.resolution)
+    normals_view = surface.normals.reshape(-1, 3) @ rot.T.astype(np.float32)
+    facing = -np.einsum("ij,ij->i", normals_view, points_view) / np.sqrt(
+        np.einsum("ij,ij->i", points_view, points_view))
+    cosine = np.maximum(facing, 0.0)
+    if surface.splat_points is surface.points:
+        zbuf = zbuffer(uv, z, surface.resolution)
+    else:
+        splat = to_view(surface.splat_points.reshape(-1, 3), rot, trans, cfg.rot_center_depth)
+        zbuf = zbuffer(*project(splat, surface.resolution, surface.fov_deg), surface.resolution)
+    uv = uv.reshape(*grid, 2).astype(np.float32)
+    seen = (visibility(zbuf, uv.reshape(-1, 2), z) & (z > 0)).reshape(grid)
+    weight = seen * (cosine**ANGLE_POWER).reshape(grid) * confidence_weight(sigma, uv, surface.resolution)
+    return uv, weight.astype(np.float32)
+
+
+def photo_geometry(surface: Surface, photo, view_raw, light_raw, sigma, cfg: RendererConfig) -> PhotoGeometry:
+    rot, trans = rotation_translation(view_raw, cfg)
+    uv, weight = photo_weight(surface, rot, trans, cfg, sigma)
     shading = shading_map(surface.normals, light_raw, cfg)
-    size = surface.size
-    uv, weight, shading = (_to_texels(a.astype(np.float32), size) for a in (uv, weight, shading))
-    image, xy = _photo_source(photo, uv, surface.resolution, size / surface.resolution)
+    image, xy = _photo_source(photo, uv, surface.resolution, surface.size / surface.resolution)
     h, w = image.shape[:2]
     inside = (xy[..., 0] >= -0.5) & (xy[..., 0] <= w - 0.5) & (xy[..., 1] >= -0.5) & (xy[..., 1] <= h - 0.5)
-    colour = _remap(np.ascontiguousarray(image, dtype=np.float32), xy)
-    albedo = np.minimum(colour / np.maximum(shading, MIN_SHADING)[..., None], 1.0)
-    return PhotoSample(albedo, (weight * inside).astype(np.float32), shading)
+    return PhotoGeometry(image, xy, weight * inside, 1.0 / np.maximum(shading, MIN_SHADING))
+
+
+def _delit(image: np.ndarray, xy: np.ndarray, factor: np.ndarray) -> np.ndarray:
+    """The image sampled at (N, N, 2) ``xy`` times (N, N, 3) ``factor``, at most 1."""
+    colour = cv2.remap(image, xy, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    cv2.multiply(colour, factor, dst=colour)
+    return np.minimum(colour, 1.0, out=colour)
+
+
+def coarse_albedo(geometry: PhotoGeometry) -> np.ndarray:
+    """(G, G, 3) the de-lit colours on the geometry grid (for statistics such as colour gains)."""
+    inverse = geometry.inverse_shading
+    return _delit(geometry.image, geometry.xy, cv2.merge([inverse, inverse, inverse]))
+
+
+def sample_geometry(geometry: PhotoGeometry, size: int, gain=(1.0, 1.0, 1.0)) -> PhotoSample:
+    """The (T, T) texture of one photo: the geometry interpolated to the texels in one pass, the colours
+    sampled per texel, de-lit and times the per-channel ``gain``."""
+    inverse = geometry.inverse_shading
+    factor = cv2.merge([inverse * np.float32(g) for g in gain])
+    xy, weight, factor = (_to_texels(a, size) for a in (geometry.xy, geometry.weight, factor))
+    return PhotoSample(_delit(geometry.image, xy, factor), weight)
+
+
+def sample_photo(surface: Surface, photo, view_raw, light_raw, sigma, cfg: RendererConfig) -> PhotoSample:
+    """Project one photo into the texture (see the module docstring)."""
+    return sample_geometry(photo_geometry(surface, photo, view_raw, light_raw, sigma, cfg), surface.size)
