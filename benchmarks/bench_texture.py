@@ -1,15 +1,21 @@
 """Speed of the photo texture (lap_model.phototexture): 1 and 6 photos at 512 px, 2 threads.
 
-    python benchmarks/bench_texture.py [--size 512] [--repeat 5]
+    python benchmarks/bench_texture.py [--size 512] [--repeat 15]
 
 Times only the texture (projection, de-lighting, weights, blending, completion) on a forward pass
-computed beforehand, the median of ``--repeat`` runs after a warm-up.  Targets (issue 10): <= 60 ms
-for one photo, <= 150 ms for six.
+computed beforehand, the median and the minimum of ``--repeat`` runs after a warm-up.  Six distinct
+photo objects (copies), so nothing is shared between them.  Side by side, the baseline: the network's
+albedo upsampled to the same size (``texture="model"``, what the asset had before the photo texture),
+and the previous photo texture's z-buffer (the differentiable span rasteriser of the training
+renderer on a 64 x 64 grid of the surface), per photo.  Targets (issue 10): <= 60 ms for one photo,
+<= 150 ms for six.  The machine's load average is printed: on a shared machine, read the minimum.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
+import os
 import sys
 import time
 from pathlib import Path
@@ -24,10 +30,13 @@ sys.path.insert(0, str(ROOT))
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=512)
-    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
+    import cv2
+
+    cv2.setNumThreads(args.threads)
     from lap_model.data.face_prior import canonical_face_mask
     from lap_model.phototexture import TextureOptions, texture_fields
     from lap_model.reconstruct import _photo_tensor, _predict, load_model, prepare_photo
@@ -36,19 +45,52 @@ def main(argv=None) -> None:
     names = ("samples/astronaut.png", "samples/grace_hopper.jpg")
     photos = [prepare_photo(str(ROOT / p), 128) for p in names]
     face = canonical_face_mask(128)
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     for count in (1, 6):
-        prepared = [photos[i % 2] for i in range(count)]
+        prepared = [copy.deepcopy(photos[i % 2]) for i in range(count)]
         out = _predict(model, _photo_tensor(prepared, 64, "cpu"), 0, 128)
         albedo = out.target_albedo[0].permute(1, 2, 0).numpy() / 2 + 0.5
-        options = TextureOptions(size=args.size)
-        texture_fields(out, prepared, 0, model.config.renderer, albedo, face, options)  # warm-up
-        times = []
-        for _ in range(args.repeat):
-            start = time.perf_counter()
-            texture_fields(out, prepared, 0, model.config.renderer, albedo, face, options)
-            times.append(time.perf_counter() - start)
-        print(f"texture {args.size} px, {count} photo(s), {args.threads} threads: "
-              f"{1000 * np.median(times):.1f} ms (median of {args.repeat}, min {1000 * min(times):.1f})")
+        for source in ("photos", "model"):
+            options = TextureOptions(source=source, size=args.size)
+            args_ = (out, prepared, 0, model.config.renderer, albedo, face, options)
+            times = timed(lambda a=args_: texture_fields(*a), args.repeat)
+            print(f"texture={source!r:9} {args.size} px, {count} photo(s), {args.threads} threads: "
+                  f"{1000 * np.median(times):6.1f} ms median, {1000 * min(times):6.1f} ms min "
+                  f"(of {args.repeat})")
+    old_zbuffer(model, out.target_depth[0].numpy(), args.size, args.repeat)
+
+
+def timed(run, repeat: int) -> list[float]:
+    run()  # warm-up
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        run()
+        times.append(time.perf_counter() - start)
+    return times
+
+
+def old_zbuffer(model, depth: np.ndarray, size: int, repeat: int) -> None:
+    """The z-buffer per photo of the predicted ``depth``: now (splatted,
+    lap_model.phototexture.project.zbuffer) and before (the span rasteriser)."""
+    from lap_model.data.face_prior import canonical_face_mask
+    from lap_model.phototexture import make_surface
+    from lap_model.phototexture.project import project, to_view, zbuffer
+    from lap_model.renderer import rasterize_depth
+    from lap_model.surface import surface_depth, texel_points, upsample
+
+    cfg = model.config.renderer
+    face = canonical_face_mask(128)
+    surface = make_surface(depth, face, size, cfg.fov_deg)
+    rot, trans = np.eye(3), np.zeros(3)
+    view = to_view(surface.splat_points.reshape(-1, 3), rot, trans, cfg.rot_center_depth)
+    now = timed(lambda: zbuffer(*project(view, 128, cfg.fov_deg), 128), repeat)
+    coarse = texel_points(upsample(surface_depth(depth, face), 64), 128, cfg.fov_deg).astype(np.float32)
+    coarse = torch.from_numpy(to_view(coarse, rot, trans, cfg.rot_center_depth)[None])
+    with torch.no_grad():
+        before = timed(lambda: rasterize_depth(coarse, cfg.fov_deg, 128), repeat)
+    print(f"z-buffer per photo: splatted {1000 * min(now):.1f} ms min, "
+          f"previous (span rasteriser, 64 x 64 grid) {1000 * min(before):.1f} ms min")
 
 
 if __name__ == "__main__":
