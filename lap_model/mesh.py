@@ -168,8 +168,6 @@ def write_obj(
 # ---------------------------------------------------------------------------------------------------
 # The artist-ready mesh: smooth surface, oval rim, optional closed back
 
-FEATHER_BAND = 0.12  # the rim band (share of the oval's radius) where the relief relaxes to a smooth shell
-RELAX_SIGMA = 0.08  # sigma of the smooth shell, as a share of the resolution
 DEFAULT_THICKNESS = 0.25  # closed mesh: depth of the back behind the face, as a share of the face width
 
 
@@ -208,14 +206,12 @@ def _sample(depth: np.ndarray, uv: np.ndarray) -> np.ndarray:
 
 
 def _relaxed_depth(base: np.ndarray, uv: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Depth at each vertex, relaxed towards a smooth shell in the rim band; and the feather weight."""
-    import cv2
+    """Depth at each vertex, relaxed towards a smooth shell in the rim band; and the feather weight
+    (the same rule as :func:`lap_model.surface.relaxed_grid`, which the photo texture is made on)."""
+    from .surface import rim_feather, smooth_shell
 
-    sigma = RELAX_SIGMA * base.shape[0]
-    shell = cv2.GaussianBlur(base.astype(np.float64), (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
-    feather = np.clip((1.0 - np.minimum(r, 1.0)) / FEATHER_BAND, 0.0, 1.0)
-    feather = feather * feather * (3 - 2 * feather)  # smoothstep
-    z = feather * _sample(base, uv) + (1 - feather) * _sample(shell, uv)
+    feather = rim_feather(r)
+    z = feather * _sample(base, uv) + (1 - feather) * _sample(smooth_shell(base), uv)
     return z, feather
 
 

@@ -23,6 +23,9 @@ import numpy as np
 
 CANONICAL_SIZE = 64  # the grid the aggregation decoder's period-2 pattern lives on
 FILL_MARGIN_PX = 3  # the face prior is dilated by this many 64 px pixels before filling outside it
+OVAL_MARGIN_PX = 0.5  # the face oval reaches this far past the face prior's outermost pixel centre
+FEATHER_BAND = 0.12  # the rim band (share of the oval's radius) where the relief relaxes to a smooth shell
+RELAX_SIGMA = 0.08  # sigma of the smooth shell, as a share of the resolution
 
 
 def push_pull_fill(values: np.ndarray, weight: np.ndarray) -> np.ndarray:
@@ -127,9 +130,42 @@ def point_normals(points: np.ndarray) -> np.ndarray:
 
 
 def face_oval(face: np.ndarray) -> tuple[float, float, float, float]:
-    """Axis-aligned ellipse (cx, cy, ax, ay) in pixels with the face mask's centroid and second moments."""
+    """Axis-aligned ellipse (cx, cy, ax, ay) in pixels: the face mask's centroid and second moments
+    (ax = 2 std x, ay = 2 std y), grown just enough to contain every mask pixel's centre plus half a
+    pixel, so that a mesh cut along it covers the whole face region (the moment ellipse alone leaves
+    the prior's jaw and temples, up to 7 % of the radius, outside)."""
     ys, xs = np.nonzero(face)
     if len(xs) < 4:
         size = face.shape[0]
         return ((size - 1) / 2, (size - 1) / 2, 0.4 * size, 0.45 * size)
-    return (float(xs.mean()), float(ys.mean()), 2.0 * float(xs.std()), 2.0 * float(ys.std()))
+    cx, cy, ax, ay = float(xs.mean()), float(ys.mean()), 2.0 * float(xs.std()), 2.0 * float(ys.std())
+    grow = max(1.0, float(np.sqrt(((xs - cx) / ax) ** 2 + ((ys - cy) / ay) ** 2).max()))
+    return cx, cy, ax * grow + OVAL_MARGIN_PX, ay * grow + OVAL_MARGIN_PX
+
+
+def smooth_shell(base: np.ndarray) -> np.ndarray:
+    """The smooth shell the relief relaxes to in the rim band: a Gaussian of ``RELAX_SIGMA`` R."""
+    sigma = RELAX_SIGMA * base.shape[0]
+    return cv2.GaussianBlur(base.astype(np.float64), (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+
+
+def rim_feather(r: np.ndarray) -> np.ndarray:
+    """1 inside the face, smoothstep down to 0 on the oval (radius ``r`` = 1) over ``FEATHER_BAND``."""
+    feather = np.clip((1.0 - np.minimum(r, 1.0)) / FEATHER_BAND, 0.0, 1.0)
+    return feather * feather * (3 - 2 * feather)
+
+
+def relaxed_grid(base: np.ndarray, face: np.ndarray | None, size: int) -> np.ndarray:
+    """The (R, R) surface ``base`` upsampled to ``size`` with the rim band relaxed towards the smooth
+    shell exactly as the mesh's vertices are (:func:`lap_model.mesh.face_mesh`), so a texture made on
+    this surface lands on the mesh where it was sampled."""
+    up = upsample(base, size)
+    if face is None or not np.asarray(face).any():
+        return up
+    resolution = base.shape[0]
+    cx, cy, ax, ay = face_oval(np.asarray(face, bool))
+    lines = canonical_pixels(size, resolution)
+    r = np.sqrt(((lines[None, :] - cx) / ax) ** 2 + ((lines[:, None] - cy) / ay) ** 2)
+    feather = rim_feather(r)
+    shell = upsample(smooth_shell(base).astype(np.float32), size)
+    return (feather * up + (1 - feather) * shell).astype(np.float32)

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from ..config import RendererConfig
-from ..surface import face_oval, point_normals, surface_depth, texel_points, upsample
+from ..surface import face_oval, point_normals, relaxed_grid, surface_depth, texel_points
 from . import blend
 from .project import Surface, coarse_albedo, photo_geometry, sample_geometry
 
@@ -93,9 +93,9 @@ def make_surface(depth: np.ndarray, face: np.ndarray | None, size: int, fov_deg:
     resolution = depth.shape[0]
     base = surface_depth(depth, face)
     grid = min(size, GEOMETRY_FACTOR * resolution)
-    points = texel_points(upsample(base, grid), resolution, fov_deg).astype(np.float32)
+    points = texel_points(relaxed_grid(base, face, grid), resolution, fov_deg).astype(np.float32)
     splat = SPLAT_FACTOR * resolution
-    dense = points if grid == splat else texel_points(upsample(base, splat), resolution, fov_deg)
+    dense = points if grid == splat else texel_points(relaxed_grid(base, face, splat), resolution, fov_deg)
     dense = dense.astype(np.float32, copy=False)
     return Surface(points, point_normals(points), dense, resolution, fov_deg, size)
 
