@@ -111,13 +111,13 @@ def zbuffer(uv: np.ndarray, z: np.ndarray, resolution: int) -> np.ndarray:
 
 
 def visibility(zbuf: np.ndarray, uv: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Points not hidden behind another part of the face: z-test against the nearest depth of the 3 x 3
-    pixels of ``zbuf`` around the point's own pixel (a splatted point's own splat is among them, so a
-    visible point always passes; nearest-neighbour lookup, so no background mixes in at silhouettes)."""
+    """Points not hidden behind another part of the face: z-test against the nearest depth splatted into
+    the point's own pixel of ``zbuf`` (a splatted point's own splat is there, so a visible point always
+    passes; nearest-neighbour lookup, so no background mixes in at silhouettes; no 3 x 3 minimum,
+    which on a slope of 50 deg or more finds the surface's own neighbours nearer than the tolerance)."""
     resolution = zbuf.shape[0]
-    zmin = cv2.erode(zbuf, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE).ravel()
     index, inside = _pixels(uv, resolution)
-    return inside & (z <= zmin[np.where(inside, index, 0)] + VISIBILITY_TOLERANCE)
+    return inside & (z <= zbuf.ravel()[np.where(inside, index, 0)] + VISIBILITY_TOLERANCE)
 
 
 def confidence_weight(sigma: np.ndarray, uv: np.ndarray, resolution: int) -> np.ndarray:
