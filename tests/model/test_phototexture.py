@@ -1,6 +1,7 @@
 """The photo texture: projection through depth and view, de-lighting, blending, completion; the
 surface (destriping) and the artist-ready mesh; the held-out-photo API."""
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -129,3 +130,68 @@ def test_render_photo_follows_the_view_and_light():
     turned, turned_mask = render_photo(tex, normal, depth, face, Light(0.2, 0.8, (0, 0, -1)),
                                        View((0.0, 30.0, 0.0), (0.0, 0.0, 0.0)), 10.0, 1.0)
     assert not np.array_equal(turned_mask, mask) and turned[turned_mask].mean() < 0.5
+
+
+def test_visibility_keeps_steep_slopes_and_hides_what_lies_behind_a_step():
+    from lap_model.phototexture.project import project, to_view, visibility, zbuffer
+
+    resolution, grid, fov = 64, 128, 10.0
+    u = surface.canonical_pixels(grid, resolution)
+    pixel = 2 * np.tan(np.radians(fov) / 2) / resolution  # the width of a crop pixel at depth 1
+    slope = np.tile(1.0 + np.tan(np.radians(65)) * pixel * (u - u.mean()), (grid, 1))  # 65 deg to the rays
+    points = surface.texel_points(slope.astype(np.float32), resolution, fov).reshape(-1, 3)
+    uv, z = project(points, resolution, fov)
+    assert visibility(zbuffer(uv, z, resolution), uv, z).mean() > 0.99
+
+    step = np.ones((grid, grid), np.float32)
+    block = (u > 24) & (u < 40)
+    step[:, block] = 0.9  # a block standing 0.1 in front of the plane
+    turned = to_view(surface.texel_points(step, resolution, fov).reshape(-1, 3),
+                     np.array([[np.cos(0.3), 0, np.sin(0.3)], [0, 1, 0], [-np.sin(0.3), 0, np.cos(0.3)]]),
+                     np.zeros(3), 1.0)
+    uv, z = project(turned, resolution, fov)
+    seen = visibility(zbuffer(uv, z, resolution), uv, z).reshape(grid, grid)
+    x, y = uv[:, 0].reshape(grid, grid), uv[:, 1].reshape(grid, grid)
+    framed = (x > 0) & (x < resolution - 1) & (y > 0) & (y < resolution - 1)
+    shadow = x[:, block].min(), x[:, block].max()  # the block's columns in the turned image
+    far = ~np.broadcast_to(block, (grid, grid)) & framed
+    inside = far & (x > shadow[0] + 1) & (x < shadow[1] - 1)
+    outside = far & ((x < shadow[0] - 1) | (x > shadow[1] + 1))
+    assert inside.sum() > 500 and not seen[inside].any()  # behind the block: hidden
+    assert seen[outside].all() and seen[~far & framed].all()  # beside it, and the block itself: seen
+
+
+def test_the_face_oval_contains_the_whole_face_prior():
+    face = canonical_face_mask(128)
+    cx, cy, ax, ay = surface.face_oval(face)
+    ys, xs = np.nonzero(face)
+    r = np.sqrt(((xs - cx) / ax) ** 2 + ((ys - cy) / ay) ** 2)
+    assert r.max() < 1.0  # a mesh cut along it covers every pixel of the face region
+    assert np.pi * ax * ay < 1.25 * face.sum()  # and not much more
+
+
+def test_the_texture_surface_is_the_meshs_surface_in_the_rim_band():
+    face = canonical_face_mask(64)
+    depth = dome(64, height=0.08)
+    mesh = face_mesh(depth, 10.0, face)
+    relaxed = surface.relaxed_grid(surface.surface_depth(depth, face), face, 64).ravel()
+    z = mesh.vertices[:, 2].astype(np.float64) / mesh.scale
+    inner = (mesh.feather > 0) & (mesh.feather < 1)  # the rim band, where the relief is relaxed
+    assert inner.sum() > 50
+    assert np.abs(z - relaxed[mesh.grid_index])[mesh.feather > 0].max() < 1e-5
+    assert np.abs(z - surface.upsample(surface.surface_depth(depth, face), 64).ravel()[mesh.grid_index])[
+        inner].max() > 1e-4  # the band really differs from the unrelaxed surface
+
+
+def test_colours_are_pushed_past_the_region_so_mipmaps_do_not_bleed_background():
+    size = 256
+    yy, xx = np.mgrid[0:size, 0:size]
+    r = np.sqrt((xx - 127.5) ** 2 + (yy - 127.5) ** 2) / 80
+    region = np.clip((1 - r) * 8, 0, 1).astype(np.float32)
+    skin, green = [0.8, 0.5, 0.4], [0.0, 1.0, 0.0]  # the photo shows a green background outside
+    values = np.where((r < 1)[..., None], skin, green).astype(np.float32)
+    out = blend.fill_outside_region(values, region)
+    assert np.allclose(out[r < 0.85], [0.8, 0.5, 0.4], atol=1e-4)
+    assert np.abs(out - [0.8, 0.5, 0.4]).max() < 0.02  # no green anywhere
+    mip = cv2.resize(out, (size // 16, size // 16), interpolation=cv2.INTER_AREA)  # mip level 4
+    assert np.abs(mip - [0.8, 0.5, 0.4]).max() < 0.02
