@@ -29,7 +29,7 @@ import torch
 from ..config import RendererConfig
 from ..surface import face_oval, point_normals, relaxed_grid, surface_depth, texel_points
 from . import blend
-from .project import Surface, coarse_albedo, photo_geometry, sample_geometry
+from .project import Surface, coarse_albedo, photo_geometry, sample_geometry, shift_geometry
 
 TEXTURE_SOURCES = ("photos", "model")
 DEFAULT_TEXTURE_SIZE = 512
@@ -140,21 +140,45 @@ def photo_texture(
     boosts = [TARGET_BOOST if i == target else 1.0 for i in keep]
     weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
     reference = keep.index(target) if target in keep else int(np.argmax([w.sum() for w in weights]))
-    gains = blend.gains([coarse_albedo(g) for g in geometries], weights, reference) if len(keep) > 1 else None
-    if len(keep) == 1:  # one photo: the blend is the identity
-        sample = sample_geometry(geometries[0], surface.size)
-        mixed, total = sample.albedo, sample.weight * np.float32(boosts[0])
-    else:
-        blender = blend.Blender(surface.size)
-        for geometry, boost, gain in zip(geometries, boosts, gains, strict=True):
-            sample = sample_geometry(geometry, surface.size, gain)
-            blender.add(sample.albedo, sample.weight * np.float32(boost))
-        mixed, total = blender.result()
+    mixed, total = _mix(geometries, boosts, reference, surface.size)
     size = surface.size
     region = oval_region(face, size)
     alpha = blend.coverage(total) * region
     final, seen = blend.complete(mixed, alpha, _network_albedo(albedo_r, size), region)
     return PhotoTexture(final, seen, surface.normals, "photos", tuple(keep))
+
+
+def _mix(geometries: list, boosts: list, reference: int, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """(albedo (T, T, 3), total weight (T, T)) of the photos: aligned, equalised and blended."""
+    if len(geometries) == 1:  # one photo: the blend is the identity
+        sample = sample_geometry(geometries[0], size)
+        return sample.albedo, sample.weight * np.float32(boosts[0])
+    weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
+    geometries, coarse = align(geometries, weights, reference)
+    weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
+    blender = blend.Blender(size)
+    gains = blend.gains(coarse, weights, reference)
+    for geometry, boost, gain in zip(geometries, boosts, gains, strict=True):
+        sample = sample_geometry(geometry, size, gain)
+        blender.add(sample.albedo, sample.weight * np.float32(boost))
+    return blender.result()
+
+
+def align(geometries: list, weights: list, reference: int) -> tuple[list, list]:
+    """Each photo shifted in UV onto the reference photo (:func:`blend.uv_shift` on the de-lit colours,
+    at half the geometry grid); returns (geometries, their de-lit colours on the geometry grid)."""
+    coarse = [coarse_albedo(g) for g in geometries]
+    half = [cv2.resize(c, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA) for c in coarse]
+    half_w = [cv2.resize(w, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA) for w in weights]
+    out_g, out_c = [], []
+    for i, (g, c) in enumerate(zip(geometries, coarse, strict=True)):
+        dx, dy = (0.0, 0.0) if i == reference else blend.uv_shift(half[reference], half_w[reference],
+                                                                   half[i], half_w[i])
+        if dx or dy:
+            g, c = shift_geometry(g, 2 * dx, 2 * dy), blend.translate(c, 2 * dx, 2 * dy)
+        out_g.append(g)
+        out_c.append(c)
+    return out_g, out_c
 
 
 def _sigma(out, index: int) -> np.ndarray:

@@ -190,3 +190,39 @@ def fill_outside_region(values: np.ndarray, region: np.ndarray) -> np.ndarray:
     up = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
     cv2.accumulateProduct(up, _channels(1 - region), inside)
     return inside
+
+
+MAX_SHIFT_FRACTION = 0.03  # an alignment shift larger than this share of the texture is not trusted
+MIN_RESPONSE = 0.05  # nor one whose phase-correlation peak is weaker than this
+
+
+def uv_shift(reference: np.ndarray, ref_weight: np.ndarray, albedo: np.ndarray, weight: np.ndarray):
+    """(dx, dy) in texels of this grid such that ``albedo`` at uv + (dx, dy) lines up with
+    ``reference`` at uv (phase correlation of the luminance over the texels both see, windowed);
+    (0, 0) when the peak is weak or the shift implausibly large.  Against ghosting: the views are
+    predicted, and a small error places a photo's features a few texels off the others'."""
+    both = np.minimum(weight, ref_weight)
+    if float(both.sum()) <= 1e-6:
+        return 0.0, 0.0
+    mask = cv2.GaussianBlur((both > 0).astype(np.float32), (0, 0), 2.0) * cv2.createHanningWindow(
+        both.shape[::-1], cv2.CV_32F)
+
+    def prepared(image):
+        lum = image.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+        lum = lum - float((lum * mask).sum() / max(float(mask.sum()), 1e-6))
+        return np.ascontiguousarray(lum * mask, dtype=np.float64)
+
+    target = prepared(reference)
+    (dx, dy), response = cv2.phaseCorrelate(target, prepared(albedo))
+    if response < MIN_RESPONSE or np.hypot(dx, dy) > MAX_SHIFT_FRACTION * both.shape[0]:
+        return 0.0, 0.0
+    # The peak's sub-texel centroid is biased towards 0: one more round on the shifted photo.
+    (rx, ry), _ = cv2.phaseCorrelate(target, prepared(translate(albedo, dx, dy)))
+    return float(dx + rx), float(dy + ry)
+
+
+def translate(image: np.ndarray, dx: float, dy: float, border=cv2.BORDER_REPLICATE) -> np.ndarray:
+    """``image`` at (x + dx, y + dy): the content moves by (-dx, -dy)."""
+    m = np.float32([[1, 0, dx], [0, 1, dy]])
+    return cv2.warpAffine(image, m, image.shape[1::-1], flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=border)

@@ -210,3 +210,12 @@ def sample_geometry(geometry: PhotoGeometry, size: int, gain=(1.0, 1.0, 1.0)) ->
 def sample_photo(surface: Surface, photo, view_raw, light_raw, sigma, cfg: RendererConfig) -> PhotoSample:
     """Project one photo into the texture (see the module docstring)."""
     return sample_geometry(photo_geometry(surface, photo, view_raw, light_raw, sigma, cfg), surface.size)
+
+
+def shift_geometry(geometry: PhotoGeometry, dx: float, dy: float) -> PhotoGeometry:
+    """The photo's geometry read at uv + (dx, dy) geometry-grid texels (an alignment shift)."""
+    from .blend import translate
+
+    xy = translate(geometry.xy, dx, dy)
+    weight = translate(geometry.weight, dx, dy, border=cv2.BORDER_CONSTANT)
+    return PhotoGeometry(geometry.image, xy, weight, translate(geometry.inverse_shading, dx, dy))

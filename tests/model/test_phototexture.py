@@ -195,3 +195,21 @@ def test_colours_are_pushed_past_the_region_so_mipmaps_do_not_bleed_background()
     assert np.abs(out - [0.8, 0.5, 0.4]).max() < 0.02  # no green anywhere
     mip = cv2.resize(out, (size // 16, size // 16), interpolation=cv2.INTER_AREA)  # mip level 4
     assert np.abs(mip - [0.8, 0.5, 0.4]).max() < 0.02
+
+
+def test_uv_alignment_finds_a_misplaced_photo_and_removes_the_ghost():
+    rng = np.random.default_rng(0)
+    base = cv2.GaussianBlur(rng.uniform(0, 1, (128, 128, 3)).astype(np.float32), (0, 0), 2)
+    moved = blend.translate(base, -2.5, 1.5)  # the second photo's features land 2.5 / 1.5 texels off
+    w = np.ones((128, 128), np.float32)
+    dx, dy = blend.uv_shift(base, w, moved, w)
+    assert abs(dx - 2.5) < 0.35 and abs(dy + 1.5) < 0.35, (dx, dy)
+    inner = (slice(8, -8), slice(8, -8))
+    aligned = blend.translate(moved, dx, dy)
+    ghost, _ = blend.blend([base, moved], [w, w])  # equal weights: a double image
+    fixed, _ = blend.blend([base, aligned], [w, w])
+    err_ghost, err_fixed = (np.abs(x - base)[inner].mean() for x in (ghost, fixed))
+    assert err_fixed < 0.5 * err_ghost, (err_fixed, err_ghost)
+    assert blend.uv_shift(base, w, base, w) == pytest.approx((0.0, 0.0), abs=0.05)
+    noise = rng.uniform(0, 1, (128, 128, 3)).astype(np.float32)  # unrelated: no trusted peak, no shift
+    assert blend.uv_shift(base, w, noise, w) == (0.0, 0.0)
