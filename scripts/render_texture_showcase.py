@@ -86,7 +86,8 @@ def main(argv=None) -> int:
     rows = [row(str(ROOT / photo), args.size, args.samples, args.yaw) for photo in PHOTOS]
     sheet = np.concatenate(rows, axis=0)
     out.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(out), np.round(np.clip(sheet, 0, 1) * 255).astype(np.uint8)[..., ::-1])
+    cv2.imwrite(str(out), np.round(np.clip(sheet, 0, 1) * 255).astype(np.uint8)[..., ::-1],
+                [cv2.IMWRITE_PNG_COMPRESSION, 9])
     print(f"wrote {out} ({sheet.shape[1]} x {sheet.shape[0]})")
     return 0
 
