@@ -33,9 +33,11 @@ def test_reconstruct_operator_end_to_end(prefs, astronaut_png, computed):
     face = coll["lap_face_object"]
     assert len(face.data.vertices) == len(computed.mesh.vertices) > 1000
     img = face.active_material.node_tree.nodes["LAP Albedo"].image
-    assert tuple(img.size) == (128, 128)
-    px = np.array(img.pixels[:]).reshape(128, 128, 4)[::-1, :, :3]
-    np.testing.assert_allclose(px, rec.albedo, atol=1 / 255 + 1e-6)
+    # The material carries the photo texture (issue 10), 512 px by default, not the 128 px network albedo.
+    side = rec.texture.shape[0]
+    assert rec.texture_source == "photos" and tuple(img.size) == (side, side) == (512, 512)
+    px = np.array(img.pixels[:]).reshape(side, side, 4)[::-1, :, :3]
+    np.testing.assert_allclose(px, rec.texture, atol=1 / 255 + 1e-6)
 
     sun = coll["lap_sun"]
     shines = np.array((sun.matrix_world.to_3x3() @ Vector((0, 0, -1)))[:])
