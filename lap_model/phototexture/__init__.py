@@ -27,15 +27,15 @@ import numpy as np
 import torch
 
 from ..config import RendererConfig
-from ..surface import face_oval, point_normals, surface_depth, texel_points, upsample
+from ..surface import face_oval, point_normals, relaxed_grid, surface_depth, texel_points
 from . import blend
-from .project import Surface, sample_photo
+from .project import Surface, coarse_albedo, photo_geometry, sample_geometry, shift_geometry
 
 TEXTURE_SOURCES = ("photos", "model")
 DEFAULT_TEXTURE_SIZE = 512
 MAX_TEXTURE_SIZE = 2048
 TARGET_BOOST = 4.0  # the target photo's weight factor: the asset should look most like the target
-COARSE_GRID = 64  # the z-buffer is rasterised from the surface at this grid size
+SPLAT_FACTOR = 2  # the z-buffer is splatted from surface points on a grid this many times the depth's
 GEOMETRY_FACTOR = 2  # the geometry grid is at most this many times the depth's resolution
 REGION_MARGIN = 0.06  # the photo-textured region: the face oval grown by this fraction of the frame
 
@@ -93,9 +93,11 @@ def make_surface(depth: np.ndarray, face: np.ndarray | None, size: int, fov_deg:
     resolution = depth.shape[0]
     base = surface_depth(depth, face)
     grid = min(size, GEOMETRY_FACTOR * resolution)
-    points = texel_points(upsample(base, grid), resolution, fov_deg).astype(np.float32)
-    coarse = texel_points(upsample(base, COARSE_GRID), resolution, fov_deg).astype(np.float32)
-    return Surface(points, point_normals(points), coarse, resolution, fov_deg, size)
+    points = texel_points(relaxed_grid(base, face, grid), resolution, fov_deg).astype(np.float32)
+    splat = SPLAT_FACTOR * resolution
+    dense = points if grid == splat else texel_points(relaxed_grid(base, face, splat), resolution, fov_deg)
+    dense = dense.astype(np.float32, copy=False)
+    return Surface(points, point_normals(points), dense, resolution, fov_deg, size)
 
 
 def oval_region(face: np.ndarray | None, size: int) -> np.ndarray:
@@ -133,22 +135,50 @@ def photo_texture(
     keep = [i for i in range(len(prepared)) if i not in set(exclude)]
     if not keep:
         return model_texture(albedo_r, surface)
-    samples = [
-        sample_photo(surface, prepared[i], out.view[0, i], out.light[0, i], _sigma(out, i), cfg) for i in keep
-    ]
-    weights = [s.weight * (TARGET_BOOST if i == target else 1.0) for s, i in zip(samples, keep, strict=True)]
-    albedos = [s.albedo for s in samples]
+    geometries = [photo_geometry(surface, prepared[i], out.view[0, i], out.light[0, i], _sigma(out, i), cfg)
+                  for i in keep]
+    boosts = [TARGET_BOOST if i == target else 1.0 for i in keep]
+    weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
     reference = keep.index(target) if target in keep else int(np.argmax([w.sum() for w in weights]))
-    if len(keep) > 1:
-        albedos = blend.equalise(albedos, weights, reference)
-        mixed, total = blend.blend(albedos, weights)
-    else:  # one photo: the blend is the identity
-        mixed, total = albedos[0], weights[0]
+    mixed, total = _mix(geometries, boosts, reference, surface.size)
     size = surface.size
     region = oval_region(face, size)
     alpha = blend.coverage(total) * region
     final, seen = blend.complete(mixed, alpha, _network_albedo(albedo_r, size), region)
     return PhotoTexture(final, seen, surface.normals, "photos", tuple(keep))
+
+
+def _mix(geometries: list, boosts: list, reference: int, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """(albedo (T, T, 3), total weight (T, T)) of the photos: aligned, equalised and blended."""
+    if len(geometries) == 1:  # one photo: the blend is the identity
+        sample = sample_geometry(geometries[0], size)
+        return sample.albedo, sample.weight * np.float32(boosts[0])
+    weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
+    geometries, coarse = align(geometries, weights, reference)
+    weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
+    blender = blend.Blender(size)
+    gains = blend.gains(coarse, weights, reference)
+    for geometry, boost, gain in zip(geometries, boosts, gains, strict=True):
+        sample = sample_geometry(geometry, size, gain)
+        blender.add(sample.albedo, sample.weight * np.float32(boost))
+    return blender.result()
+
+
+def align(geometries: list, weights: list, reference: int) -> tuple[list, list]:
+    """Each photo shifted in UV onto the reference photo (:func:`blend.uv_shift` on the de-lit colours,
+    at half the geometry grid); returns (geometries, their de-lit colours on the geometry grid)."""
+    coarse = [coarse_albedo(g) for g in geometries]
+    half = [cv2.resize(c, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA) for c in coarse]
+    half_w = [cv2.resize(w, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA) for w in weights]
+    out_g, out_c = [], []
+    for i, (g, c) in enumerate(zip(geometries, coarse, strict=True)):
+        dx, dy = (0.0, 0.0) if i == reference else blend.uv_shift(half[reference], half_w[reference],
+                                                                   half[i], half_w[i])
+        if dx or dy:
+            g, c = shift_geometry(g, 2 * dx, 2 * dy), blend.translate(c, 2 * dx, 2 * dy)
+        out_g.append(g)
+        out_c.append(c)
+    return out_g, out_c
 
 
 def _sigma(out, index: int) -> np.ndarray:
