@@ -73,7 +73,7 @@ def timed(run, repeat: int) -> list[float]:
 def old_zbuffer(model, depth: np.ndarray, size: int, repeat: int) -> None:
     """The z-buffer per photo of the predicted ``depth``: now (splatted,
     lap_model.phototexture.project.zbuffer) and before (the span rasteriser)."""
-    from lap_model.data.face_prior import canonical_face_mask
+    from lap_model.inference.face_region import canonical_face_mask
     from lap_model.phototexture import make_surface
     from lap_model.phototexture.project import project, to_view, zbuffer
     from lap_model.renderer import rasterize_depth
