@@ -133,19 +133,10 @@ def assemble(rec, request: Request, timings: dict | None = None) -> Computed:
     depth = geometry.scale_relief(rec.depth, mask, request.depth_scale)
     if rec.face_mask is not None:  # the artist-ready mesh: oval rim, smooth surface (lap_model.mesh)
         mesh = face_mesh(depth, rec.fov_deg, rec.face_mask, density=max(4, rec.resolution // request.step))
-        scale = mesh.scale
     else:  # a reconstruction without the face prior (hand-made ones): the plain grid mesh
         mesh = depth_to_mesh(depth, rec.fov_deg, mask=mask, step=request.step)
-        scale = _grid_scale(mesh, depth)
     timings["mesh"] = time.perf_counter() - started
-    return Computed(request, rec, mesh, mask, scale, timings)
-
-
-def _grid_scale(mesh, depth: np.ndarray) -> float:
-    """Mesh units per model unit of a ``depth_to_mesh`` grid, read back from its vertices: unlike
-    ``face_mesh``, ``depth_to_mesh`` leaves ``MeshArrays.scale`` at 1."""
-    z_model = np.asarray(depth, dtype=np.float64).ravel()[mesh.grid_index]
-    return float(np.median(mesh.vertices[:, 2].astype(np.float64) / z_model))
+    return Computed(request, rec, mesh, mask, float(mesh.scale), timings)
 
 
 def face_mask(rec) -> np.ndarray:

@@ -26,7 +26,8 @@ import sys
 import time
 from pathlib import Path
 
-IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+from .paths import IMAGE_EXTENSIONS
+
 STAGES = (
     "load model",
     "load photos",

@@ -22,8 +22,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .camera import FRAMING_OVAL_WIDTH
 from .errors import LapError
-from .mesh import FACE_FRACTION, depth_to_mesh, face_mesh, to_asset_frame, write_obj
+from .mesh import depth_to_mesh, face_mesh, to_asset_frame, write_obj
 from .results import Reconstruction
 
 ASSET_FILES = (
@@ -125,7 +126,7 @@ def asset_params(rec: Reconstruction, depth_range: tuple[float, float], face_wid
         },
         "mesh": {
             "face_width": face_width,
-            "scale_rule": f"face_width / ({FACE_FRACTION} * 2 * median_depth * tan(fov / 2))",
+            "scale_rule": f"face_width / ({FRAMING_OVAL_WIDTH} * 2 * median_depth * tan(fov / 2))",
             "frame": "+Y up, the face looking along +Z, origin on the optical axis at the median depth",
         },
         "normal_map": NORMAL_MAP_CONVENTION,

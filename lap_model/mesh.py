@@ -4,11 +4,12 @@ The mesh is the depth map back-projected through the model's pinhole camera (the
 :mod:`lap_model.results`), so it keeps the face's true proportions, then scaled uniformly about the
 camera centre so the face is about ``face_width`` units (metres) across:
 
-    scale = face_width / (FACE_FRACTION * frame_width(median depth))
+    scale = face_width / (FRAMING_OVAL_WIDTH * frame_width(median depth))
     frame_width(z) = 2 * z * tan(fov / 2)   (the span of the pixel centres at depth z)
 
-``FACE_FRACTION`` (0.75) is the share of the crop width the face oval takes under the crop rule of
-docs/reconstruct.md, so the rule depends neither on the mask nor on the predicted shape.  The scaling
+``camera.FRAMING_OVAL_WIDTH`` (0.75) is the share of the crop width the face oval takes under the
+framing rule of :mod:`lap_model.camera`, so the rule depends neither on the mask nor on the predicted
+shape.  The scaling
 is about the camera centre, so the scaled mesh still projects exactly onto the photo.
 """
 
@@ -19,15 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .camera import FRAMING_OVAL_WIDTH, focal_length, tan_half_fov
 from .errors import LapError
 from .results import MeshArrays
-
-FACE_FRACTION = 0.75  # the face oval spans this share of the crop width (docs/reconstruct.md)
-
-
-def focal_length(size: int, fov_deg: float) -> float:
-    """Focal length in pixels of the model's camera for an image of ``size`` pixels."""
-    return (size - 1) / (2.0 * np.tan(np.radians(fov_deg) / 2.0))
 
 
 def back_project(depth: np.ndarray, fov_deg: float, lines: np.ndarray | None = None) -> np.ndarray:
@@ -43,11 +38,14 @@ def back_project(depth: np.ndarray, fov_deg: float, lines: np.ndarray | None = N
     return np.stack([ray[None, :] * z, ray[:, None] * z, z], axis=-1)
 
 
+def face_model_width(median_depth: float, fov_deg: float) -> float:
+    """The face oval's width in model units at ``median_depth`` (the framing rule of lap_model.camera)."""
+    return FRAMING_OVAL_WIDTH * 2.0 * float(median_depth) * tan_half_fov(fov_deg)
+
+
 def face_scale(depth: np.ndarray, valid: np.ndarray, fov_deg: float, face_width: float) -> float:
     """The uniform scale that makes the face ``face_width`` across (rule in the module docstring)."""
-    median_depth = float(np.median(depth[valid]))
-    frame_width = 2.0 * median_depth * np.tan(np.radians(fov_deg) / 2.0)
-    return face_width / (FACE_FRACTION * frame_width)
+    return face_width / face_model_width(float(np.median(depth[valid])), fov_deg)
 
 
 def _grid_lines(size: int, step: int) -> np.ndarray:
@@ -116,6 +114,7 @@ def depth_to_mesh(
         uvs=uvs.astype(np.float32),
         grid_index=kept_pixels.astype(np.int64),
         grid_shape=(size, size),
+        scale=float(scale),
     )
 
 
@@ -273,11 +272,11 @@ def face_mesh(
     uv = _snap_to_rim(grid_uv[used], r[used], oval)
     z, feather = _relaxed_depth(surface_depth(depth, face), uv, r[used])
     points, quads = _points(uv, z, resolution, fov_deg), remap[quads]
-    face_model_width = FACE_FRACTION * 2.0 * float(np.median(z)) * np.tan(np.radians(fov_deg) / 2.0)
-    scale = face_width / face_model_width
+    width = face_model_width(float(np.median(z)), fov_deg)
+    scale = face_width / width
     uvs = np.stack([(uv[:, 0] + 0.5) / resolution, 1.0 - (uv[:, 1] + 0.5) / resolution], axis=-1)
     if closed:
-        points, quads = _close(points, quads, DEFAULT_THICKNESS * face_model_width)
+        points, quads = _close(points, quads, DEFAULT_THICKNESS * width)
         uvs, used = np.concatenate([uvs, uvs]), np.tile(used, 2)
         feather = np.concatenate([feather, np.zeros_like(feather)])
     return MeshArrays(

@@ -58,10 +58,10 @@ class MeshArrays:
     uvs: np.ndarray  # (V, 2) float32 in [0, 1], (0, 0) at the bottom-left of the albedo image
     grid_index: np.ndarray  # (V,) int64, index of each vertex in the flattened (rows, cols) grid
     grid_shape: tuple[int, int]
-    # face_mesh (the artist-ready mesh): per-vertex feather (1 inside the face, 0 on the oval rim; the
-    # back and sides of a closed mesh get 0) and the mesh units per model unit.
+    # face_mesh (the artist-ready mesh) only: per-vertex feather (1 inside the face, 0 on the oval rim;
+    # the back and sides of a closed mesh get 0).
     feather: np.ndarray | None = None  # (V,) float32
-    scale: float = 1.0
+    scale: float = 1.0  # mesh units per model unit (both face_mesh and depth_to_mesh fill it)
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from .camera import focal_length, principal_point
+
 CANONICAL_SIZE = 64  # the grid the aggregation decoder's period-2 pattern lives on
 FILL_MARGIN_PX = 3  # the face prior is dilated by this many 64 px pixels before filling outside it
 OVAL_MARGIN_PX = 0.5  # the face oval reaches this far past the face prior's outermost pixel centre
@@ -107,8 +109,7 @@ def canonical_pixels(size: int, resolution: int) -> np.ndarray:
 def texel_points(depth_t: np.ndarray, resolution: int, fov_deg: float) -> np.ndarray:
     """(T, T) surface depth -> (T, T, 3) canonical camera points (results.py convention at R pixels)."""
     size = depth_t.shape[0]
-    c = (resolution - 1) / 2.0
-    f = (resolution - 1) / (2.0 * np.tan(np.radians(fov_deg) / 2.0))
+    c, f = principal_point(resolution), focal_length(resolution, fov_deg)
     ray = (canonical_pixels(size, resolution) - c) / f
     z = depth_t.astype(np.float64)
     return np.stack([ray[None, :] * z, ray[:, None] * z, z], axis=-1)

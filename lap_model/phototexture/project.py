@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import torch
 
+from ..camera import focal_length, principal_point
 from ..config import RendererConfig
 from ..renderer import light_from_raw, view_to_rt
 
@@ -71,8 +72,7 @@ def to_view(points: np.ndarray, rot: np.ndarray, trans: np.ndarray, rot_center: 
 
 def project(points_view: np.ndarray, resolution: int, fov_deg: float) -> tuple[np.ndarray, np.ndarray]:
     """(.., 3) view points -> pixel coordinates (.., 2) in the crop at ``resolution``, and depth."""
-    f = (resolution - 1) / (2.0 * np.tan(np.radians(fov_deg) / 2.0))
-    c = (resolution - 1) / 2.0
+    f, c = focal_length(resolution, fov_deg), principal_point(resolution)
     z = points_view[..., 2]
     return points_view[..., :2] * (f / z)[..., None] + np.float32(c), z
 

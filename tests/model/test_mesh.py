@@ -5,8 +5,9 @@ import time
 import numpy as np
 import pytest
 
+from lap_model.camera import FRAMING_OVAL_WIDTH, focal_length
 from lap_model.errors import LapError
-from lap_model.mesh import FACE_FRACTION, depth_to_mesh, focal_length, obj_text, to_asset_frame, write_obj
+from lap_model.mesh import depth_to_mesh, obj_text, to_asset_frame, write_obj
 
 FOV = 10.0
 
@@ -54,13 +55,14 @@ def test_back_projection_keeps_the_camera_geometry():
     x, y, z = mesh.vertices.astype(np.float64).T
     u, v = mesh.grid_index % 128, mesh.grid_index // 128
     assert np.allclose(x / z * f + c, u, atol=1e-3) and np.allclose(y / z * f + c, v, atol=1e-3)
-    # The scale rule: the frame's width at the median depth is face_width / FACE_FRACTION.
+    # The scale rule: the frame's width at the median depth is face_width / FRAMING_OVAL_WIDTH.
     scale = z / depth.ravel()[mesh.grid_index]
     assert np.allclose(scale, scale[0], rtol=1e-5)
     row = mesh.vertices[mesh.grid_index // 128 == 64]
     frame_width = row[:, 0].max() - row[:, 0].min()
     median_frame = frame_width * np.median(depth) / depth[64, [0, -1]].mean()
-    assert median_frame == pytest.approx(0.2 / FACE_FRACTION, rel=1e-3)
+    assert median_frame == pytest.approx(0.2 / FRAMING_OVAL_WIDTH, rel=1e-3)
+    assert mesh.scale == pytest.approx(scale[0], rel=1e-5)  # the grid mesh reports its scale too
 
 
 def test_mask_nan_and_step_drop_the_right_quads():
@@ -163,6 +165,5 @@ def test_synthetic_face_mesh_has_the_face_width():
     assert set(mesh.grid_index.tolist()) <= set(np.flatnonzero(np.isfinite(depth)).tolist())
     # The generator frames the face oval at 75% of the crop (FRAMING_OVAL_WIDTH), which the scale
     # rule assumes: the face mesh comes out about face_width across.
-    assert camera.FRAMING_OVAL_WIDTH == FACE_FRACTION
     width = np.ptp(mesh.vertices[:, 0])
     assert 0.18 < width < 0.23
