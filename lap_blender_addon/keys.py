@@ -29,13 +29,18 @@ MESH_SCALE = "lap_mesh_scale"
 MODEL_ID = "lap_model_id"
 MODEL_VERSION = "lap_model_version"
 TARGET_PHOTO = "lap_target_photo"
-CHECK_SSIM = "lap_check_ssim"  # written by the re-render check operator
+TEXTURE_SOURCE = "lap_texture_source"  # "photos" or "model": what the re-render check judges against
+CHECK_SSIM = "lap_check_ssim"  # written by the re-render check operator: against the model's rendering
 CHECK_PSNR = "lap_check_psnr"
+CHECK_PHOTO_SSIM = "lap_check_photo_ssim"  # written by the re-render check itself: against the photo
+CHECK_PHOTO_PSNR = "lap_check_photo_psnr"
 
 # Datablocks a .blend export carries beside the collection (they are not linked into it).
 BLEND_EXTRAS = (WORLD, RERENDER, PHOTO_CROP, MASK_VIEW)
 
-# -- node names in the face material ------------------------------------------------------------------
+# -- names inside the face mesh and its material -------------------------------------------------------
+FEATHER = "lap_feather"  # point attribute: 1 inside the face, 0 on the oval rim
+UV_MAP = "UVMap"  # the mesh's UV map, which the normal map node names
 NODE_ALBEDO = "LAP Albedo"
 NODE_NORMAL = "LAP Normal"
 
@@ -54,6 +59,20 @@ def material_node(obj, name: str):
 
 
 def set_check_scores(coll, ssim: float, psnr: float) -> None:
-    """Store the re-render check's scores on the collection (the panel shows them)."""
+    """Store the re-render check's scores against the model's rendering (the panel shows them)."""
     coll[CHECK_SSIM] = ssim
     coll[CHECK_PSNR] = psnr
+
+
+def set_photo_check_scores(coll, ssim: float, psnr: float) -> None:
+    """Store the re-render check's scores against the photo crop (the panel shows them)."""
+    coll[CHECK_PHOTO_SSIM] = float(ssim)
+    coll[CHECK_PHOTO_PSNR] = float(psnr)
+
+
+def check_scores(coll, photo: bool = False) -> tuple[float, float] | None:
+    """(SSIM, PSNR) the re-render check stored (``photo``: against the photo), or None before a check."""
+    ssim, psnr = (CHECK_PHOTO_SSIM, CHECK_PHOTO_PSNR) if photo else (CHECK_SSIM, CHECK_PSNR)
+    if ssim not in coll:
+        return None
+    return float(coll[ssim]), float(coll[psnr])

@@ -127,9 +127,8 @@ def test_export_operator(coll, tmp_path):
 
 
 def test_the_collection_carries_every_key_the_readers_use(coll):
-    from lap_blender_addon import keys, scene
+    from lap_blender_addon import keys
 
-    assert keys.MARKER == scene.MARKER  # scene.py keeps its own copy until it imports keys
     assert keys.is_reconstruction(coll) and not keys.is_reconstruction(None)
     for key in (keys.FACE_OBJECT, keys.CAMERA, keys.SUN, keys.ALBEDO, *keys.BLEND_EXTRAS):
         assert coll.get(key) is not None, key
