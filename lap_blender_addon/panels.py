@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import bpy
 
-from . import jobs
+from . import jobs, keys
 from .operators._common import target_collection
+from .properties import split_warnings
 
 
 class LAP_UL_photos(bpy.types.UIList):
@@ -21,12 +22,17 @@ class LAP_UL_photos(bpy.types.UIList):
             sub.label(text=f"{item.weight:.2f}", icon="ERROR" if item.warnings else "NONE")
 
 
-class LAP_PT_reconstruct(bpy.types.Panel):
-    bl_idname = "LAP_PT_reconstruct"
-    bl_label = "Reconstruct from photos"
+class _SidebarPanel:
+    """Where every LAP Face panel lives: the LAP tab of the 3D Viewport's sidebar."""
+
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
     bl_category = "LAP"
+
+
+class LAP_PT_reconstruct(_SidebarPanel, bpy.types.Panel):
+    bl_idname = "LAP_PT_reconstruct"
+    bl_label = "Reconstruct from photos"
 
     def draw(self, context):
         layout = self.layout
@@ -50,9 +56,8 @@ class LAP_PT_reconstruct(bpy.types.Panel):
                 box.label(
                     text=f"Crop: ({x0}, {y0}) to ({x1}, {y1})" + ("" if photo.detected else " (not detected)")
                 )
-                if photo.warnings:
-                    for text in photo.warnings.split("; "):
-                        box.label(text=text, icon="ERROR")
+                for text in split_warnings(photo.warnings):
+                    box.label(text=text, icon="ERROR")
 
         col = layout.column()
         col.use_property_split = True
@@ -82,12 +87,9 @@ class LAP_PT_reconstruct(bpy.types.Panel):
                 layout.label(text=last.message, icon=icon)
 
 
-class LAP_PT_result(bpy.types.Panel):
+class LAP_PT_result(_SidebarPanel, bpy.types.Panel):
     bl_idname = "LAP_PT_result"
     bl_label = "Result"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "LAP"
     bl_parent_id = "LAP_PT_reconstruct"
 
     def draw(self, context):
@@ -97,19 +99,13 @@ class LAP_PT_result(bpy.types.Panel):
             layout.label(text="No reconstruction yet", icon="INFO")
             return
         layout.label(text=coll.name, icon="OUTLINER_COLLECTION")
-        layout.label(text=f"Model: {coll.get('lap_model_id', '?')} {coll.get('lap_model_version', '')}")
-        if "lap_check_ssim" in coll:
-            layout.label(
-                text=f"Check: SSIM {coll['lap_check_ssim']:.3f}, PSNR {coll['lap_check_psnr']:.1f} dB"
-            )
-        if "lap_check_photo_ssim" in coll:
-            layout.label(
-                text=f"vs photo: SSIM {coll['lap_check_photo_ssim']:.3f}, "
-                f"PSNR {coll['lap_check_photo_psnr']:.1f} dB"
-            )
-        warnings = context.scene.lap.warnings
-        if warnings and coll.name == context.scene.lap.last_collection:
-            for text in warnings.split("; "):
+        layout.label(text=f"Model: {coll.get(keys.MODEL_ID, '?')} {coll.get(keys.MODEL_VERSION, '')}")
+        for label, photo in (("Check", False), ("vs photo", True)):
+            scores = keys.check_scores(coll, photo=photo)
+            if scores is not None:
+                layout.label(text=f"{label}: SSIM {scores[0]:.3f}, PSNR {scores[1]:.1f} dB")
+        if coll.name == context.scene.lap.last_collection:
+            for text in split_warnings(context.scene.lap.warnings):
                 layout.label(text=text, icon="ERROR")
         row = layout.row(align=True)
         row.operator("lap.render_check", icon="RENDER_STILL").collection = coll.name

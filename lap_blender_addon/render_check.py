@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
+from . import keys
 from . import scene as scene_mod
 from .paths import user_dir
 
@@ -212,62 +213,12 @@ def render_collection(
 
     ``size``: the render's side S (default the reconstruction's R); ``yaw_deg`` turns the camera about
     the face (the identity check's side views)."""
-    face, cam, sun = (
-        _require(coll, "lap_face_object"),
-        _require(coll, "lap_camera"),
-        _require(coll, "lap_sun"),
-    )
-    world, albedo = _require(coll, "lap_world"), _require(coll, "lap_albedo")
-    size = int(size or coll.get("lap_resolution", 128))
+    size = int(size or coll.get(keys.RESOLUTION, 128))
     out_path = out_path or os.path.join(user_dir("render_check"), f"{bpy.path.clean_name(coll.name)}.png")
     temp: list = []
     try:
-        tmp_scene = bpy.data.scenes.new("LAP render check")
-        temp.append(tmp_scene)
-        face_copy = bpy.data.objects.new("LAP check face", face.data)
-        face_copy.matrix_world = face.matrix_world.copy()
-        cam_copy = bpy.data.objects.new("LAP check camera", cam.data)
-        cam_copy.matrix_world = turned_camera_matrix(cam.matrix_world.copy(), yaw_deg)
-        sun_data = sun.data.copy()
-        sun_data.use_shadow = False  # the model's shading has no cast shadows
-        sun_copy = bpy.data.objects.new("LAP check sun", sun_data)
-        sun_copy.matrix_world = sun.matrix_world.copy()
-        temp += [face_copy, cam_copy, sun_copy, sun_data]
-        for ob in (face_copy, cam_copy, sun_copy):
-            tmp_scene.collection.objects.link(ob)
-        albedo_raw = albedo.copy()
-        temp.append(albedo_raw)
-        albedo_raw.colorspace_settings.name = "Non-Color"  # the model multiplies the raw albedo values
-        mat = _lambertian_material(albedo_raw, coll.get("lap_normal_object"), world_ambient(world))
-        temp.append(mat)
-
-        tmp_scene.camera = cam_copy
-        tmp_scene.world = None  # the ambient term is in the material; nothing else lights the face
-        tmp_scene.view_layers[0].material_override = mat
-        r = tmp_scene.render
-        r.engine = "CYCLES"
-        r.resolution_x = r.resolution_y = size
-        r.resolution_percentage = 100
-        r.film_transparent = False
-        r.use_persistent_data = False
-        r.image_settings.file_format = "PNG"
-        r.image_settings.color_mode = "RGB"
-        r.image_settings.color_depth = "16"
-        r.filepath = out_path
-        c = tmp_scene.cycles
-        c.device = "CPU"
-        c.samples = samples
-        c.use_adaptive_sampling = False
-        c.use_denoising = False
-        c.max_bounces = 0  # the model has no inter-reflections
-        c.filter_width = 1.0
-        c.seed = 0
-        vs = tmp_scene.view_settings
-        vs.view_transform = "Standard"
-        vs.look = "None"
-        vs.exposure = 0.0
-        vs.gamma = 1.0
-        tmp_scene.display_settings.display_device = "sRGB"
+        tmp_scene = _check_scene(coll, yaw_deg, temp)
+        _render_settings(tmp_scene, size, samples, out_path)
         had_result = "Render Result" in bpy.data.images
         bpy.ops.render.render(write_still=True, scene=tmp_scene.name)
         if not had_result and "Render Result" in bpy.data.images:
@@ -277,6 +228,65 @@ def render_collection(
         for datablock in temp:
             scene_mod.remove_datablock(datablock)
     return srgb_to_linear(image).astype(np.float32), out_path
+
+
+def _check_scene(coll, yaw_deg: float, temp: list) -> bpy.types.Scene:
+    """A temporary scene of new objects sharing the collection's mesh and camera data, a shadowless
+    copy of its sun, and the Lambertian material as the view layer's override.  Every datablock it
+    makes goes into ``temp``."""
+    face, cam, sun = _require(coll, keys.FACE_OBJECT), _require(coll, keys.CAMERA), _require(coll, keys.SUN)
+    world, albedo = _require(coll, keys.WORLD), _require(coll, keys.ALBEDO)
+    tmp_scene = bpy.data.scenes.new("LAP render check")
+    temp.append(tmp_scene)
+    face_copy = bpy.data.objects.new("LAP check face", face.data)
+    face_copy.matrix_world = face.matrix_world.copy()
+    cam_copy = bpy.data.objects.new("LAP check camera", cam.data)
+    cam_copy.matrix_world = turned_camera_matrix(cam.matrix_world.copy(), yaw_deg)
+    sun_data = sun.data.copy()
+    sun_data.use_shadow = False  # the model's shading has no cast shadows
+    sun_copy = bpy.data.objects.new("LAP check sun", sun_data)
+    sun_copy.matrix_world = sun.matrix_world.copy()
+    temp += [face_copy, cam_copy, sun_copy, sun_data]
+    for ob in (face_copy, cam_copy, sun_copy):
+        tmp_scene.collection.objects.link(ob)
+    albedo_raw = albedo.copy()
+    temp.append(albedo_raw)
+    albedo_raw.colorspace_settings.name = "Non-Color"  # the model multiplies the raw albedo values
+    mat = _lambertian_material(albedo_raw, coll.get(keys.NORMAL_OBJECT), world_ambient(world))
+    temp.append(mat)
+    tmp_scene.camera = cam_copy
+    tmp_scene.world = None  # the ambient term is in the material; nothing else lights the face
+    tmp_scene.view_layers[0].material_override = mat
+    return tmp_scene
+
+
+def _render_settings(tmp_scene: bpy.types.Scene, size: int, samples: int, out_path: str) -> None:
+    """Cycles on the CPU with no bounces, no denoising and a fixed seed, written as a 16-bit PNG
+    through the Standard view transform (whose sRGB curve :func:`srgb_to_linear` undoes)."""
+    r = tmp_scene.render
+    r.engine = "CYCLES"
+    r.resolution_x = r.resolution_y = size
+    r.resolution_percentage = 100
+    r.film_transparent = False
+    r.use_persistent_data = False
+    r.image_settings.file_format = "PNG"
+    r.image_settings.color_mode = "RGB"
+    r.image_settings.color_depth = "16"
+    r.filepath = out_path
+    c = tmp_scene.cycles
+    c.device = "CPU"
+    c.samples = samples
+    c.use_adaptive_sampling = False
+    c.use_denoising = False
+    c.max_bounces = 0  # the model has no inter-reflections
+    c.filter_width = 1.0
+    c.seed = 0
+    vs = tmp_scene.view_settings
+    vs.view_transform = "Standard"
+    vs.look = "None"
+    vs.exposure = 0.0
+    vs.gamma = 1.0
+    tmp_scene.display_settings.display_device = "sRGB"
 
 
 def _read_png16(path: str) -> np.ndarray:
@@ -291,16 +301,16 @@ def _read_png16(path: str) -> np.ndarray:
 
 def check(coll, samples: int = DEFAULT_SAMPLES, out_path: str | None = None) -> CheckResult:
     """Render ``coll`` and compare it with the model's re-rendering and the photo crop (face region)."""
-    if not coll.get(scene_mod.MARKER):
+    if not keys.is_reconstruction(coll):
         raise RenderCheckError(
             f"'{coll.name}' is not a LAP Face collection; select the face of a reconstruction"
         )
     t = time.perf_counter()
-    rerender = scene_mod.image_to_array(_require(coll, "lap_rerender"))
-    photo = scene_mod.image_to_array(_require(coll, "lap_photo_crop"))
+    rerender = scene_mod.image_to_array(_require(coll, keys.RERENDER))
+    photo = scene_mod.image_to_array(_require(coll, keys.PHOTO_CROP))
     # The face region, less its outline: a pixel on the mesh's edge is part face, part background in a
     # render that integrates over the pixel, but all face for the model, which samples its centre.
-    mask = erode(scene_mod.image_to_array(_require(coll, "lap_mask_view"))[..., 0] > 0.5, 1)
+    mask = erode(scene_mod.image_to_array(_require(coll, keys.MASK_VIEW))[..., 0] > 0.5, 1)
     if mask.sum() < 16:
         raise RenderCheckError(
             f"'{coll.name}': the face region is nearly empty ({int(mask.sum())} px); nothing to compare"
@@ -310,7 +320,7 @@ def check(coll, samples: int = DEFAULT_SAMPLES, out_path: str | None = None) -> 
         raise RenderCheckError(f"render {render.shape} and model maps {rerender.shape} differ in size")
     s_r, p_r = image_metrics(render, rerender, mask)
     s_p, p_p = image_metrics(render, photo, mask)
-    source = str(coll.get("lap_texture_source", "model"))
-    coll["lap_check_photo_ssim"], coll["lap_check_photo_psnr"] = float(s_p), float(p_p)
+    source = str(coll.get(keys.TEXTURE_SOURCE, "model"))
+    keys.set_photo_check_scores(coll, s_p, p_p)
     return CheckResult(s_r, p_r, s_p, p_p, render, path, int(mask.sum()), time.perf_counter() - t,
                        texture_source=source)
