@@ -153,6 +153,22 @@ def test_results_are_stored_per_photo(addon):
     assert scene.lap.last_collection == "LAP Face"
 
 
+def test_warnings_with_semicolons_come_back_whole(addon):
+    # The stored warnings used to be joined with "; ", so a warning holding "; " came back in two.
+    from dataclasses import replace
+
+    from lap_blender_addon.properties import split_warnings
+
+    scene = bpy.context.scene
+    add_photo("/photos/a.png")
+    warnings = ("a.png: 2 faces found; using the largest", "the light is harsh")
+    rec = make_reconstruction(32, n_photos=1)
+    rec = replace(rec, warnings=warnings, crops=(replace(rec.crops[0], warnings=warnings),))
+    api.build(_computed(rec, photos=("/photos/a.png",)), scene)
+    assert split_warnings(scene.lap.warnings) == list(warnings)
+    assert split_warnings(scene.lap.photos[0].warnings) == list(warnings)
+
+
 def test_density_and_depth_scale(addon):
     rec = make_reconstruction(64)
     full = _computed(rec)
