@@ -24,9 +24,14 @@ import json
 import os
 import sys
 import time
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .paths import IMAGE_EXTENSIONS
+
+if TYPE_CHECKING:
+    from . import api
 
 STAGES = (
     "load model",
@@ -41,6 +46,21 @@ STAGES = (
     "export FBX",
 )
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+FORMATS = ("BLEND", "GLB", "OBJ", "FBX")
+
+
+class _UsageError(Exception):
+    """Bad usage found before anything is written; the message is printed after ``error:``."""
+
+
+@dataclass(frozen=True)
+class BatchSettings:
+    """What every person of one batch is reconstructed and written with."""
+
+    out: Path
+    formats: tuple[str, ...]
+    overwrite: bool
+    request: api.Request  # every field but the person's photos and name
 
 
 def _is_photo(path: Path) -> bool:
@@ -95,77 +115,86 @@ def _outputs(out: Path, person: str, formats: list[str], normal_map: bool) -> li
 
 def run(argv: list[str] | None = None) -> int:
     """Run a batch; returns the exit status (see the module docstring)."""
-    parser = _parser()
     try:
-        args = parser.parse_args(argv)
+        args = _parser().parse_args(argv)
     except SystemExit as e:  # argparse exits on bad usage / --help
         return EXIT_OK if e.code in (0, None) else EXIT_USAGE
-    src, out = Path(args.photos), Path(args.output)
-    formats = [f.strip().upper() for f in args.formats.split(",") if f.strip()]
-    bad = [f for f in formats if f not in ("BLEND", "GLB", "OBJ", "FBX")]
-    if bad or not formats:
-        print(f"error: --formats takes blend, glb, obj, fbx; got {args.formats!r}", file=sys.stderr)
+    try:
+        formats, people = _plan(args)
+    except _UsageError as e:
+        print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    if not src.is_dir():
-        print(f"error: {src} is not a folder of photos", file=sys.stderr)
-        return EXIT_USAGE
-    people = find_people(src)
-    if not people:
-        print(
-            f"error: no photos ({', '.join(IMAGE_EXTENSIONS)}) in {src} or its sub-folders", file=sys.stderr
-        )
-        return EXIT_USAGE
-    reports = [out / "report.json", out / "report.csv"]
-    planned = [p for person, _ in people for p in _outputs(out, person, formats, args.normal_map)] + reports
-    existing = [str(p) for p in planned if p.exists()]
-    if existing and not args.overwrite:
-        print(
-            f"error: not overwriting {len(existing)} existing file(s), e.g. {existing[0]}; "
-            f"pass --overwrite or choose another output folder",
-            file=sys.stderr,
-        )
-        return EXIT_USAGE
-
-    import bpy
-
-    from . import api, export
-    from .properties import DENSITY_STEPS
-
-    out.mkdir(parents=True, exist_ok=True)
-    rows = []
+    settings = _settings(args, formats)
+    settings.out.mkdir(parents=True, exist_ok=True)
     t_run = time.perf_counter()
+    rows = []
     for person, photos in people:
         print(f"[lap batch] {person}: {len(photos)} photo(s)", flush=True)
-        row = _person(bpy, api, export, person, photos, out, formats, args, DENSITY_STEPS[args.density])
+        row = _person(person, photos, settings)
         rows.append(row)
-        print(
-            f"[lap batch] {person}: {row['status']}"
-            + (f" ({'; '.join(row['errors'])})" if row["errors"] else ""),
-            flush=True,
-        )
-    summary = {
-        "input": str(src),
-        "output": str(out),
-        "people": len(rows),
-        "succeeded": sum(r["status"] == "ok" for r in rows),
-        "partial": sum(r["status"] == "partial" for r in rows),
-        "failed": sum(r["status"] == "failed" for r in rows),
-        "seconds": time.perf_counter() - t_run,
-        "settings": {k: v for k, v in vars(args).items() if k not in ("photos", "output")},
-        "results": rows,
-    }
-    _write_reports(out, summary, rows)
+        errors = f" ({'; '.join(row['errors'])})" if row["errors"] else ""
+        print(f"[lap batch] {person}: {row['status']}{errors}", flush=True)
+    summary = _summary(args, rows, time.perf_counter() - t_run)
+    _write_reports(settings.out, summary, rows)
     print(
         f"[lap batch] {summary['succeeded']} ok, {summary['partial']} partial, {summary['failed']} failed; "
-        f"report: {out / 'report.json'}",
+        f"report: {settings.out / 'report.json'}",
         flush=True,
     )
     return EXIT_OK if summary["succeeded"] == len(rows) else EXIT_FAILED
 
 
-def _person(bpy, api, export, person, photos, out, formats, args, step) -> dict:
-    from lap_model.errors import LapError, PhotoError
+def _plan(args) -> tuple[tuple[str, ...], list[tuple[str, list[Path]]]]:
+    """(formats, people) of a valid call; :class:`_UsageError` before anything is written otherwise."""
+    src, out = Path(args.photos), Path(args.output)
+    formats = tuple(f.strip().upper() for f in args.formats.split(",") if f.strip())
+    if not formats or any(f not in FORMATS for f in formats):
+        raise _UsageError(f"--formats takes blend, glb, obj, fbx; got {args.formats!r}")
+    if not src.is_dir():
+        raise _UsageError(f"{src} is not a folder of photos")
+    people = find_people(src)
+    if not people:
+        raise _UsageError(f"no photos ({', '.join(IMAGE_EXTENSIONS)}) in {src} or its sub-folders")
+    reports = [out / "report.json", out / "report.csv"]
+    planned = [p for person, _ in people for p in _outputs(out, person, formats, args.normal_map)] + reports
+    existing = [str(p) for p in planned if p.exists()]
+    if existing and not args.overwrite:
+        raise _UsageError(
+            f"not overwriting {len(existing)} existing file(s), e.g. {existing[0]}; "
+            f"pass --overwrite or choose another output folder"
+        )
+    return formats, people
 
+
+def _settings(args, formats: tuple[str, ...]) -> BatchSettings:
+    from . import api
+    from .properties import DENSITY_STEPS
+
+    # set_camera and set_world keep their defaults: each person's file gets its own camera and world
+    request = api.Request(
+        photos=(), resolution=args.resolution, detect=not args.no_detect, refine_steps=args.refine_steps,
+        step=DENSITY_STEPS[args.density], depth_scale=args.depth_scale, device=args.device,
+        weights_path=args.weights, normal_map=args.normal_map,
+    )  # fmt: skip
+    return BatchSettings(Path(args.output), formats, bool(args.overwrite), request)
+
+
+def _summary(args, rows: list[dict], seconds: float) -> dict:
+    return {
+        "input": str(Path(args.photos)),
+        "output": str(Path(args.output)),
+        "people": len(rows),
+        "succeeded": sum(r["status"] == "ok" for r in rows),
+        "partial": sum(r["status"] == "partial" for r in rows),
+        "failed": sum(r["status"] == "failed" for r in rows),
+        "seconds": seconds,
+        "settings": {k: v for k, v in vars(args).items() if k not in ("photos", "output")},
+        "results": rows,
+    }
+
+
+def _person(person: str, photos: list[Path], settings: BatchSettings) -> dict:
+    """One person's reconstruction, scene, exports and check, as a report row (never raises)."""
     row = {
         "person": person,
         "photos": [str(p) for p in photos],
@@ -177,56 +206,13 @@ def _person(bpy, api, export, person, photos, out, formats, args, step) -> dict:
         "outputs": [],
         "timings": {},
     }
-    remaining = [str(p) for p in photos]
-    computed = None
-    spent: dict[str, float] = {}  # seconds per stage over every attempt
-    while remaining:
-        request = api.Request(
-            photos=tuple(remaining),
-            target=0,
-            resolution=args.resolution,
-            detect=not args.no_detect,
-            refine_steps=args.refine_steps,
-            step=step,
-            depth_scale=args.depth_scale,
-            device=args.device,
-            weights_path=args.weights,
-            normal_map=args.normal_map,
-            set_camera=True,
-            set_world=True,
-            name=person,
-        )
-        attempt: dict[str, float] = {}
-        try:
-            computed = api.compute(request, timings=attempt)
-            break
-        except PhotoError as e:  # drop the bad photo, try the others
-            row["errors"].append(str(e))
-            bad = os.path.abspath(e.path)
-            kept = [p for p in remaining if os.path.abspath(p) != bad]
-            if len(kept) == len(remaining):  # the error names no photo of ours: give up on this person
-                break
-            remaining = kept
-        except LapError as e:
-            row["errors"].append(str(e))
-            break
-        except Exception as e:  # keep going with the other people
-            row["errors"].append(f"internal error: {type(e).__name__}: {e}")
-            break
-        finally:
-            for k, v in attempt.items():
-                spent[k] = spent.get(k, 0.0) + v
+    request = replace(settings.request, photos=tuple(str(p) for p in photos), name=person)
+    computed, spent = _compute(request, row["errors"])
     row["timings"] = {k: round(v, 4) for k, v in spent.items()}
     if computed is None:
         return row
     try:
-        bpy.ops.wm.read_homefile(use_empty=True)
-        scene = bpy.context.scene
-        scene.render.engine = "CYCLES"
-        coll = api.build(computed, scene)
-        written = export.export_collection(
-            coll, out / person, formats, stem=person, overwrite=args.overwrite, blend_whole_file=True
-        )
+        coll, written = _build_and_export(computed, person, settings)
     except Exception as e:
         row["errors"].append(f"{type(e).__name__}: {e}")
         return row
@@ -247,6 +233,56 @@ def _person(bpy, api, export, person, photos, out, formats, args, step) -> dict:
         model=f"{rec.model_id} {rec.model_version}",
     )
     return row
+
+
+def _compute(request, errors: list[str]):
+    """(computed or None, seconds per stage over every attempt): a bad photo is dropped and the others
+    tried again; any other failure ends this person.  Each failure's message goes into ``errors``."""
+    from lap_model.errors import LapError, PhotoError
+
+    from . import api
+
+    remaining = list(request.photos)
+    spent: dict[str, float] = {}
+    while remaining:
+        attempt: dict[str, float] = {}
+        try:
+            return api.compute(replace(request, photos=tuple(remaining)), timings=attempt), spent
+        except PhotoError as e:  # drop the bad photo, try the others
+            errors.append(str(e))
+            bad = os.path.abspath(e.path)
+            kept = [p for p in remaining if os.path.abspath(p) != bad]
+            if len(kept) == len(remaining):  # the error names no photo of ours: give up on this person
+                break
+            remaining = kept
+        except LapError as e:
+            errors.append(str(e))
+            break
+        except Exception as e:  # keep going with the other people
+            errors.append(f"internal error: {type(e).__name__}: {e}")
+            break
+        finally:
+            for k, v in attempt.items():
+                spent[k] = spent.get(k, 0.0) + v
+    return None, spent
+
+
+def _build_and_export(computed, person: str, settings: BatchSettings):
+    """The person's scene in a fresh file (Cycles, for the check), and its files.  Returns
+    (collection, what ``export.export_collection`` wrote)."""
+    import bpy
+
+    from . import api, export
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    coll = api.build(computed, scene)
+    written = export.export_collection(
+        coll, settings.out / person, list(settings.formats), stem=person, overwrite=settings.overwrite,
+        blend_whole_file=True,
+    )  # fmt: skip
+    return coll, written
 
 
 def _render_check(coll) -> dict:

@@ -35,20 +35,37 @@ def long_functions(path: Path, limit: int) -> list[tuple[str, int, int]]:
     return out
 
 
+def package_files() -> list[Path]:
+    """Every Python file of both packages, in name order."""
+    return sorted(p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py"))
+
+
+def long_modules(limit: int) -> dict[str, int]:
+    """{path relative to the root (POSIX): line count} of the package modules longer than ``limit``."""
+    out = {}
+    for path in package_files():
+        lines = len(path.read_text(encoding="utf-8").splitlines())
+        if lines > limit:
+            out[path.relative_to(ROOT).as_posix()] = lines
+    return out
+
+
+def long_functions_everywhere(limit: int) -> list[str]:
+    """``path:line name: N lines`` of every package function longer than ``limit`` lines."""
+    return [
+        f"{path.relative_to(ROOT).as_posix()}:{line} {name}: {n} lines"
+        for path in package_files()
+        for name, line, n in long_functions(path, limit)
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--function-lines", type=int, default=60)
     parser.add_argument("--module-lines", type=int, default=400)
     args = parser.parse_args(argv)
-    files = sorted(p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py"))
-    functions, modules = [], []
-    for path in files:
-        rel = path.relative_to(ROOT)
-        lines = len(path.read_text(encoding="utf-8").splitlines())
-        if lines > args.module_lines:
-            modules.append(f"{rel}: {lines} lines")
-        for name, line, n in long_functions(path, args.function_lines):
-            functions.append(f"{rel}:{line} {name}: {n} lines")
+    functions = long_functions_everywhere(args.function_lines)
+    modules = [f"{rel}: {n} lines" for rel, n in long_modules(args.module_lines).items()]
     print(f"functions over {args.function_lines} lines: {len(functions)}")
     print("\n".join(f"  {f}" for f in functions))
     print(f"modules over {args.module_lines} lines: {len(modules)}")
