@@ -54,6 +54,11 @@ SCENE_DEVICE_ITEMS = (
 )
 
 
+def _choice(name: str, description: str, items, default: str):
+    """An EnumProperty of ``items``: every choice of the panel is named, described and defaulted alike."""
+    return EnumProperty(name=name, description=description, items=items, default=default)
+
+
 def _photo_index(photo) -> int:
     """Index of a LAP_PG_photo inside ``scene.lap.photos`` (from its RNA path ``lap.photos[i]``)."""
     path = photo.path_from_id()
@@ -107,18 +112,8 @@ class LAP_PG_settings(bpy.types.PropertyGroup):
     target_index: IntProperty(
         name="Target Photo", description="Index of the photo whose face is reconstructed", default=0, min=0
     )
-    resolution: EnumProperty(
-        name="Resolution",
-        description="Size of the depth and albedo maps",
-        items=RESOLUTION_ITEMS,
-        default="128",
-    )
-    mesh_density: EnumProperty(
-        name="Mesh Density",
-        description="How many depth pixels become vertices",
-        items=DENSITY_ITEMS,
-        default="FULL",
-    )
+    resolution: _choice("Resolution", "Size of the depth and albedo maps", RESOLUTION_ITEMS, "128")
+    mesh_density: _choice("Mesh Density", "How many depth pixels become vertices", DENSITY_ITEMS, "FULL")
     depth_scale: FloatProperty(
         name="Depth Scale",
         description="Exaggerate (> 1) or flatten (< 1) the relief around the face's "
@@ -144,9 +139,7 @@ class LAP_PG_settings(bpy.types.PropertyGroup):
         description="Find and crop the face; off: the photo is already a square face crop",
         default=True,
     )
-    device: EnumProperty(
-        name="Device", description="Where the model runs", items=SCENE_DEVICE_ITEMS, default="DEFAULT"
-    )
+    device: _choice("Device", "Where the model runs", SCENE_DEVICE_ITEMS, "DEFAULT")
     normal_map: BoolProperty(
         name="Normal Map",
         description="Add a tangent-space normal map of the model's normals to the material "
