@@ -24,6 +24,7 @@ from .networks import (
     VectorEncoder,
     aggregate,
 )
+from .prior import PriorInputs, mean_face_prior  # noqa: F401 (PriorInputs: public here too)
 from .renderer import Renderer
 
 
@@ -82,40 +83,6 @@ def depth_from_raw(raw: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
     """Unsup3D's depth head: mean-centre the raw map, tanh, rescale, border.  (B, H, W) -> (B, H, W)."""
     centred = raw - raw.flatten(1).mean(1)[:, None, None]
     return apply_border(rescale_depth(torch.tanh(centred), cfg), cfg)
-
-
-@dataclass
-class PriorInputs:
-    """The landmark prior of a batch of photo sets (see :mod:`lap_model.prior`), as tensors.
-
-    photo_depth (B, N, S, S) each photo's canonical prior depth (model units, full grid);
-    photo_mask (B, N, S, S) float, the landmark mesh's pixels; depth (B, S, S) the aggregated prior;
-    view (B, N, 6) the landmark viewpoints in the view net's raw (tanh) units.
-    """
-
-    photo_depth: torch.Tensor
-    photo_mask: torch.Tensor
-    depth: torch.Tensor
-    view: torch.Tensor
-
-    def to(self, device) -> PriorInputs:
-        tensors = (self.photo_depth, self.photo_mask, self.depth, self.view)
-        return PriorInputs(*(t.to(device) for t in tensors))
-
-
-def mean_face_prior(b: int, n: int, like: torch.Tensor, cfg: RendererConfig) -> PriorInputs:
-    """The prior of photos in which no face was found: MediaPipe's canonical (mean) face, frontal."""
-    from .prior import photo_prior, set_prior
-
-    single = set_prior([photo_prior(None, 64, cfg)], cfg)
-    depth = torch.from_numpy(single.depth).to(like)
-    mask = torch.from_numpy(single.mask.astype("float32")).to(like)
-    return PriorInputs(
-        depth.expand(b, n, *depth.shape).clone(),
-        mask.expand(b, n, *mask.shape).clone(),
-        depth.expand(b, *depth.shape).clone(),
-        like.new_zeros(b, n, 6),
-    )
 
 
 def _scatter(values: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:

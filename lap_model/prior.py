@@ -25,6 +25,7 @@ from functools import cache
 
 import cv2
 import numpy as np
+import torch
 
 from . import camera
 from .config import RendererConfig
@@ -242,11 +243,7 @@ def aggregate_landmarks(canonical: np.ndarray, found: np.ndarray) -> np.ndarray:
 
 
 def prior_tensors(sets: list[SetPrior], device="cpu"):
-    """Batch several :class:`SetPrior` (sets of any sizes, padded) into a ``model.PriorInputs``."""
-    import torch
-
-    from .model import PriorInputs
-
+    """Batch several :class:`SetPrior` (sets of any sizes, padded) into :class:`PriorInputs`."""
     b, n = len(sets), max(len(s.view) for s in sets)
     photo_depth = np.repeat(np.stack([s.depth for s in sets])[:, None], n, axis=1)
     photo_mask = np.zeros((b, n, PRIOR_SIZE, PRIOR_SIZE), np.float32)
@@ -275,4 +272,40 @@ def set_prior(priors: list[PhotoPrior], cfg: RendererConfig) -> SetPrior:
         mask=mask,
         view=np.stack([p.view for p in priors]).astype(np.float32),
         found=found,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# As tensors, for the model
+
+
+@dataclass
+class PriorInputs:
+    """The landmark prior of a batch of photo sets (see :mod:`lap_model.prior`), as tensors.
+
+    photo_depth (B, N, S, S) each photo's canonical prior depth (model units, full grid);
+    photo_mask (B, N, S, S) float, the landmark mesh's pixels; depth (B, S, S) the aggregated prior;
+    view (B, N, 6) the landmark viewpoints in the view net's raw (tanh) units.
+    """
+
+    photo_depth: torch.Tensor
+    photo_mask: torch.Tensor
+    depth: torch.Tensor
+    view: torch.Tensor
+
+    def to(self, device) -> PriorInputs:
+        tensors = (self.photo_depth, self.photo_mask, self.depth, self.view)
+        return PriorInputs(*(t.to(device) for t in tensors))
+
+
+def mean_face_prior(b: int, n: int, like: torch.Tensor, cfg: RendererConfig) -> PriorInputs:
+    """The prior of photos in which no face was found: MediaPipe's canonical (mean) face, frontal."""
+    single = set_prior([photo_prior(None, 64, cfg)], cfg)
+    depth = torch.from_numpy(single.depth).to(like)
+    mask = torch.from_numpy(single.mask.astype("float32")).to(like)
+    return PriorInputs(
+        depth.expand(b, n, *depth.shape).clone(),
+        mask.expand(b, n, *mask.shape).clone(),
+        depth.expand(b, *depth.shape).clone(),
+        like.new_zeros(b, n, 6),
     )

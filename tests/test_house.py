@@ -10,9 +10,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 FUNCTION_LINES = 60
 MODULE_LINES = 400
-# Modules over the limit that their owner has yet to split, at most as long as they are now, so they
-# can shrink but never grow: lap_model/model.py is the model lead's (issue 11 left it alone).
-GRANDFATHERED = {"lap_model/model.py": 411}
 # The pinhole focal length from the field of view is computed in one module; everyone else asks it.
 PINHOLE_MODULES = {"lap_model/camera.py"}
 
@@ -29,12 +26,7 @@ def test_no_function_is_over_the_limit():
 
 
 def test_no_module_is_over_the_limit():
-    too_long = {
-        path: lines
-        for path, lines in _check_house().long_modules(MODULE_LINES).items()
-        if lines > GRANDFATHERED.get(path, MODULE_LINES)
-    }
-    assert too_long == {}
+    assert _check_house().long_modules(MODULE_LINES) == {}
 
 
 def _tan_calls(path: Path) -> list[int]:
