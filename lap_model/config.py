@@ -144,7 +144,7 @@ class PriorConfig:
     # Personalisation sees the target's own landmark depth against the aggregated prior (its
     # expression and pose-specific shape, which the set's median smooths away): one guide channel
     # of the depth refiners.
-    target_guide: bool = True
+    target_guide: bool = False  # tried as a continuation of the shipped run: no gain (docs/training.md)
 
 
 @dataclass(frozen=True)
