@@ -262,7 +262,6 @@ class LAPModel(nn.Module):
     def forward(
         self,
         photos: torch.Tensor,
-        target: torch.Tensor | None = None,
         target_index: int | torch.Tensor = 0,
         set_mask: torch.Tensor | None = None,
         resolution: int = 64,
@@ -271,7 +270,8 @@ class LAPModel(nn.Module):
         prior: PriorInputs | None = None,
         render_flip: bool = True,
     ) -> LAPOutput:
-        """photos (B, N, 3, 64, 64) in [-1, 1]; target (B, 3, R, R) is only needed by the losses.
+        """photos (B, N, 3, 64, 64) in [-1, 1]; ``target_index`` (int or (B,) long) picks each set's
+        target photo (the losses compare its rebuild with the photo at R; the model needs no more).
 
         ``render_set`` rebuilds every photo of the set from (a_c, d_c) (stage 1 needs it; inference
         does not).  ``personalize=False`` uses the upsampled canonical maps as the target maps.

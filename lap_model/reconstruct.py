@@ -85,14 +85,16 @@ def reconstruct_all(
     ``texture``: "photos" (default; the albedo texture projected from the photos, see
     :mod:`lap_model.phototexture`) or "model" (the network's albedo); ``texture_size``: its side (16 to
     2048); ``texture_exclude``: photo indices left out of the texture (the held-out-photo check).
-    ``timings`` gets the seconds of each stage as it ends ("load model" (about 0 when a model is
+    ``device`` is where the shipped model is loaded when ``model`` is None; a given model runs on its
+    own device and is never moved.  ``timings`` gets the seconds of each stage as it ends ("load model" (about 0 when a model is
     given), "load photos", "detect", "model"); every result carries them as ``timings``."""
     steps = _Steps(progress, cancel)
     steps.check()
     clock = StageClock(timings)
     with clock.stage("load model"):
         loaded = model if model is not None else load_model(device=device)
-    loaded.model.to(device)
+    # a given model runs where it is (never moved behind its owner's back): its device wins
+    device = next(loaded.model.parameters()).device
     _check_resolution(loaded, resolution)
     if refine_steps < 0:
         raise ConfigError(f"refine_steps must be >= 0, not {refine_steps}")

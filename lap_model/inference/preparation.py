@@ -6,7 +6,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 
@@ -66,13 +65,14 @@ def _as_list(photos) -> list:
 
 
 def _photo_tensor(prepared: Sequence[PreparedPhoto], size: int, device) -> torch.Tensor:
-    """(1, N, 3, size, size) in [-1, 1]: every crop resized (area filter) to the networks' input."""
-    small = [
-        p.crop if p.crop.shape[0] == size else cv2.resize(p.crop, (size, size), interpolation=cv2.INTER_AREA)
-        for p in prepared
-    ]
-    array = np.stack(small).transpose(0, 3, 1, 2)[None]
-    return torch.from_numpy(np.ascontiguousarray(array)).to(device) * 2 - 1
+    """(1, N, 3, size, size) in [-1, 1]: every crop resized to the networks' input the way training
+    and evaluation resize (torch bilinear with antialiasing), so inference sees what training saw."""
+    crops = torch.from_numpy(np.ascontiguousarray(np.stack([p.crop for p in prepared]).transpose(0, 3, 1, 2)))
+    if crops.shape[-1] != size:
+        crops = torch.nn.functional.interpolate(
+            crops, size=(size, size), mode="bilinear", align_corners=False, antialias=True
+        )
+    return crops[None].to(device) * 2 - 1
 
 
 def _set_prior(prepared: Sequence[PreparedPhoto], config: ModelConfig):

@@ -61,7 +61,6 @@ def stage_forward(model, batch: dict, stage_name: str, resolution: int, single: 
     personalize, render_set = _branches(stage_name, single)
     return model(
         batch["photos"],
-        target=batch.get("target", batch["photos"][:, target_index]),
         target_index=target_index,
         set_mask=batch["set_mask"],
         resolution=resolution,

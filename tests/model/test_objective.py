@@ -40,7 +40,7 @@ def test_refinement_loss_is_the_training_joint_stage_loss(prior, monkeypatch):
     model.train()
     batch = {"photos": photos, "set_mask": torch.ones(1, 3, dtype=torch.bool), "target": targets[0]}
     with torch.no_grad():
-        out = model(photos, target=targets[0], resolution=64)
+        out = model(photos, resolution=64)
         batch["regions"], batch["target_face"] = reconstruct._prior_labels(out, model.cfg, 64)
     cfg = Config(model=model.cfg)
     total, logs, _ = objective.stage_losses(model, batch, StageConfig(name="joint", target_size=64), cfg, 0.0)

@@ -258,3 +258,9 @@ def test_unusable_devices_are_refused_before_loading(weights_file):
     if not torch.cuda.is_available():
         with pytest.raises(ConfigError, match="no CUDA GPU is available"):
             load_model(weights_file, device="cuda")
+
+
+def test_a_given_model_runs_where_it_is_and_is_not_moved(model):
+    before = [p.device for p in model.model.parameters()]
+    rec = reconstruct(data.astronaut(), resolution=64, model=model, device="cuda", texture="model")
+    assert rec.depth.shape == (64, 64) and [p.device for p in model.model.parameters()] == before
