@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from . import metrics
+from . import camera, metrics
 from .config import RendererConfig
 from .landmarker import find_landmarks
 from .prior import focal_px, mesh_triangles, photo_prior, prior_tensors, set_prior
@@ -142,7 +142,7 @@ def targets_from_evalset(root, n_photos: int, max_identities: int | None = None)
     return out
 
 
-def compare(targets: list[Target], rows: list, fov_deg: float = 10.0) -> list[dict]:
+def compare(targets: list[Target], rows: list, fov_deg: float = camera.FOV_DEG) -> list[dict]:
     """Score every row on the pixels all rows cover (module docstring).  Returns one summary per row."""
     scores = [RowScores(r.name) for r in rows]
     for target in targets:

@@ -86,8 +86,9 @@ def reconstruct_all(
     :mod:`lap_model.phototexture`) or "model" (the network's albedo); ``texture_size``: its side (16 to
     2048); ``texture_exclude``: photo indices left out of the texture (the held-out-photo check).
     ``device`` is where the shipped model is loaded when ``model`` is None; a given model runs on its
-    own device and is never moved.  ``timings`` gets the seconds of each stage as it ends ("load model" (about 0 when a model is
-    given), "load photos", "detect", "model"); every result carries them as ``timings``."""
+    own device and is never moved.  ``timings`` gets the seconds of each stage as it ends ("load
+    model" (about 0 when a model is given), "load photos", "detect", "model"); every result carries
+    them as ``timings``."""
     steps = _Steps(progress, cancel)
     steps.check()
     clock = StageClock(timings)
