@@ -79,16 +79,12 @@ def reconstruct_all(
     texture_exclude: Sequence[int] = (),
     timings: dict[str, float] | None = None,
 ) -> list[Reconstruction]:
-    """One :class:`Reconstruction` per photo of the collection, each photo the target in turn
-    (or only those in ``targets``).  Photos are loaded, cropped (and the model refined) once.
-
-    ``texture``: "photos" (default; the albedo texture projected from the photos, see
-    :mod:`lap_model.phototexture`) or "model" (the network's albedo); ``texture_size``: its side (16 to
-    2048); ``texture_exclude``: photo indices left out of the texture (the held-out-photo check).
-    ``device`` is where the shipped model is loaded when ``model`` is None; a given model runs on its
-    own device and is never moved.  ``timings`` gets the seconds of each stage as it ends ("load
-    model" (about 0 when a model is given), "load photos", "detect", "model"); every result carries
-    them as ``timings``."""
+    """One :class:`Reconstruction` per photo (or per index of ``targets``), each the target in turn;
+    photos are loaded and cropped (and the model refined) once.  ``texture``: "photos" (default,
+    :mod:`lap_model.phototexture`) or "model" (the network's albedo), ``texture_size`` 16 to 2048,
+    ``texture_exclude`` photos left out of it (the held-out check).  ``device``: where the shipped
+    model loads when ``model`` is None (a given model runs where it is, never moved).  ``timings``
+    gets each stage's seconds ("load model", "load photos", "detect", "model"), as does every result."""
     steps = _Steps(progress, cancel)
     steps.check()
     clock = StageClock(timings)
