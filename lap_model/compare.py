@@ -21,7 +21,7 @@ import torch
 from . import camera, metrics
 from .config import RendererConfig
 from .landmarker import find_landmarks
-from .prior import focal_px, mesh_triangles, photo_prior, prior_tensors, set_prior
+from .prior import inputs_for, mesh_triangles, photo_prior, set_prior
 
 
 @dataclass
@@ -63,7 +63,7 @@ class MediaPipeRow:
         if points is None:
             return None
         size = target.gt_depth.shape[0]
-        depth = 1.0 + points[:468, 2] / focal_px(size, self.cfg.fov_deg)
+        depth = 1.0 + points[:468, 2] / camera.focal_length(size, self.cfg.fov_deg)
         frags = rasterize(points[:468, :2], depth, mesh_triangles(), size, cull=0)
         return np.where(frags.covered, frags.depth, np.nan), frags.covered
 
@@ -96,22 +96,18 @@ class ModelRow:
     @torch.no_grad()
     def predict(self, target: Target) -> tuple[np.ndarray, np.ndarray] | None:
         from .evaluate import _to_tensor
-        from .inference.face_region import canonical_face_mask
-        from .renderer import warp_canonical
+        from .inference.conversion import _face_masks
 
         images = target.images[: self.photos]
         photos = torch.stack([_to_tensor(im) for im in images])[None]
         cfg = self.model.cfg
         prior = None
         if cfg.prior == "landmarks":
-            size = images[0].shape[0]
-            priors = [photo_prior(p, size, cfg.renderer) for p in target.landmarks[: self.photos]]
-            prior = prior_tensors([set_prior(priors, cfg.renderer)])
+            prior = inputs_for(target.landmarks[: self.photos], images[0].shape[0], cfg.renderer)
         out = self.model(photos, target_index=0, resolution=64, personalize=self.personalize,
                          render_set=False, prior=prior)  # fmt: skip
-        face = torch.from_numpy(canonical_face_mask(64).astype(np.float32))[None, None]
-        seen, _, _ = warp_canonical(face, out.target_depth, out.target_view, cfg.renderer)
-        cover = out.target_mask[0] & (seen[0, 0] > 0.5)
+        _, seen = _face_masks(out, 64, cfg)  # the face region in the view, as reconstructions cut it
+        cover = out.target_mask[0] & torch.from_numpy(seen)
         return _at_size(out.target_view_depth[0], cover, target.gt_depth.shape[0])
 
 

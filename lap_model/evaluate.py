@@ -21,6 +21,7 @@ import torch.nn.functional as F
 
 from . import metrics
 from .model import LAPModel
+from .prior import inputs_for
 
 
 @dataclass
@@ -49,6 +50,14 @@ def _to_tensor(image: np.ndarray) -> torch.Tensor:
     return t[0] * 2 - 1
 
 
+def _landmarks(samples) -> list:
+    """Each sample photo's MediaPipe landmarks (None where none are found: the mean face stands in)."""
+    from .landmarker import find_landmarks
+
+    found = [find_landmarks(s.image) for s in samples]
+    return [f[0] if f else None for f in found]
+
+
 @torch.no_grad()
 def evaluate(
     model: LAPModel,
@@ -71,14 +80,20 @@ def evaluate(
     for ident in names:
         samples = groups[ident]
         photos = torch.stack([_to_tensor(s.image) for s in samples]).to(device)
+        marks = _landmarks(samples) if model.cfg.prior == "landmarks" else None
         for t in range(len(samples)):
             idx = [(t + k) % len(samples) for k in range(min(n_photos, len(samples)))]
+            prior = None
+            if marks is not None:  # the model stands on the photos' landmark prior, as in inference
+                side = samples[0].image.shape[0]
+                prior = inputs_for([marks[i] for i in idx], side, model.cfg.renderer, device)
             out = model(
                 photos[idx][None],
                 target_index=0,
                 resolution=resolution,
                 personalize=personalize,
                 render_set=False,
+                prior=prior,
             )
             gt = torch.from_numpy(samples[t].depth.astype(np.float32))[None]
             size = gt.shape[-1]
@@ -133,10 +148,9 @@ def main(argv=None) -> int:
     if args.compare:
         return _compare_main(args)
     try:
-        from .reconstruct import load_model
+        from .compare import load_row_model
 
-        loaded = load_model(args.weights, device=args.device)
-        model = loaded.model
+        model = load_row_model(args.weights, args.checkpoint)
         res = evaluate(
             model,
             args.dataset,

@@ -73,9 +73,6 @@ class SetPrior:
 # The reference: MediaPipe's canonical mesh in the canonical frame
 
 
-focal_px = camera.focal_length  # the pinhole of lap_model.camera
-
-
 @cache
 def reference_landmarks(size: int = PRIOR_SIZE) -> np.ndarray:
     """(468, 3) the canonical mesh framed by the training rule, in pixel-3D at ``size``."""
@@ -85,7 +82,7 @@ def reference_landmarks(size: int = PRIOR_SIZE) -> np.ndarray:
     vertices = load_canonical_mesh()["vertices"].astype(np.float64)
     scale, offset = frame_identity(vertices)
     cam = offset + scale * vertices * np.array([1.0, -1.0, -1.0])  # template -> camera axes
-    f, c = focal_px(size, RendererConfig().fov_deg), (size - 1) / 2
+    f, c = camera.focal_length(size, RendererConfig().fov_deg), (size - 1) / 2
     return np.stack([cam[:, 0] / cam[:, 2] * f + c, cam[:, 1] / cam[:, 2] * f + c, (cam[:, 2] - 1) * f], 1)
 
 
@@ -154,7 +151,7 @@ def view_from_alignment(alignment: Alignment, photo_size: int, cfg: RendererConf
     The translation moves the rotation centre to where the photo shows it, at rot_center_depth.
     """
     angles = rotation_to_euler_deg(alignment.rotation) / cfg.xyz_rotation_range_deg
-    f, c = focal_px(photo_size, cfg.fov_deg), (photo_size - 1) / 2
+    f, c = camera.focal_length(photo_size, cfg.fov_deg), (photo_size - 1) / 2
     shift = (alignment.centre[:2] - c) / f * cfg.rot_center_depth
     xy = shift / cfg.xy_translation_range if cfg.xy_translation_range > 0 else np.zeros(2)
     return np.clip(np.concatenate([angles, xy, [0.0]]), -1.0, 1.0).astype(np.float32)
@@ -168,7 +165,7 @@ def rasterize_landmarks(
     canonical: np.ndarray, cfg: RendererConfig, size: int = PRIOR_SIZE
 ) -> tuple[np.ndarray, np.ndarray]:
     """Z-buffer the canonical landmark mesh: (depth (S, S) float32 model units, NaN off it; mask)."""
-    f = focal_px(size, cfg.fov_deg)
+    f = camera.focal_length(size, cfg.fov_deg)
     depth = cfg.rot_center_depth + canonical[:, 2] / f
     frags = rasterize(canonical[:, :2] * (size / PRIOR_SIZE) if size != PRIOR_SIZE else canonical[:, :2],
                       depth, mesh_triangles(), size, cull=0)  # fmt: skip
@@ -223,14 +220,22 @@ def photo_prior(points: np.ndarray | None, photo_size: int, cfg: RendererConfig)
     rotation centre at its centre, so its view has no translation.
     """
     if points is None:
-        canonical, view, found = reference_landmarks(), np.zeros(6, np.float32), False
-    else:
-        points = np.asarray(points, np.float64)[: lm.NUM_VERTICES] * (PRIOR_SIZE / photo_size)
-        alignment = frame_landmarks(points)
-        canonical, found = to_canonical(points, alignment), True
-        view = view_from_alignment(alignment, PRIOR_SIZE, cfg)
+        return mean_face(cfg)
+    points = np.asarray(points, np.float64)[: lm.NUM_VERTICES] * (PRIOR_SIZE / photo_size)
+    alignment = frame_landmarks(points)
+    canonical = to_canonical(points, alignment)
     depth, mask = rasterize_landmarks(canonical, cfg)
-    return PhotoPrior(found, canonical, view, extend_prior(depth, mask, cfg), mask)
+    view = view_from_alignment(alignment, PRIOR_SIZE, cfg)
+    return PhotoPrior(True, canonical, view, extend_prior(depth, mask, cfg), mask)
+
+
+@cache
+def mean_face(cfg: RendererConfig) -> PhotoPrior:
+    """MediaPipe's canonical (mean) face, frontal, flagged not found: rasterised once per config, as
+    every faceless photo and every prior-less forward pass asks for it."""
+    canonical = reference_landmarks()
+    depth, mask = rasterize_landmarks(canonical, cfg)
+    return PhotoPrior(False, canonical, np.zeros(6, np.float32), extend_prior(depth, mask, cfg), mask)
 
 
 def aggregate_landmarks(canonical: np.ndarray, found: np.ndarray) -> np.ndarray:
@@ -254,6 +259,12 @@ def prior_tensors(sets: list[SetPrior], device="cpu"):
     depth = np.stack([s.depth for s in sets])
     as_t = lambda a: torch.from_numpy(np.ascontiguousarray(a, np.float32)).to(device)  # noqa: E731
     return PriorInputs(as_t(photo_depth), as_t(photo_mask), as_t(depth), as_t(view))
+
+
+def inputs_for(landmarks: list, photo_size: int, cfg: RendererConfig, device="cpu") -> PriorInputs:
+    """One set's :class:`PriorInputs` from its photos' landmarks (each (>= 468, 3) in the photo's
+    pixels, or None for the mean face), photos of side ``photo_size``."""
+    return prior_tensors([set_prior([photo_prior(p, photo_size, cfg) for p in landmarks], cfg)], device)
 
 
 def set_prior(priors: list[PhotoPrior], cfg: RendererConfig) -> SetPrior:
@@ -300,7 +311,7 @@ class PriorInputs:
 
 def mean_face_prior(b: int, n: int, like: torch.Tensor, cfg: RendererConfig) -> PriorInputs:
     """The prior of photos in which no face was found: MediaPipe's canonical (mean) face, frontal."""
-    single = set_prior([photo_prior(None, 64, cfg)], cfg)
+    single = mean_face(cfg)
     depth = torch.from_numpy(single.depth).to(like)
     mask = torch.from_numpy(single.mask.astype("float32")).to(like)
     return PriorInputs(

@@ -38,6 +38,7 @@ import cv2
 import numpy as np
 
 from ..errors import LapError, NoFaceError, PhotoError
+from ..landmarker import find_landmarks, mediapipe_available
 from . import landmarks as lm
 from .texture import REGION_BACKGROUND, REGION_BROWS, REGION_EYES, REGION_MOUTH, REGION_SKIN
 
@@ -87,39 +88,16 @@ class LoadReport:
 # Region parsing
 
 
-def mediapipe_available() -> bool:
-    try:
-        import mediapipe  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 class MediaPipeParser:
     """Region labels from MediaPipe FaceMesh landmarks."""
 
     name = "mediapipe"
 
-    def __init__(self):
-        import mediapipe as mp
-
-        self._mesh = mp.solutions.face_mesh.FaceMesh(static_image_mode=True, max_num_faces=1)
-
     def landmarks(self, crop: np.ndarray) -> np.ndarray | None:
-        """(468, 2) pixel positions in ``crop`` (float [0, 1] RGB), or None when no face is found.
-
-        FaceMesh's own detector misses faces that fill the whole image, as our crops do, so the
-        crop is framed by a margin of replicated border first.
-        """
-        pad = crop.shape[0] // 4
-        pixels = np.clip(crop * 255, 0, 255).astype(np.uint8)
-        framed = cv2.copyMakeBorder(pixels, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
-        result = self._mesh.process(framed)
-        if not result.multi_face_landmarks:
-            return None
-        points = result.multi_face_landmarks[0].landmark
-        h, w = framed.shape[:2]
-        return np.array([[p.x * w - pad, p.y * h - pad] for p in points[: lm.NUM_VERTICES]], np.float32)
+        """(468, 2) pixel positions in ``crop`` (float [0, 1] RGB), or None when no face is found:
+        :func:`lap_model.landmarker.find_landmarks` (which frames tight crops itself), largest face."""
+        faces = find_landmarks(crop)
+        return faces[0][: lm.NUM_VERTICES, :2].astype(np.float32) if faces else None
 
     def __call__(self, crop: np.ndarray) -> np.ndarray:
         points = self.landmarks(crop)

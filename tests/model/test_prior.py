@@ -142,3 +142,16 @@ def test_the_target_guide_starts_at_zero_and_grafts_onto_a_model_without_it():
         a = plain(photos, prior=inputs, render_set=False)
         b = guided(photos, prior=inputs, render_set=False)
     assert torch.allclose(a.target_depth, b.target_depth, atol=1e-6)
+
+
+def test_lap_eval_gives_a_prior_model_its_photos_landmarks(tmp_path, monkeypatch):
+    from lap_model import evaluate as E
+    from lap_model.data.evalset import write_synthetic_evalset
+
+    root = write_synthetic_evalset(tmp_path, "tiny", SyntheticFaces(seed=0), identities=2,
+                                   photos_per_identity=2, difficulty=0.5)  # fmt: skip
+    model = LAPModel(ModelConfig()).eval()  # untrained: it reproduces whatever prior it is given
+    with_landmarks = E.evaluate(model, root)
+    monkeypatch.setattr(E, "_landmarks", lambda samples: [None] * len(samples))
+    mean_face_only = E.evaluate(model, root)
+    assert with_landmarks.side[0] < 0.9 * mean_face_only.side[0]  # 0.78 against 0.95 when written
