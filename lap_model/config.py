@@ -145,6 +145,10 @@ class PriorConfig:
     # expression and pose-specific shape, which the set's median smooths away): one guide channel
     # of the depth refiners.
     target_guide: bool = False  # tried as a continuation of the shipped run: no gain (docs/training.md)
+    # A pixel-aligned residual: each photo unwrapped into the canonical frame through its own prior
+    # depth and (detached) predicted view, aggregated per pixel, decoded by a small U-Net
+    # (networks.PixelAlignedResidual); it adds to the depth decoder's raw residual.
+    pixel_residual: bool = False
 
 
 @dataclass(frozen=True)
@@ -206,11 +210,13 @@ def from_dict(data: dict, cls=Config):
 def model_config_from_stored(stored: dict) -> ModelConfig:
     """The :class:`ModelConfig` a weights file was written with.  Keys it predates take the values its
     architecture had: no ``prior`` means paper-pure LAP (v0.1.0), and a landmark prior without
-    ``target_guide`` had no guide channel."""
+    ``target_guide`` had no guide channel, and one without ``pixel_residual`` no pixel-aligned residual."""
     data = json.loads(json.dumps(stored))
     data.setdefault("prior", "none")
     if data["prior"] == "landmarks":
-        data.setdefault("landmark_prior", {}).setdefault("target_guide", False)
+        stored_prior = data.setdefault("landmark_prior", {})
+        stored_prior.setdefault("target_guide", False)
+        stored_prior.setdefault("pixel_residual", False)
     return from_dict(data, ModelConfig)
 
 

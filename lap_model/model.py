@@ -21,10 +21,11 @@ from .networks import (
     ConfidenceNet,
     InjectionEncoder,
     MultiLevelEncoder,
+    PixelAlignedResidual,
     VectorEncoder,
     aggregate,
 )
-from .prior import PriorInputs, mean_face_prior  # noqa: F401 (PriorInputs: public here too)
+from .prior import PIXEL_RESIDUAL_INPUTS, PriorInputs, mean_face_prior, pixel_residual_inputs  # noqa: F401
 from .renderer import Renderer
 
 
@@ -110,6 +111,8 @@ class LAPModel(nn.Module):
         self.depth_encoder = MultiLevelEncoder(n.nf, n.zdim, n.agg_channels, cin)
         self.albedo_decoder = CodeDecoder(n.agg_channels, 3, n.nf)
         self.depth_decoder = CodeDecoder(n.agg_channels, 1, n.nf, zero_init=self.uses_prior)
+        if self.uses_prior and cfg.landmark_prior.pixel_residual:
+            self.pixel_residual = PixelAlignedResidual(PIXEL_RESIDUAL_INPUTS, n.nf)
         self.albedo_injection = InjectionEncoder(n.nf, n.zdim)
         self.depth_injection = InjectionEncoder(n.nf, n.zdim)
         self.albedo_refiners = nn.ModuleDict({str(s): AttributeRefiner(3, s, n) for s in n.target_sizes})
@@ -131,6 +134,8 @@ class LAPModel(nn.Module):
             self.depth_decoder,
         ):
             yield from m.parameters()
+        if hasattr(self, "pixel_residual"):
+            yield from self.pixel_residual.parameters()
 
     def personalization_parameters(self):
         for m in (self.albedo_injection, self.depth_injection, self.albedo_refiners, self.depth_refiners):
@@ -169,8 +174,12 @@ class LAPModel(nn.Module):
             return own
         return (prior.view + self.cfg.landmark_prior.view_residual * own).clamp(-1, 1)
 
-    def aggregate(self, photos: torch.Tensor, set_mask: torch.Tensor, prior: PriorInputs | None = None):
-        """(B, N, 3, S, S) -> a_c (B, 3, S, S), d_c (B, S, S), weights_albedo, weights_depth (B, N, c)."""
+    def aggregate(self, photos: torch.Tensor, set_mask: torch.Tensor, prior: PriorInputs | None = None,
+                  views: torch.Tensor | None = None):  # fmt: skip
+        """(B, N, 3, S, S) -> a_c (B, 3, S, S), d_c (B, S, S), weights_albedo, weights_depth (B, N, c).
+
+        ``views`` (B, N, 6), the photos' raw views, feed the pixel-aligned residual (when the model has
+        one; the landmark views when None)."""
         b, n = photos.shape[:2]
         valid = set_mask.flatten()
         flat = self._encoder_input(photos, prior).flatten(0, 1)[valid]  # padding is never encoded
@@ -180,7 +189,12 @@ class LAPModel(nn.Module):
         code_a, weights_a = aggregate(xa.view(b, n, -1), wa.view(b, n, -1), set_mask, mode)
         code_d, weights_d = aggregate(xd.view(b, n, -1), wd.view(b, n, -1), set_mask, mode)
         albedo = torch.tanh(self.albedo_decoder(code_a))
-        depth = self._canonical_depth(self.depth_decoder(code_d)[:, 0], prior)
+        raw_depth = self.depth_decoder(code_d)[:, 0]
+        if prior is not None and hasattr(self, "pixel_residual"):
+            views = prior.view if views is None else views
+            inputs = pixel_residual_inputs(photos, prior, views, self.cfg.renderer)
+            raw_depth = raw_depth + self.pixel_residual(inputs, set_mask)[:, 0]
+        depth = self._canonical_depth(raw_depth, prior)
         return albedo, depth, weights_a, weights_d
 
     def refine_size(self, resolution: int) -> int:
@@ -290,7 +304,7 @@ class LAPModel(nn.Module):
         elif prior is None:
             prior = mean_face_prior(b, n, photos, self.cfg.renderer)
         nets = self._photo_nets(photos, set_mask, prior)
-        albedo_c, depth_c, weights_a, weights_d = self.aggregate(photos, set_mask, prior)
+        albedo_c, depth_c, weights_a, weights_d = self.aggregate(photos, set_mask, prior, nets["view"])
         recon = self._render_set(albedo_c, depth_c, nets, set_mask) if render_set else (None, None, None)
         nets["guide"] = self._target_guide(prior, target_index)
         target_out = self._target(

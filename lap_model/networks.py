@@ -319,3 +319,45 @@ class AttributeRefiner(nn.Module):
 
 def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
+
+
+class PixelAlignedResidual(nn.Module):
+    """A pixel-aligned depth residual on the landmark prior: each photo unwrapped into the canonical
+    frame (``lap_model.renderer.unwrap_photo``), encoded by a small U-Net encoder, aggregated across
+    the set *per pixel* with channel-wise softmax weights (eq. 4 of the paper, at every pixel and
+    scale), and decoded with skip connections.
+
+    inputs (B, N, cin, 64, 64) (padding photos included; ``set_mask`` (B, N) bool drops them).
+    Returns the raw residual (B, 1, 64, 64), zero at initialisation (the last conv is zeroed).
+    """
+
+    def __init__(self, cin: int, nf: int):
+        super().__init__()
+        chans = [nf, nf * 2, nf * 4, nf * 4]  # 64, 32, 16, 8
+        first = nn.Sequential(nn.Conv2d(cin, nf, 3, 1, 1), nn.LeakyReLU(0.2, inplace=True))
+        self.encoders = nn.ModuleList([first] + [_down(a, b) for a, b in zip(chans, chans[1:], strict=False)])
+        self.weights = nn.ModuleList([nn.Conv2d(ch, ch, 1) for ch in chans])
+        self.ups = nn.ModuleList([_up(chans[i + 1], chans[i]) for i in range(3)])
+        self.merges = nn.ModuleList([
+            nn.Sequential(nn.Conv2d(2 * ch, ch, 3, 1, 1), nn.ReLU(inplace=True)) for ch in chans[:3]
+        ])  # fmt: skip
+        self.head = nn.Conv2d(nf, 1, 3, 1, 1)
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+
+    def _aggregate(self, feature: torch.Tensor, weight: nn.Module, b: int, set_mask: torch.Tensor):
+        """(B N, C, H, W) -> (B, C, H, W): the softmax-weighted mean over each set's valid photos."""
+        x = feature.view(b, -1, *feature.shape[1:])
+        logits = weight(feature).view_as(x).masked_fill(~set_mask[:, :, None, None, None], float("-inf"))
+        return (torch.softmax(logits, dim=1) * x).sum(dim=1)
+
+    def forward(self, inputs: torch.Tensor, set_mask: torch.Tensor) -> torch.Tensor:
+        b = inputs.shape[0]
+        x, fused = inputs.flatten(0, 1), []
+        for encoder, weight in zip(self.encoders, self.weights, strict=True):
+            x = encoder(x)
+            fused.append(self._aggregate(x, weight, b, set_mask))
+        y = fused[-1]
+        for i in (2, 1, 0):
+            y = self.merges[i](torch.cat([self.ups[i](y), fused[i]], dim=1))
+        return self.head(y)

@@ -320,3 +320,25 @@ def mean_face_prior(b: int, n: int, like: torch.Tensor, cfg: RendererConfig) -> 
         depth.expand(b, *depth.shape).clone(),
         like.new_zeros(b, n, 6),
     )
+
+
+PIXEL_RESIDUAL_INPUTS = 7  # unwrapped photo (3), its visibility, its own and the set's prior depth, the mask
+
+
+def pixel_residual_inputs(photos: torch.Tensor, prior: PriorInputs, views: torch.Tensor,
+                          cfg: RendererConfig) -> torch.Tensor:  # fmt: skip
+    """(B, N, PIXEL_RESIDUAL_INPUTS, S, S), the input of the model's pixel-aligned residual: each photo
+    (B, N, 3, S, S) unwrapped into the canonical frame through its own prior depth and its raw view
+    (B, N, 6) (detached: the unwrapping is an input, not a path for gradients), its visibility, its
+    own and the set's prior depth (normalised) and the prior's mask."""
+    from .model import normalise_depth
+    from .renderer import unwrap_photo
+
+    b, n, _, s, _ = photos.shape
+    with torch.no_grad():
+        unwrapped, visible = unwrap_photo(photos.flatten(0, 1), prior.photo_depth.flatten(0, 1),
+                                          views.detach().flatten(0, 1), cfg)  # fmt: skip
+    own = normalise_depth(prior.photo_depth, cfg).clamp(-2, 2)
+    aggregated = normalise_depth(prior.depth, cfg).clamp(-2, 2)[:, None].expand(b, n, s, s)
+    maps = [visible.view(b, n, s, s) * 2 - 1, own, aggregated, prior.photo_mask * 2 - 1]
+    return torch.cat([unwrapped.view(b, n, 3, s, s), torch.stack(maps, dim=2)], dim=2)

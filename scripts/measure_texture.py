@@ -15,6 +15,12 @@ when the model changes.  Sections:
   texture made from photos 1..5 (photo 0 left out) against the ground-truth canonical albedo after
   a per-channel gain (PSNR in the face); photo 0 rendered from its own predicted view with that
   texture against photo 0 itself (SSIM in the face).
+* **the Lambertian ceiling** of the same collections, side by side: the same two numbers with the
+  ground truth in place of every prediction (depth, view, light, albedo).  Photos 1..5 de-lit by their
+  true Lambertian shading and unwrapped into the canonical frame through the true depth and view
+  (``lap_model.renderer.unwrap_photo``), averaged where seen; photo 0 rendered from the true albedo,
+  depth, view and light.  What is left is what a Lambertian model cannot explain in these photos
+  (specular highlights, cast shadows, ambient occlusion, tinted light, camera noise, occluders).
 """
 
 from __future__ import annotations
@@ -76,6 +82,87 @@ def synthetic_section(model, count: int, resolution: int) -> dict:
                           interpolation=cv2.INTER_NEAREST) > 0
         heldout_ssim.append(masked_ssim(image, np.clip(truth, 0, 1), mask & covered))
     return {"albedo_psnr": albedo_psnr, "heldout_ssim": heldout_ssim}
+
+
+def ceiling_section(count: int, resolution: int) -> dict:
+    """The synthetic section's two numbers from the ground truth instead of the model (module docstring)."""
+    from lap_model.data.synthetic import SyntheticFaces
+
+    faces = SyntheticFaces()
+    albedo_psnr, heldout_ssim = [], []
+    for k in range(count):
+        coll = faces.render_collection(faces.heldout_index(k), 6, 0.6, rng_or_seed=k)
+        estimate, seen = _true_unwrapped_albedo(coll, range(1, len(coll)))
+        albedo_psnr.append(gain_psnr(estimate, coll.canonical_albedo, coll.canonical_mask & seen))
+        image, covered = _true_lambertian_render(coll, 0)
+        up = lambda x: cv2_resize(x, resolution)  # noqa: E731
+        mask = up((coll.mask[0] & covered).astype(np.float32)) > 0.5
+        heldout_ssim.append(masked_ssim(np.clip(up(image), 0, 1), np.clip(up(coll.images[0]), 0, 1), mask))
+    return {"albedo_psnr": albedo_psnr, "heldout_ssim": heldout_ssim}
+
+
+def cv2_resize(image: np.ndarray, size: int) -> np.ndarray:
+    import cv2
+
+    image = np.ascontiguousarray(image, dtype=np.float32)
+    return cv2.resize(image, (size, size), interpolation=cv2.INTER_CUBIC)
+
+
+def _true_view(coll, i: int):
+    """(raw view (1, 6), renderer config) that make the renderer apply photo i's true pose in degrees
+    and translation (the config's ranges set to 1)."""
+    import dataclasses
+
+    import torch
+
+    from lap_model.config import RendererConfig
+
+    cfg = dataclasses.replace(RendererConfig(), xyz_rotation_range_deg=1.0, xy_translation_range=1.0,
+                              z_translation_range=1.0)  # fmt: skip
+    return torch.tensor([[*coll.poses[i], *coll.translations[i]]], dtype=torch.float32), cfg
+
+
+def _true_shading(coll, i: int) -> np.ndarray:
+    normals = np.nan_to_num(coll.normals[i])
+    cosine = np.maximum(normals @ coll.lights["direction"][i], 0.0)
+    return (coll.lights["ambient"][i] + coll.lights["diffuse"][i] * cosine).astype(np.float32)
+
+
+def _true_depth(coll):
+    import torch
+
+    return torch.from_numpy(np.nan_to_num(coll.canonical_depth, nan=1.05).astype(np.float32))[None]
+
+
+def _true_unwrapped_albedo(coll, photos) -> tuple[np.ndarray, np.ndarray]:
+    """(albedo (S, S, 3), seen (S, S)): the photos de-lit by their true shading, unwrapped and averaged."""
+    import torch
+
+    from lap_model.renderer import unwrap_photo
+
+    total = np.zeros(coll.canonical_albedo.shape, np.float64)
+    count = np.zeros(coll.canonical_albedo.shape[:2], np.float64)
+    for i in photos:
+        delit = coll.images[i] / np.maximum(_true_shading(coll, i), 0.05)[..., None]
+        raw, cfg = _true_view(coll, i)
+        image = torch.from_numpy(np.ascontiguousarray(delit.transpose(2, 0, 1), dtype=np.float32))[None]
+        unwrapped, visible = unwrap_photo(image, _true_depth(coll), raw, cfg)
+        total += unwrapped[0].permute(1, 2, 0).numpy()
+        count += visible[0].numpy()
+    return total / np.maximum(count, 1e-6)[..., None], count > 0
+
+
+def _true_lambertian_render(coll, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """(image (S, S, 3), covered (S, S)): the true albedo on the true depth, seen from photo i's true
+    view and shaded by its true Lambertian light."""
+    import torch
+
+    from lap_model.renderer import warp_canonical
+
+    raw, cfg = _true_view(coll, i)
+    albedo = torch.from_numpy(np.ascontiguousarray(coll.canonical_albedo.transpose(2, 0, 1)))[None]
+    image, covered, _ = warp_canonical(albedo, _true_depth(coll), raw, cfg)
+    return image[0].permute(1, 2, 0).numpy() * _true_shading(coll, i)[..., None], covered[0].numpy()
 
 
 def blender_section(photos: list[tuple[str, str]], samples: int) -> None:
@@ -144,6 +231,10 @@ def main(argv=None) -> None:
           f"{np.mean(syn['albedo_psnr']):.2f} dB (min {np.min(syn['albedo_psnr']):.2f})  target >= 25")
     print(f"  left-out photo rendered from its predicted view: SSIM {np.mean(syn['heldout_ssim']):.3f} "
           f"(min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
+    ceiling = ceiling_section(args.synthetic, 128)
+    print("  the Lambertian ceiling, same collections (ground truth for every prediction):")
+    print(f"    texture PSNR {np.mean(ceiling['albedo_psnr']):.2f} dB, left-out photo SSIM "
+          f"{np.mean(ceiling['heldout_ssim']):.3f}")
 
 
 if __name__ == "__main__":

@@ -54,7 +54,10 @@ def _grow(values: np.ndarray, size: int) -> np.ndarray:
 
 def gains(albedos: list[np.ndarray], weights: list[np.ndarray], reference: int) -> list[np.ndarray]:
     """Per-channel gains bringing each photo's colours onto the reference photo's over the texels both
-    see (``GAIN_RANGE``); 1 where they share none."""
+    see (``GAIN_RANGE``); 1 where they share none.  A global statistic: the sums are taken at a quarter
+    of the size."""
+    albedos = [_shrink(np.ascontiguousarray(a, dtype=np.float32), 4) for a in albedos]
+    weights = [_shrink(np.ascontiguousarray(w, dtype=np.float32), 4) for w in weights]
     ref = albedos[reference].reshape(-1, 3).astype(np.float64)
     ref_w = weights[reference].ravel()
     out = []
@@ -63,7 +66,10 @@ def gains(albedos: list[np.ndarray], weights: list[np.ndarray], reference: int) 
         if i == reference or float(both.sum()) <= 1e-6:
             out.append(np.ones(3, np.float32))
             continue
-        num, den = both @ ref, np.maximum(both @ a.reshape(-1, 3).astype(np.float64), 1e-6)
+        # sums by einsum, not BLAS: on a busy 2-core machine a threaded BLAS call on a few thousand
+        # texels costs tens of milliseconds of spinning
+        num = np.einsum("i,ij->j", both, ref)
+        den = np.maximum(np.einsum("i,ij->j", both, a.reshape(-1, 3).astype(np.float64)), 1e-6)
         out.append(np.clip(num / den, *GAIN_RANGE).astype(np.float32))
     return out
 
@@ -159,8 +165,8 @@ def colour_match(source: np.ndarray, target_sum: np.ndarray, target_weight: np.n
     if float(wt.sum()) <= 1e-6:
         return source
     wt = (wt / np.maximum(tw, 1e-6)).ravel()  # weights of the target's colours, already weighted by tw
-    num = wt @ t.reshape(-1, 3).astype(np.float64)
-    den = np.maximum((wt * tw.ravel()) @ s.reshape(-1, 3).astype(np.float64), 1e-6)
+    num = np.einsum("i,ij->j", wt, t.reshape(-1, 3).astype(np.float64))  # not BLAS: see gains
+    den = np.maximum(np.einsum("i,ij->j", wt * tw.ravel(), s.reshape(-1, 3).astype(np.float64)), 1e-6)
     gain = np.clip(num / den, *GAIN_RANGE)
     return _clip01(cv2.multiply(source, (*gain, 0.0)))
 
@@ -208,7 +214,7 @@ def uv_shift(reference: np.ndarray, ref_weight: np.ndarray, albedo: np.ndarray, 
         both.shape[::-1], cv2.CV_32F)
 
     def prepared(image):
-        lum = image.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+        lum = cv2.cvtColor(np.ascontiguousarray(image, dtype=np.float32), cv2.COLOR_RGB2GRAY)
         lum = lum - float((lum * mask).sum() / max(float(mask.sum()), 1e-6))
         return np.ascontiguousarray(lum * mask, dtype=np.float64)
 

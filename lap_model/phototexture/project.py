@@ -65,9 +65,19 @@ def rotation_translation(view_raw: torch.Tensor, cfg: RendererConfig) -> tuple[n
 
 
 def to_view(points: np.ndarray, rot: np.ndarray, trans: np.ndarray, rot_center: float) -> np.ndarray:
-    """Canonical -> view points, p' = R (p - o) + o + T (renderer.camera.transform_points in numpy)."""
-    o = np.array([0.0, 0.0, rot_center], dtype=np.float32)
-    return (points - o) @ rot.T.astype(np.float32) + o + trans.astype(np.float32)
+    """Canonical -> view points (..., 3), p' = R (p - o) + o + T (renderer.camera.transform_points in numpy).
+
+    One affine ``cv2.transform`` (p' = R p + (o + T - R o)): several times faster than a numpy matmul
+    on the texture's tens of thousands of points."""
+    o = np.array([0.0, 0.0, rot_center])
+    affine = np.concatenate([rot, (o + trans - rot @ o)[:, None]], axis=1)
+    return _transform(points, affine)
+
+
+def _transform(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """(..., 3) points times a (3, 3) or (3, 4) matrix (``cv2.transform``), as (..., 3) float32."""
+    flat = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 1, 3)
+    return cv2.transform(flat, matrix.astype(np.float32)).reshape(points.shape)
 
 
 def project(points_view: np.ndarray, resolution: int, fov_deg: float) -> tuple[np.ndarray, np.ndarray]:
@@ -80,8 +90,12 @@ def project(points_view: np.ndarray, resolution: int, fov_deg: float) -> tuple[n
 def shading_map(normals: np.ndarray, light_raw: torch.Tensor, cfg: RendererConfig) -> np.ndarray:
     """ambient + diffuse * max(0, n . l) of the (T, T, 3) normals under one photo's predicted light."""
     ambient, diffuse, direction = light_from_raw(light_raw.detach().double().reshape(1, 4).cpu(), cfg)
-    cosine = np.maximum(normals @ direction[0].numpy().astype(np.float32), 0.0)
-    return (float(ambient[0, 0]) + float(diffuse[0, 0]) * cosine).astype(np.float32)
+    # ambient + diffuse * (n . l) as one cv2.transform (a BLAS matvec spins on a busy machine)
+    a, d = float(ambient[0, 0]), float(diffuse[0, 0])
+    row = np.append(d * direction[0].numpy(), a)[None]
+    flat = np.ascontiguousarray(normals, dtype=np.float32).reshape(-1, 1, 3)
+    lit = cv2.transform(flat, row.astype(np.float32))
+    return np.maximum(lit.reshape(normals.shape[:-1]), np.float32(a))
 
 
 def _remap(image: np.ndarray, uv: np.ndarray, border=cv2.BORDER_REPLICATE) -> np.ndarray:
@@ -160,7 +174,7 @@ def photo_weight(surface: Surface, rot, trans, cfg: RendererConfig, sigma) -> tu
     grid = surface.points.shape[:2]
     points_view = to_view(surface.points.reshape(-1, 3), rot, trans, cfg.rot_center_depth)
     uv, z = project(points_view, surface.resolution, surface.fov_deg)
-    normals_view = surface.normals.reshape(-1, 3) @ rot.T.astype(np.float32)
+    normals_view = _transform(surface.normals.reshape(-1, 3), rot)
     facing = -np.einsum("ij,ij->i", normals_view, points_view) / np.sqrt(
         np.einsum("ij,ij->i", points_view, points_view))
     cosine = np.maximum(facing, 0.0)
@@ -171,8 +185,10 @@ def photo_weight(surface: Surface, rot, trans, cfg: RendererConfig, sigma) -> tu
         zbuf = zbuffer(*project(splat, surface.resolution, surface.fov_deg), surface.resolution)
     uv = uv.reshape(*grid, 2).astype(np.float32)
     seen = (visibility(zbuf, uv.reshape(-1, 2), z) & (z > 0)).reshape(grid)
-    weight = seen * (cosine**ANGLE_POWER).reshape(grid) * confidence_weight(sigma, uv, surface.resolution)
-    return uv, weight.astype(np.float32)
+    angle = cosine * cosine if ANGLE_POWER == 2.0 else cosine**ANGLE_POWER
+    weight = (angle.reshape(grid) * confidence_weight(sigma, uv, surface.resolution)).astype(np.float32)
+    weight *= seen
+    return uv, weight
 
 
 def photo_geometry(surface: Surface, photo, view_raw, light_raw, sigma, cfg: RendererConfig) -> PhotoGeometry:

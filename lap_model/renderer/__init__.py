@@ -16,7 +16,7 @@ from .camera import (
 from .rasterize import background_depth, grid_faces, rasterize_depth
 from .renderer import Renderer, RenderResult
 from .shading import depth_to_normals, light_from_raw, shade
-from .warp import warp_canonical
+from .warp import unwrap_photo, warp_canonical
 
 __all__ = [
     "Renderer",
@@ -34,5 +34,6 @@ __all__ = [
     "shade",
     "transform_points",
     "view_to_rt",
+    "unwrap_photo",
     "warp_canonical",
 ]

@@ -71,3 +71,33 @@ def warp_canonical(
     recon = F.grid_sample(canon_image, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
     recon = recon * mask.unsqueeze(1).to(recon.dtype)
     return recon, mask, view_depth
+
+
+VISIBILITY_TOLERANCE = 4e-3  # model depth units: a point this far behind the photo's z-buffer is hidden
+
+
+def unwrap_photo(
+    photo: Tensor, canon_depth: Tensor, view: Tensor, cfg: RendererConfig
+) -> tuple[Tensor, Tensor]:
+    """The photo seen in the canonical frame: the inverse of :func:`warp_canonical` (texture unwrapping).
+
+    photo: [B, C, P, P] (any size P: the camera keeps the field of view); canon_depth: [B, S, S];
+    view: [B, 6] raw tanh viewpoint.  Returns (image [B, C, S, S], visible [B, S, S] float in {0, 1}).
+
+    Each canonical pixel's point is moved by the view and projected into the photo, where the photo is
+    sampled (bilinear).  ``visible`` is 1 where the point lands inside the photo and is not behind the
+    surface's own z-buffer there (by more than ``VISIBILITY_TOLERANCE``): the side of the nose turned
+    away, or the cheek behind it, gets 0 and its colour is zeroed.
+    """
+    size = photo.shape[-1]
+    R, T = view_to_rt(view, cfg)
+    points_view = transform_points(depth_to_points(canon_depth, cfg.fov_deg), R, T, cfg.rot_center_depth)
+    zbuffer, _ = rasterize_depth(points_view, cfg.fov_deg, size, background=background_depth(cfg))
+    uv, z = project(points_view, cfg.fov_deg, size)
+    grid = pixels_to_grid_sample_coords(uv, size)
+    seen_depth = F.grid_sample(zbuffer[:, None], grid, mode="bilinear", padding_mode="border",
+                               align_corners=True)[:, 0]  # fmt: skip
+    inside = (grid.abs() <= 1.0).all(dim=-1)
+    visible = (inside & (z <= seen_depth + VISIBILITY_TOLERANCE)).to(photo.dtype)
+    image = F.grid_sample(photo, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+    return image * visible[:, None], visible

@@ -155,3 +155,41 @@ def test_lap_eval_gives_a_prior_model_its_photos_landmarks(tmp_path, monkeypatch
     monkeypatch.setattr(E, "_landmarks", lambda samples: [None] * len(samples))
     mean_face_only = E.evaluate(model, root)
     assert with_landmarks.side[0] < 0.9 * mean_face_only.side[0]  # 0.78 against 0.95 when written
+
+
+def _set_inputs(index: int, photos: int):
+    faces = SyntheticFaces(seed=0)
+    images = faces.render_collection(faces.heldout_index(index), photos, 0.5).images
+    priors = [P.photo_prior(find_landmarks(im)[0], 64, CFG) for im in images]
+    photos_t = torch.from_numpy(images.transpose(0, 3, 1, 2))[None] * 2 - 1
+    return photos_t, P.prior_tensors([P.set_prior(priors, CFG)])
+
+
+def test_the_pixel_aligned_residual_starts_at_zero_and_learns_per_pixel():
+    """Untrained, a model with the pixel-aligned residual reproduces the prior; one gradient step on a
+    per-pixel target moves its residual, pixel by pixel (the unwrapped photo is an input, not a path
+    for gradients into the views)."""
+    torch.manual_seed(0)
+    model = LAPModel(ModelConfig(landmark_prior=PriorConfig(pixel_residual=True)))
+    photos, inputs = _set_inputs(5, 3)
+    out = model.eval()(photos, prior=inputs, render_set=False)
+    expected = apply_border(inputs.depth, CFG)
+    assert torch.allclose(out.canon_depth, expected, atol=1e-6)
+    unwrapped = P.pixel_residual_inputs(photos, inputs, inputs.view, CFG)
+    assert unwrapped.shape == (1, 3, 7, 64, 64)
+    visible = unwrapped[0, :, 3] > 0
+    assert 0.3 < float(visible.float().mean()) < 1.0  # the face is seen; the image corners are not
+    loss = out.canon_depth[:, 20:40, 20:40].mean()
+    loss.backward()
+    assert model.pixel_residual.head.weight.grad.abs().sum() > 0
+    assert model.view_net.net[-1].weight.grad is None or model.view_net.net[-1].weight.grad.abs().sum() == 0
+
+
+def test_a_weight_file_without_the_pixel_residual_loads_as_it_was():
+    from lap_model.config import model_config_from_stored, to_dict
+
+    stored = to_dict(ModelConfig())
+    del stored["landmark_prior"]["pixel_residual"]
+    assert model_config_from_stored(stored).landmark_prior.pixel_residual is False
+    plain = LAPModel(model_config_from_stored(stored))
+    assert not hasattr(plain, "pixel_residual")

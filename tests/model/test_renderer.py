@@ -24,6 +24,7 @@ from lap_model.renderer import (
     rasterize_depth,
     shade,
     transform_points,
+    unwrap_photo,
     view_to_rt,
     warp_canonical,
 )
@@ -465,6 +466,48 @@ def test_gradcheck_warp_wrt_image_depth_and_view():
             lambda i, d, v, size=out_size: warp_canonical(i, d, v, CFG, size)[0],
             (image.requires_grad_(), depth.requires_grad_(), view.requires_grad_()),
         )
+
+
+def test_unwrap_photo_inverts_the_warp_where_the_face_is_seen():
+    """A canonical image warped into a turned view and unwrapped back is the same image where seen;
+    the side turned away is marked unseen and zeroed."""
+    y, x = torch.meshgrid(torch.linspace(-1, 1, 32), torch.linspace(-1, 1, 32), indexing="ij")
+    image = torch.stack([0.5 + 0.4 * torch.sin(3 * x), 0.5 + 0.4 * torch.cos(2 * y), 0.5 + 0.3 * x * y])[None]
+    depth = 1.0 - 0.08 * torch.exp(-(x**2 + y**2) * 2.0)[None]
+    for yaw in (0.0, 25.0, 45.0):
+        view = raw_view(pitch=5.0, yaw=yaw, roll=3.0, tx=0.01, ty=-0.01)
+        photo, _, _ = warp_canonical(image, depth, view, CFG)
+        back, visible = unwrap_photo(photo, depth, view, CFG)
+        seen = visible[0] > 0
+        inner = (x.abs() < 0.7) & (y.abs() < 0.7)
+        assert float(seen[inner].float().mean()) > (0.99 if yaw == 0 else 0.6)
+        error = (back - image).abs().amax(1)[0]
+        assert float(error[seen & inner].median()) < 0.01
+        assert float(back[0][:, ~seen].abs().sum()) == 0.0
+    # turned 45 deg, a steep bump hides part of the far side: unseen there
+    assert float(visible[0][:, :8].mean()) < float(visible[0][:, -8:].mean())
+
+
+def test_unwrap_photo_shapes_and_photo_size():
+    """Any photo size: the camera keeps the field of view, so a 2x photo unwraps to the same image."""
+    depth = smooth_depth(16)
+    view = raw_view(pitch=3.0, yaw=-12.0)
+    photo = torch.rand(2, 3, 16, 16)
+    big = F.interpolate(photo, size=(32, 32), mode="bilinear", align_corners=True)
+    small_out, small_vis = unwrap_photo(photo, depth.expand(2, 16, 16), view.expand(2, 6), CFG)
+    big_out, big_vis = unwrap_photo(big, depth.expand(2, 16, 16), view.expand(2, 6), CFG)
+    assert small_out.shape == (2, 3, 16, 16) and small_vis.shape == (2, 16, 16)
+    both = (small_vis > 0) & (big_vis > 0)
+    assert float(both.float().mean()) > 0.7
+    assert float((small_out - big_out).abs().amax(1)[both].median()) < 0.15
+
+
+def test_gradcheck_unwrap_wrt_photo():
+    gen = torch.Generator().manual_seed(3)
+    depth = smooth_depth(6, dtype=torch.float64)
+    photo = torch.rand(1, 2, 6, 6, generator=gen, dtype=torch.float64, requires_grad=True)
+    view = raw_view(pitch=3.0, yaw=9.0, dtype=torch.float64)
+    assert torch.autograd.gradcheck(lambda p: unwrap_photo(p, depth, view, CFG)[0], (photo,))
 
 
 def test_render_backward_reaches_every_input():
