@@ -144,6 +144,9 @@ def main(argv=None) -> int:
         "at 1, 2, 4 and 6 photos and LAP without the prior (lap_model/compare.py)",
     )
     p.add_argument("--checkpoint", default=None, help="score a training checkpoint instead of --weights")
+    p.add_argument("--extra", action="append", default=[], metavar="MODEL",
+                   help="with --compare: one more row at one photo, a registered model id or a weights file "
+                   "(repeatable)")  # fmt: skip
     args = p.parse_args(argv)
     if args.compare:
         return _compare_main(args)
@@ -172,6 +175,15 @@ def main(argv=None) -> int:
     return 0
 
 
+def _row_model(name: str):
+    """A registered model id, else a weights file."""
+    from .compare import load_row_model
+    from .weights import REGISTRY_PATH, _read_registry
+
+    known = _read_registry(REGISTRY_PATH, must_exist=False)
+    return load_row_model(registered=name) if name in known else load_row_model(weights=name)
+
+
 def _compare_main(args) -> int:
     from .compare import format_table, load_row_model, run_comparison
     from .errors import LapError
@@ -179,7 +191,9 @@ def _compare_main(args) -> int:
     try:
         ours = load_row_model(args.weights, args.checkpoint)
         baseline = load_row_model(registered="lap-noprior")
-        table, count = run_comparison(args.dataset, ours, baseline, max_identities=args.max_identities)
+        extra = [(f"{name}, 1 photo", _row_model(name)) for name in args.extra]
+        table, count = run_comparison(args.dataset, ours, baseline, extra=extra,
+                                      max_identities=args.max_identities)  # fmt: skip
     except (LapError, ValueError) as exc:
         print(f"lap-eval: {exc}", file=sys.stderr)
         return 2

@@ -246,3 +246,23 @@ def view_depth_supervision(out, gt_view_depth: torch.Tensor, fov_deg: float):
     cos = (n_pred * n_gt).sum(-1)
     normal = ((1 - cos) * mask).flatten(1).sum(1) / count
     return si.mean() / 1e-2, normal.mean()
+
+
+VIEW_ANGLE_UNIT_DEG = 10.0  # view_supervision counts an angle error in tens of degrees
+VIEW_SHIFT_UNIT = 0.01  # and a shift in hundredths of the model's units (about 1 % of the frame)
+
+
+def view_supervision(out, poses: torch.Tensor, translations: torch.Tensor, set_mask: torch.Tensor,
+                     rotation_range_deg: float, xy_range: float) -> torch.Tensor:  # fmt: skip
+    """Documented deviation (docs/training.md): every photo's predicted view against its true pose.
+
+    poses (B, N, 3) degrees (pitch, yaw, roll), translations (B, N, 3) (z unused: the model has no z
+    translation), set_mask (B, N).  Returns the mean over valid photos of the mean absolute angle error
+    in ``VIEW_ANGLE_UNIT_DEG`` plus the mean absolute x, y shift error in ``VIEW_SHIFT_UNIT``.
+    """
+    angles = out.view[..., :3] * rotation_range_deg
+    shift = out.view[..., 3:5] * xy_range
+    angle_error = (angles - poses).abs().mean(-1) / VIEW_ANGLE_UNIT_DEG
+    shift_error = (shift - translations[..., :2]).abs().mean(-1) / VIEW_SHIFT_UNIT
+    valid = set_mask.to(angles.dtype)
+    return ((angle_error + shift_error) * valid).sum() / valid.sum().clamp_min(1)

@@ -13,7 +13,13 @@ import math
 import torch
 
 from ..config import Config, ModelConfig, StageConfig
-from ..losses import aggregation_loss, depth_supervision, personalization_loss, view_depth_supervision
+from ..losses import (
+    aggregation_loss,
+    depth_supervision,
+    personalization_loss,
+    view_depth_supervision,
+    view_supervision,
+)
 
 
 def stage_difficulty(stage: StageConfig, step: int, curriculum: bool) -> float:
@@ -112,6 +118,11 @@ def _supervision(total, out, batch: dict, model_cfg: ModelConfig, ds_weight: flo
         si, normal = view_depth_supervision(out, batch["depth_view"][:, 0], r.fov_deg)
         total = total + lcfg.view_depth_supervision * si + lcfg.view_normal_supervision * normal
         logs["view_si"], logs["view_normal"] = float(si.detach()), float(normal.detach())
+    if lcfg.view_supervision and "poses" in batch:
+        pose = view_supervision(out, batch["poses"], batch["translations"], batch["set_mask"],
+                                r.xyz_rotation_range_deg, r.xy_translation_range)  # fmt: skip
+        total = total + lcfg.view_supervision * pose
+        logs["view_pose"] = float(pose.detach())
     return total
 
 

@@ -79,3 +79,25 @@ def test_structural_term_is_calibrated_like_unsup3d():
     err = torch.nn.functional.avg_pool2d(dssim_map(b, a), 4)
     expected = (err / (2 * 0.25 + cfg.eps) + math.log(0.5 + cfg.eps)).mean()
     assert abs(float(structural_term(b, a, sigma, valid, cfg)) - float(expected)) < 1e-6
+
+
+def test_view_supervision_is_zero_at_the_true_pose_and_ignores_padding():
+    from types import SimpleNamespace
+
+    from lap_model.losses import view_supervision
+
+    poses = torch.tensor([[[5.0, -20.0, 2.0], [0.0, 30.0, -4.0]]])
+    shifts = torch.tensor([[[0.01, -0.02, 0.03], [0.0, 0.0, 0.0]]])
+    raw = torch.cat([poses / 60.0, shifts[..., :2] / 0.1, torch.zeros(1, 2, 1)], -1)
+    mask = torch.tensor([[True, False]])
+    exact = view_supervision(SimpleNamespace(view=raw), poses, shifts, mask, 60.0, 0.1)
+    assert float(exact) < 1e-6
+    wrong = raw.clone()
+    wrong[0, 1] += 0.5  # the padded photo: not counted
+    assert float(view_supervision(SimpleNamespace(view=wrong), poses, shifts, mask, 60.0, 0.1)) < 1e-6
+    wrong[0, 0, 1] += 10.0 / 60.0  # yaw off by 10 deg: one angle of three, in tens of degrees
+    wrong[0, 0, 3] += 0.01 / 0.1  # x off by 0.01: one shift of two, in hundredths
+    value = view_supervision(SimpleNamespace(view=wrong.requires_grad_()), poses, shifts, mask, 60.0, 0.1)
+    assert math.isclose(float(value), 1.0 / 3.0 + 1.0 / 2.0, rel_tol=1e-5)
+    value.backward()
+    assert wrong.grad[0, 0].abs().sum() > 0 and wrong.grad[0, 1].abs().sum() == 0

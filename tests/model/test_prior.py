@@ -193,3 +193,21 @@ def test_a_weight_file_without_the_pixel_residual_loads_as_it_was():
     assert model_config_from_stored(stored).landmark_prior.pixel_residual is False
     plain = LAPModel(model_config_from_stored(stored))
     assert not hasattr(plain, "pixel_residual")
+
+
+def test_lap_eval_compare_scores_every_row_on_the_same_targets_with_extra_rows(tmp_path, capsys):
+    import json
+
+    from lap_model import evaluate as E
+    from lap_model.data.evalset import write_synthetic_evalset
+
+    root = write_synthetic_evalset(tmp_path, "tiny", SyntheticFaces(seed=0), identities=1,
+                                   photos_per_identity=2, difficulty=0.5)  # fmt: skip
+    out = tmp_path / "table.json"
+    assert E.main([str(root), "--compare", "--extra", "lap-noprior", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    names = [r["name"] for r in rows]
+    assert names[0] == "MediaPipe face mesh alone" and names[-1] == "lap-noprior, 1 photo"
+    assert len({r["count"] for r in rows}) == 1 and rows[0]["count"] == 2
+    assert all(0.0 < r["side_x1e2"][0] < 5.0 and 0.0 < r["coverage"] <= 1.0 for r in rows)
+    assert "| lap-noprior, 1 photo |" in capsys.readouterr().out
