@@ -151,7 +151,7 @@ class PriorConfig:
     # A pixel-aligned residual: each photo unwrapped into the canonical frame through its own prior
     # depth and (detached) predicted view, aggregated per pixel, decoded by a small U-Net
     # (networks.PixelAlignedResidual); it adds to the depth decoder's raw residual.
-    pixel_residual: bool = False
+    pixel_residual: bool = True  # the shipped model's since 0.3 (docs/model.md); False: 0.2's architecture
 
 
 @dataclass(frozen=True)

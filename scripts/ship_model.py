@@ -2,6 +2,10 @@
 version, the training recipe and a sha256, recorded in the weights registry.
 
     python scripts/ship_model.py runs/ship --overwrite
+    python scripts/ship_model.py runs/c --after runs/a --after runs/b --overwrite   # c grafted from b from a
+
+``--after``: the runs this one continues (``scripts/graft_run.py``), oldest first; their recipes go
+into the file's ``lineage`` and their steps and minutes into the totals.
 
 Float16 halves the file (about 19 MB for the default width); `load_model` casts back to float32.
 """
@@ -47,6 +51,15 @@ def keep_refiners(state: dict, config: dict, sizes: list[int]) -> tuple[dict, di
     return {k: v for k, v in state.items() if not k.startswith(prefixes)}, config
 
 
+def lineage_entry(run: Path) -> dict:
+    """An earlier run's recipe (its train config and where its checkpoint stopped)."""
+    _, _, progress, meta = CheckpointIO.load(run / CHECKPOINT_NAME)
+    config = json.loads(meta["config"])
+    return {"run": run.name, "run_config": config["train"], "loss": config["model"]["loss"],
+            "landmark_prior": config["model"].get("landmark_prior"), "progress": progress.__dict__,
+            "train_minutes": round(progress.seconds / 60, 1)}  # fmt: skip
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run", help="a lap-train run folder")
@@ -59,6 +72,8 @@ def main() -> int:
         "--target-sizes", default=None,
         help="keep only these attribute refiners (e.g. 64): sizes above serve by upsampling the largest",
     )  # fmt: skip
+    p.add_argument("--after", action="append", default=[], metavar="RUN",
+                   help="a run this one was grafted from, oldest first (repeatable)")  # fmt: skip
     args = p.parse_args()
     args.hardware = args.hardware or describe_hardware()
     run = Path(args.run)
@@ -76,15 +91,19 @@ def main() -> int:
         "data": "synthetic collections from lap_model.data.synthetic (MediaPipe canonical mesh, Apache-2.0; "
         "procedural albedo); no real photos, no BFM",
         "stored_dtype": "float16",
+        "lineage": [lineage_entry(Path(r)) for r in args.after],
     }
+    steps = progress.global_step + sum(e["progress"]["global_step"] for e in recipe["lineage"])
+    earlier = sum(e["train_minutes"] for e in recipe["lineage"])
+    recipe["total_minutes"] = round(recipe["train_minutes"] + earlier, 1)
     sha = save_model_file(
         args.out, half, config["model"], recipe=recipe, model_id=DEFAULT_MODEL_ID, overwrite=args.overwrite
     )
     entry = register_model(
         DEFAULT_MODEL_ID,
         args.out,
-        f"LAP Face default (nf={config['model']['network']['nf']}), {progress.global_step} steps, "
-        f"{recipe['train_minutes']} min on {args.hardware}",
+        f"LAP Face default (nf={config['model']['network']['nf']}), {steps} steps, "
+        f"{recipe['total_minutes']} min on {args.hardware}",
     )
     size = Path(args.out).stat().st_size / 2**20
     print(f"shipped {args.out} ({size:.1f} MiB, sha256 {sha[:16]}...) as {entry.model_id}")

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+import lap_model
+
 ROOT = Path(__file__).resolve().parents[2]
 spec = importlib.util.spec_from_file_location("build_extension", ROOT / "scripts" / "build_extension.py")
 build_extension = importlib.util.module_from_spec(spec)
@@ -47,7 +49,8 @@ def test_zip_layout_and_manifest(package):
         wheel_bytes = zf.read(wheel_name)
     assert {"blender_manifest.toml", "__init__.py", "panels.py", "operators/reconstruct.py"} <= names
     assert not any("__pycache__" in n for n in names)
-    assert manifest["id"] == "lap_face" and manifest["version"] == "0.2.0" and manifest["type"] == "add-on"
+    assert manifest["id"] == "lap_face" and manifest["type"] == "add-on"
+    assert manifest["version"] == lap_model.__version__
     assert manifest["schema_version"] == "1.0.0" and manifest["blender_version_min"] == "4.2.0"
     assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
     assert set(manifest["permissions"]) == {"files"}  # no network

@@ -16,6 +16,7 @@ from matplotlib import cbook
 from safetensors.torch import save_file
 from skimage import data
 
+import lap_model
 from lap_model.config import ModelConfig, NetworkConfig, to_dict
 from lap_model.errors import CancelledError, ConfigError, NoFaceError, WeightsError
 from lap_model.model import LAPModel
@@ -53,7 +54,7 @@ def astronaut_rec(model):
 
 
 def test_load_model_reports_id_and_version(model, weights_file):
-    assert model.model_id == "test-small" and model.version.startswith("0.2.0+")
+    assert model.model_id == "test-small" and model.version.startswith(f"{lap_model.__version__}+")
     assert model.config == SMALL and not model.model.training and model.path == str(weights_file)
 
 
