@@ -145,8 +145,8 @@ def main(argv=None) -> int:
     )
     p.add_argument("--checkpoint", default=None, help="score a training checkpoint instead of --weights")
     p.add_argument("--extra", action="append", default=[], metavar="MODEL",
-                   help="with --compare: one more row at one photo, a registered model id or a weights file "
-                   "(repeatable)")  # fmt: skip
+                   help="with --compare: one more row at one photo, a registered model id, a training "
+                   "checkpoint or a weights file (repeatable)")  # fmt: skip
     args = p.parse_args(argv)
     if args.compare:
         return _compare_main(args)
@@ -176,12 +176,17 @@ def main(argv=None) -> int:
 
 
 def _row_model(name: str):
-    """A registered model id, else a weights file."""
+    """A registered model id, a training checkpoint (``.../checkpoint.safetensors``, as lap-train
+    writes it), else a weights file."""
     from .compare import load_row_model
+    from .train import CHECKPOINT_NAME
     from .weights import REGISTRY_PATH, _read_registry
 
-    known = _read_registry(REGISTRY_PATH, must_exist=False)
-    return load_row_model(registered=name) if name in known else load_row_model(weights=name)
+    if name in _read_registry(REGISTRY_PATH, must_exist=False):
+        return load_row_model(registered=name)
+    if Path(name).name == CHECKPOINT_NAME:
+        return load_row_model(checkpoint=name)
+    return load_row_model(weights=name)
 
 
 def _compare_main(args) -> int:
