@@ -8,7 +8,8 @@ Per photo (the two sample photos and rolled copies of them, 6 photos), the media
   landmark prior of the photo (canonical depth, mask, pose);
 - photo -> mesh arrays at 128 px with the shipped model: load, find, crop, prior, networks, mesh
   (``texture="model"``: the photo texture is issue 10's own budget, measured by bench_texture.py),
-  and the same with the photo texture.
+  and the same with the photo texture; beside it, the same mesh path with v0.2.0's model
+  (``lap-prior-0.2.0``, no pixel-aligned residual), the cost of the residual.
 Targets (issue 9): detection + landmarks + prior <= 25 ms per photo; photo -> mesh arrays <= 0.12 s.
 """
 
@@ -82,14 +83,18 @@ def main(argv=None) -> int:
     haar = [_median_ms(lambda im=im: detect_faces(im), args.repeats) for im in photos]
     ours = [_median_ms(lambda im=im: _landmarks_and_prior(im), args.repeats) for im in photos]
     landmarks_only = [_median_ms(lambda im=im: find_landmarks(im), args.repeats) for im in photos]
-    model = load_model()
+    from lap_model.weights import registry_entry
 
-    def to_mesh(image, texture):
-        rec = reconstruct([image], resolution=128, model=model, texture=texture)
+    model = load_model()
+    before = load_model(str(registry_entry("lap-prior-0.2.0").path))  # the baseline: no pixel residual
+
+    def to_mesh(image, texture, which=model):
+        rec = reconstruct([image], resolution=128, model=which, texture=texture)
         return face_mesh(rec.depth, rec.fov_deg, rec.face_mask)
 
-    to_mesh(photos[0], "model")
+    to_mesh(photos[0], "model"), to_mesh(photos[0], "model", before)
     mesh_ms = [_median_ms(lambda im=im: to_mesh(im, "model"), args.repeats) for im in photos]
+    before_ms = [_median_ms(lambda im=im: to_mesh(im, "model", before), args.repeats) for im in photos]
     asset_ms = [_median_ms(lambda im=im: to_mesh(im, "photos"), max(1, args.repeats // 2)) for im in photos]
     print(f"threads={args.threads}, {len(photos)} photos (2 samples + rolled copies), "
           f"median of {args.repeats}")
@@ -100,6 +105,7 @@ def main(argv=None) -> int:
         ("MediaPipe detection + landmarks", landmarks_only, ""),
         ("MediaPipe detection + landmarks + crop + prior", ours, "<= 25"),
         ("photo -> mesh arrays at 128 px (network albedo)", mesh_ms, "<= 120"),
+        ("the same with v0.2.0's model (lap-prior-0.2.0, no pixel residual)", before_ms, ""),
         ("photo -> mesh arrays at 128 px + photo texture 512", asset_ms, ""),
     ]
     for name, values, target in rows:

@@ -14,7 +14,8 @@ when the model changes.  Sections:
 * **held-out synthetic collections** (``lap_model.data.synthetic``, difficulty 0.6, 6 photos): the
   texture made from photos 1..5 (photo 0 left out) against the ground-truth canonical albedo after
   a per-channel gain (PSNR in the face); photo 0 rendered from its own predicted view with that
-  texture against photo 0 itself (SSIM in the face).
+  texture against photo 0 itself (SSIM in the face), and the same render with the true albedo and
+  light on the predicted depth and view (what the predicted geometry alone allows).
 * **the Lambertian ceiling** of the same collections, side by side: the same two numbers with the
   ground truth in place of every prediction (depth, view, light, albedo).  Photos 1..5 de-lit by their
   true Lambertian shading and unwrapped into the canonical frame through the true depth and view
@@ -66,7 +67,7 @@ def synthetic_section(model, count: int, resolution: int) -> dict:
     from lap_model.reconstruct import reconstruct
 
     faces = SyntheticFaces()
-    albedo_psnr, heldout_ssim = [], []
+    albedo_psnr, heldout_ssim, geometry_only = [], [], []
     for k in range(count):
         coll = faces.render_collection(faces.heldout_index(k), 6, 0.6, rng_or_seed=k)
         photos = [np.ascontiguousarray(img) for img in coll.images]
@@ -81,7 +82,20 @@ def synthetic_section(model, count: int, resolution: int) -> dict:
         mask = cv2.resize(coll.mask[0].astype(np.uint8), (resolution, resolution),
                           interpolation=cv2.INTER_NEAREST) > 0
         heldout_ssim.append(masked_ssim(image, np.clip(truth, 0, 1), mask & covered))
-    return {"albedo_psnr": albedo_psnr, "heldout_ssim": heldout_ssim}
+        size = rec.texture.shape[:2][::-1]
+        true_albedo = cv2.resize(coll.canonical_albedo, size, interpolation=cv2.INTER_CUBIC)
+        image, covered = render_photo(true_albedo, rec.texture_normal, rec.depth, rec.face_mask,
+                                      _true_light(coll, 0), rec.views[0], rec.fov_deg, rec.rot_center_depth)
+        geometry_only.append(masked_ssim(image, np.clip(truth, 0, 1), mask & covered))
+    return {"albedo_psnr": albedo_psnr, "heldout_ssim": heldout_ssim, "geometry_only": geometry_only}
+
+
+def _true_light(coll, i: int):
+    from lap_model.results import Light
+
+    lights = coll.lights
+    direction = tuple(lights["direction"][i].tolist())
+    return Light(float(lights["ambient"][i]), float(lights["diffuse"][i]), direction)
 
 
 def ceiling_section(count: int, resolution: int) -> dict:
@@ -231,6 +245,8 @@ def main(argv=None) -> None:
           f"{np.mean(syn['albedo_psnr']):.2f} dB (min {np.min(syn['albedo_psnr']):.2f})  target >= 25")
     print(f"  left-out photo rendered from its predicted view: SSIM {np.mean(syn['heldout_ssim']):.3f} "
           f"(min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
+    print(f"  the same render with the true albedo and light on the predicted depth and view: SSIM "
+          f"{np.mean(syn['geometry_only']):.3f}")
     ceiling = ceiling_section(args.synthetic, 128)
     print("  the Lambertian ceiling, same collections (ground truth for every prediction):")
     print(f"    texture PSNR {np.mean(ceiling['albedo_psnr']):.2f} dB, left-out photo SSIM "
