@@ -163,8 +163,12 @@ def train(
     max_seconds: float | None = None,
     source=None,
     quiet: bool = False,
+    stop_at_step: int | None = None,
 ) -> Progress:
-    """Run (or resume) the stages of ``cfg.train`` into ``out_dir``.  Returns the final progress."""
+    """Run (or resume) the stages of ``cfg.train`` into ``out_dir``.  Returns the final progress.
+
+    ``max_seconds`` and ``stop_at_step`` (a global step) stop early with a checkpoint: a recipe that
+    grafts onto a run stopped part-way through its stages can name the step it stopped at."""
     run = _Run(cfg, Path(out_dir), device, source, quiet)
     progress = run.progress
     while progress.stage < len(cfg.train.stages):
@@ -173,6 +177,8 @@ def train(
         run.bar.start(stage, progress)
         while progress.step < stage.steps:
             if max_seconds is not None and time.time() - run.started > max_seconds:
+                return run.finish(optimizer)
+            if stop_at_step is not None and progress.global_step >= stop_at_step:
                 return run.finish(optimizer)
             run.step(net, optimizer, stage)
         progress.stage += 1
@@ -201,6 +207,7 @@ def main(argv=None) -> int:
         "--device", default="cpu", help="cpu or cuda[:N]; under torchrun each rank takes its own GPU"
     )
     p.add_argument("--max-minutes", type=float, default=None, help="stop (with a checkpoint) after this long")
+    p.add_argument("--stop-at-step", type=int, default=None, help="stop (with a checkpoint) at this step")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     try:
@@ -214,6 +221,7 @@ def main(argv=None) -> int:
             device=device,
             max_seconds=None if args.max_minutes is None else args.max_minutes * 60,
             quiet=args.quiet,
+            stop_at_step=args.stop_at_step,
         )
     except LapError as exc:
         print(f"lap-train: {exc}", file=sys.stderr)

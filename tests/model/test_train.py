@@ -72,6 +72,18 @@ def test_resume_continues_from_the_checkpoint(tmp_path):
     assert p.global_step == 4 and p.stage == 3
 
 
+def test_stop_at_step_leaves_a_checkpoint_at_that_step(tmp_path):
+    from lap_model.training.loop import main
+
+    config = tmp_path / "tiny.json"
+    config.write_text(json.dumps(TINY))
+    args = ["--config", str(config), "--out", str(tmp_path / "run"), "--stop-at-step", "3", "--quiet"]
+    assert main(args) == 0
+    _, _, progress, _ = CheckpointIO.load(tmp_path / "run" / CHECKPOINT_NAME)
+    assert progress.global_step == 3 and progress.stage == 2  # two aggregate steps, one personalize
+    assert train(tiny_cfg(), tmp_path / "run", quiet=True).global_step == 4  # and it resumes from there
+
+
 def test_torchrun_with_two_gloo_processes(tmp_path):
     config = tmp_path / "tiny.json"
     data = json.loads(json.dumps(TINY))
