@@ -50,13 +50,16 @@ def _view(raw: torch.Tensor, config: ModelConfig) -> View:
 
 def _face_masks(out, resolution: int, config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
     """The canonical face prior at R, and the same region seen from the target's predicted view."""
-    from ..renderer import warp_canonical
+    from ..renderer import view_to_rt
+    from ..renderer.warp import sample_canonical
     from .face_region import canonical_face_mask
 
     canonical = canonical_face_mask(resolution)
     prior = torch.from_numpy(canonical.astype(np.float32))[None, None].to(out.target_depth)
-    with torch.no_grad():
-        warped, _, _ = warp_canonical(prior, out.target_depth[:1], out.target_view[:1], config.renderer)
+    with torch.no_grad():  # the target's render already z-buffered this depth from this view
+        rotation, translation = view_to_rt(out.target_view[:1], config.renderer)
+        warped, _ = sample_canonical(prior, out.target_view_depth[:1], out.target_mask[:1], rotation,
+                                     translation, config.renderer)  # fmt: skip
     return canonical.copy(), _numpy(warped[0, 0]) > 0.5
 
 

@@ -62,6 +62,19 @@ def warp_canonical(
     view_depth, hit = rasterize_depth(points_view, cfg.fov_deg, out_size, background=background_depth(cfg))
     view_depth = clamp_view_depth(view_depth, cfg)
 
+    recon, mask = sample_canonical(canon_image, view_depth, hit, R, T, cfg)
+    return recon, mask, view_depth
+
+
+def sample_canonical(
+    canon_image: Tensor, view_depth: Tensor, hit: Tensor, R: Tensor, T: Tensor, cfg: RendererConfig
+) -> tuple[Tensor, Tensor]:
+    """The second half of :func:`warp_canonical`: a canonical image [B, C, H, W] sampled at the photo
+    pixels of an already rasterised ``view_depth`` [B, So, So] (clamped) with its coverage ``hit``.
+
+    Another canonical map seen through the same depth and view (the face region, after the render)
+    needs no second z-buffer.  Returns (image [B, C, So, So], mask [B, So, So] bool)."""
+    height = canon_image.shape[-2]
     uv, _ = canonical_sampling_grid(view_depth, R, T, cfg, height)
     lo, hi = -INSIDE_TOLERANCE_PX, height - 1 + INSIDE_TOLERANCE_PX
     inside = ((uv >= lo) & (uv <= hi)).all(dim=-1)
@@ -69,8 +82,7 @@ def warp_canonical(
     # Clamping keeps in-tolerance border samples from blending with grid_sample's zero padding.
     grid = pixels_to_grid_sample_coords(uv, height).clamp(-1.0, 1.0)
     recon = F.grid_sample(canon_image, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
-    recon = recon * mask.unsqueeze(1).to(recon.dtype)
-    return recon, mask, view_depth
+    return recon * mask.unsqueeze(1).to(recon.dtype), mask
 
 
 VISIBILITY_TOLERANCE = 4e-3  # model depth units: a point this far behind the photo's z-buffer is hidden
