@@ -578,3 +578,19 @@ def test_cuda_matches_cpu():
 def test_view_angles_are_degrees_times_range():
     R, _ = view_to_rt(raw_view(yaw=30.0), CFG)
     assert math.isclose(float(R[0, 0, 2]), math.sin(math.radians(30.0)), abs_tol=1e-6)
+
+
+def test_sample_canonical_on_a_renders_view_depth_equals_a_second_warp():
+    """The face region after the render (inference.conversion) reuses the render's z-buffer: another
+    canonical map sampled through its view depth and coverage is what a second warp would give."""
+    from lap_model.renderer.warp import sample_canonical
+
+    depth = smooth_depth(24)
+    view = raw_view(pitch=6.0, yaw=-18.0, roll=4.0, tx=0.01)
+    other = torch.rand(1, 1, 24, 24)
+    result = Renderer(CFG).render(torch.zeros(1, 3, 24, 24), depth, torch.zeros(1, 4), view, 32)
+    rotation, translation = view_to_rt(view, CFG)
+    sampled, mask = sample_canonical(other, result.view_depth, result.mask, rotation, translation, CFG)
+    warped, warped_mask, _ = warp_canonical(other, depth, view, CFG, 32)
+    assert torch.equal(mask, warped_mask) and torch.allclose(sampled, warped)
+    assert float(mask.float().mean()) > 0.5
