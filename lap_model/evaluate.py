@@ -180,9 +180,9 @@ def _row_model(name: str):
     writes it), else a weights file."""
     from .compare import load_row_model
     from .train import CHECKPOINT_NAME
-    from .weights import REGISTRY_PATH, _read_registry
+    from .weights import registered_ids
 
-    if name in _read_registry(REGISTRY_PATH, must_exist=False):
+    if name in registered_ids():
         return load_row_model(registered=name)
     if Path(name).name == CHECKPOINT_NAME:
         return load_row_model(checkpoint=name)

@@ -366,13 +366,15 @@ def register_model(
             f"register it under its own id or re-export it"
         )
     data = _read_registry(registry_path, must_exist=False)
-    data[model_id] = {
-        "file": _registry_file_name(registry_path, path),
-        "sha256": meta.file_sha256,
-        "description": str(description),
-    }
+    file_name = _registry_file_name(registry_path, path)
+    data[model_id] = {"file": file_name, "sha256": meta.file_sha256, "description": str(description)}
     _write_registry(registry_path, data)
     return registry_entry(model_id, registry_path)
+
+
+def registered_ids(registry_path: str | os.PathLike = REGISTRY_PATH) -> list[str]:
+    """The model ids in the registry (none if it does not exist)."""
+    return sorted(_read_registry(Path(registry_path), must_exist=False))
 
 
 def registry_entry(model_id: str, registry_path: str | os.PathLike = REGISTRY_PATH) -> RegistryEntry:

@@ -229,7 +229,13 @@ def main(argv=None) -> None:
     parser.add_argument("--synthetic", type=int, default=10, help="held-out synthetic collections")
     parser.add_argument("--samples", type=int, default=64, help="Cycles samples per pixel")
     parser.add_argument("--skip-blender", action="store_true")
+    parser.add_argument("--geometry-factor", type=int, default=None,
+                        help="the photo texture's geometry grid, times the crop's (default: the package's)")
     args = parser.parse_args(argv)
+    if args.geometry_factor is not None:
+        from lap_model import phototexture
+
+        phototexture.GEOMETRY_FACTOR = args.geometry_factor
     import torch
 
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "2")))

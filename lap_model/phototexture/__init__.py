@@ -36,8 +36,8 @@ DEFAULT_TEXTURE_SIZE = 512
 MAX_TEXTURE_SIZE = 2048
 TARGET_BOOST = 4.0  # the target photo's weight factor: the asset should look most like the target
 SPLAT_FACTOR = 2  # the z-buffer is splatted from surface points on a grid this many times the depth's
-GEOMETRY_FACTOR = 1  # the geometry grid is at most this many times the depth's resolution (2: 1.7x slower
-# for six photos, and no better: 22.97 against 23.21 dB, SSIM 0.640 against 0.669 on 6 held-out sets)
+GEOMETRY_FACTOR = 1  # the geometry grid is at most this many times the depth's resolution (2, as in 0.2,
+# is slower and about as good: benchmarks/bench_texture.py and scripts/measure_texture.py --geometry-factor)
 REGION_MARGIN = 0.06  # the photo-textured region: the face oval grown by this fraction of the frame
 
 

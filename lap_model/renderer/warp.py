@@ -19,6 +19,12 @@ from .rasterize import background_depth, rasterize_depth
 INSIDE_TOLERANCE_PX = 1e-2  # canonical grid border pixels land on its edge up to rounding; keep them
 
 
+def _points_in_view(canon_depth: Tensor, view: Tensor, cfg: RendererConfig) -> tuple[Tensor, Tensor, Tensor]:
+    """(R [B, 3, 3], T [B, 3], the canonical depth's points moved into the view [B, H, W, 3])."""
+    R, T = view_to_rt(view, cfg)
+    return R, T, transform_points(depth_to_points(canon_depth, cfg.fov_deg), R, T, cfg.rot_center_depth)
+
+
 def clamp_view_depth(depth: Tensor, cfg: RendererConfig) -> Tensor:
     """Unsup3D keeps the warped depth within [min - margin, max + margin], margin = (max - min) / 2."""
     margin = (cfg.max_depth - cfg.min_depth) / 2
@@ -56,9 +62,7 @@ def warp_canonical(
             f"canonical depth {tuple(canon_depth.shape)} does not match image {tuple(canon_image.shape)}"
         )
     out_size = height if out_size is None else out_size
-    R, T = view_to_rt(view, cfg)
-
-    points_view = transform_points(depth_to_points(canon_depth, cfg.fov_deg), R, T, cfg.rot_center_depth)
+    R, T, points_view = _points_in_view(canon_depth, view, cfg)
     view_depth, hit = rasterize_depth(points_view, cfg.fov_deg, out_size, background=background_depth(cfg))
     view_depth = clamp_view_depth(view_depth, cfg)
 
@@ -102,8 +106,7 @@ def unwrap_photo(
     away, or the cheek behind it, gets 0 and its colour is zeroed.
     """
     size = photo.shape[-1]
-    R, T = view_to_rt(view, cfg)
-    points_view = transform_points(depth_to_points(canon_depth, cfg.fov_deg), R, T, cfg.rot_center_depth)
+    _, _, points_view = _points_in_view(canon_depth, view, cfg)
     zbuffer, _ = rasterize_depth(points_view, cfg.fov_deg, size, background=background_depth(cfg))
     uv, z = project(points_view, cfg.fov_deg, size)
     grid = pixels_to_grid_sample_coords(uv, size)

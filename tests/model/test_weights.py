@@ -214,3 +214,10 @@ def test_paths():
     assert W.WEIGHTS_DIR == Path(lap_model.__file__).parent / "weights"
     assert W.DEFAULT_WEIGHTS_PATH == W.WEIGHTS_DIR / "lap_default.safetensors"
     assert W.REGISTRY_PATH == W.WEIGHTS_DIR / "registry.json"
+
+
+def test_registered_ids_lists_the_registry_and_nothing_without_one(tmp_path):
+    from lap_model.weights import registered_ids
+
+    assert {"lap-default", "lap-noprior", "lap-prior-0.2.0"} <= set(registered_ids())
+    assert registered_ids(tmp_path / "registry.json") == []
