@@ -16,12 +16,15 @@ when the model changes.  Sections:
   a per-channel gain (PSNR in the face); photo 0 rendered from its own predicted view with that
   texture against photo 0 itself (SSIM in the face), and the same render with the true albedo and
   light on the predicted depth and view (what the predicted geometry alone allows).
-* **the Lambertian ceiling** of the same collections, side by side: the same two numbers with the
+* **the ground-truth reference** of the same collections, side by side: the same two numbers with the
   ground truth in place of every prediction (depth, view, light, albedo).  Photos 1..5 de-lit by their
-  true Lambertian shading and unwrapped into the canonical frame through the true depth and view
-  (``lap_model.renderer.unwrap_photo``), averaged where seen; photo 0 rendered from the true albedo,
-  depth, view and light.  What is left is what a Lambertian model cannot explain in these photos
-  (specular highlights, cast shadows, ambient occlusion, tinted light, camera noise, occluders).
+  true Lambertian shading, unwrapped into the canonical frame through the true depth and view
+  (``lap_model.renderer.unwrap_photo``) and fused by the product's own consensus vote
+  (``phototexture.blend.consensus``); photo 0 rendered from the true albedo, depth, view and light.
+  It is not an upper bound: a better fusion or a richer shading model can pass it.  What it leaves is
+  what Lambertian de-lighting and a vote cannot remove (ambient occlusion, soft shadows and highlights
+  that several photos share, camera noise) and, for the left-out photo, what a Lambertian render
+  cannot show (its own highlights, cast shadows and occluders).
 """
 
 from __future__ import annotations
@@ -98,7 +101,7 @@ def _true_light(coll, i: int):
     return Light(float(lights["ambient"][i]), float(lights["diffuse"][i]), direction)
 
 
-def ceiling_section(count: int, resolution: int) -> dict:
+def reference_section(count: int, resolution: int) -> dict:
     """The synthetic section's two numbers from the ground truth instead of the model (module docstring)."""
     from lap_model.data.synthetic import SyntheticFaces
 
@@ -149,21 +152,26 @@ def _true_depth(coll):
 
 
 def _true_unwrapped_albedo(coll, photos) -> tuple[np.ndarray, np.ndarray]:
-    """(albedo (S, S, 3), seen (S, S)): the photos de-lit by their true shading, unwrapped and averaged."""
+    """(albedo (S, S, 3), seen (S, S)): the photos de-lit by their true shading, unwrapped, equalised
+    and fused with the product's own consensus vote (``blend.consensus``, then the mean)."""
     import torch
 
+    from lap_model.phototexture import blend
     from lap_model.renderer import unwrap_photo
 
-    total = np.zeros(coll.canonical_albedo.shape, np.float64)
-    count = np.zeros(coll.canonical_albedo.shape[:2], np.float64)
+    colours, seen = [], []
     for i in photos:
         delit = coll.images[i] / np.maximum(_true_shading(coll, i), 0.05)[..., None]
         raw, cfg = _true_view(coll, i)
         image = torch.from_numpy(np.ascontiguousarray(delit.transpose(2, 0, 1), dtype=np.float32))[None]
         unwrapped, visible = unwrap_photo(image, _true_depth(coll), raw, cfg)
-        total += unwrapped[0].permute(1, 2, 0).numpy()
-        count += visible[0].numpy()
-    return total / np.maximum(count, 1e-6)[..., None], count > 0
+        colours.append(np.ascontiguousarray(unwrapped[0].permute(1, 2, 0).numpy()))
+        seen.append(visible[0].numpy().astype(np.float32))
+    colours = blend.equalise(colours, seen, 0)
+    weights = [s * f for s, f in zip(seen, blend.consensus(colours, seen), strict=True)]
+    total = np.sum(weights, axis=0)
+    mean = np.sum([c * w[..., None] for c, w in zip(colours, weights, strict=True)], axis=0)
+    return mean / np.maximum(total, 1e-6)[..., None], total > 0
 
 
 def _true_lambertian_render(coll, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -253,10 +261,10 @@ def main(argv=None) -> None:
           f"(min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
     print(f"  the same render with the true albedo and light on the predicted depth and view: SSIM "
           f"{np.mean(syn['geometry_only']):.3f}")
-    ceiling = ceiling_section(args.synthetic, 128)
-    print("  the Lambertian ceiling, same collections (ground truth for every prediction):")
-    print(f"    texture PSNR {np.mean(ceiling['albedo_psnr']):.2f} dB, left-out photo SSIM "
-          f"{np.mean(ceiling['heldout_ssim']):.3f}")
+    reference = reference_section(args.synthetic, 128)
+    print("  the ground-truth reference, same collections (the truth for every prediction, Lambertian):")
+    print(f"    texture PSNR {np.mean(reference['albedo_psnr']):.2f} dB, left-out photo SSIM "
+          f"{np.mean(reference['heldout_ssim']):.3f}")
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ texture from any photo's predicted view (the held-out-photo check).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -34,7 +35,8 @@ from .project import Surface, coarse_albedo, photo_geometry, sample_geometry, sh
 TEXTURE_SOURCES = ("photos", "model")
 DEFAULT_TEXTURE_SIZE = 512
 MAX_TEXTURE_SIZE = 2048
-TARGET_BOOST = 4.0  # the target photo's weight factor: the asset should look most like the target
+TARGET_BOOST = 2.0  # the target photo's weight factor: the asset should look most like the target (4 before
+# 0.4; with the consensus vote 2 is as like the target and closer to the true albedo: docs/texture.md)
 SPLAT_FACTOR = 2  # the z-buffer is splatted from surface points on a grid this many times the depth's
 GEOMETRY_FACTOR = 1  # the geometry grid is at most this many times the depth's resolution (2, as in 0.2,
 # is slower and about as good: benchmarks/bench_texture.py and scripts/measure_texture.py --geometry-factor)
@@ -101,12 +103,13 @@ def make_surface(depth: np.ndarray, face: np.ndarray | None, size: int, fov_deg:
     return Surface(points, point_normals(points), dense, resolution, fov_deg, size)
 
 
-def oval_region(face: np.ndarray | None, size: int) -> np.ndarray:
-    """(T, T) in [0, 1]: the face oval (from the face prior at R) grown by ``REGION_MARGIN``, feathered."""
+def oval_region(face: np.ndarray | None, size: int, margin: float = REGION_MARGIN) -> np.ndarray:
+    """(T, T) in [0, 1]: the face oval (from the face prior at R) grown by ``margin`` of the frame,
+    feathered."""
     if face is None:
         return np.ones((size, size), np.float32)
     cx, cy, ax, ay = (v * size / face.shape[0] for v in face_oval(face))
-    grow = REGION_MARGIN * size
+    grow = margin * size
     yy, xx = np.mgrid[0:size, 0:size].astype(np.float32) + 0.5 - 0.5 * size / face.shape[0]
     r = np.sqrt(((xx - cx) / (ax + grow)) ** 2 + ((yy - cy) / (ay + grow)) ** 2)
     return np.clip((1.0 - r) * (ax + grow) / max(1.0, 0.02 * size), 0.0, 1.0).astype(np.float32)
@@ -141,7 +144,8 @@ def photo_texture(
     boosts = [TARGET_BOOST if i == target else 1.0 for i in keep]
     weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
     reference = keep.index(target) if target in keep else int(np.argmax([w.sum() for w in weights]))
-    mixed, total = _mix(geometries, boosts, reference, surface.size)
+    statistics = oval_region(face, surface.points.shape[0], margin=0.0)
+    mixed, total = _mix(geometries, boosts, reference, surface.size, statistics)
     size = surface.size
     region = oval_region(face, size)
     alpha = blend.coverage(total) * region
@@ -149,20 +153,34 @@ def photo_texture(
     return PhotoTexture(final, seen, surface.normals, "photos", tuple(keep))
 
 
-def _mix(geometries: list, boosts: list, reference: int, size: int) -> tuple[np.ndarray, np.ndarray]:
-    """(albedo (T, T, 3), total weight (T, T)) of the photos: aligned, equalised and blended."""
+def _mix(geometries: list, boosts: list, reference: int, size: int,
+         statistics: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(albedo (T, T, 3), total weight (T, T)) of the photos: aligned, equalised and blended.  The
+    statistics that compare photos (alignment, colour gains, the consensus vote) are taken over the face
+    only, ``statistics`` (G, G) in [0, 1]: the surface also carries each photo's own background."""
     if len(geometries) == 1:  # one photo: the blend is the identity
         sample = sample_geometry(geometries[0], size)
         return sample.albedo, sample.weight * np.float32(boosts[0])
-    weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
+    weights = [g.weight * b * statistics for g, b in zip(geometries, boosts, strict=True)]
     geometries, coarse = align(geometries, weights, reference)
-    weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
+    geometries = outvote(geometries, coarse, reference, statistics)
+    weights = [g.weight * b * statistics for g, b in zip(geometries, boosts, strict=True)]
     blender = blend.Blender(size)
     gains = blend.gains(coarse, weights, reference)
     for geometry, boost, gain in zip(geometries, boosts, gains, strict=True):
         sample = sample_geometry(geometry, size, gain)
         blender.add(sample.albedo, sample.weight * np.float32(boost))
     return blender.result()
+
+
+def outvote(geometries: list, coarse: list, reference: int, statistics: np.ndarray) -> list:
+    """The geometries with their weights times :func:`blend.consensus` (on colours equalised with
+    the unboosted weights): what one photo sees and the others do not (an occluder, a cast shadow, a
+    highlight) is voted out of the texture."""
+    plain = [g.weight for g in geometries]
+    equalised = blend.equalise(coarse, [w * statistics for w in plain], reference)
+    factors = blend.consensus(equalised, plain)
+    return [dataclasses.replace(g, weight=g.weight * f) for g, f in zip(geometries, factors, strict=True)]
 
 
 def align(geometries: list, weights: list, reference: int) -> tuple[list, list]:

@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import cv2
 import numpy as np
 
@@ -78,6 +80,47 @@ def equalise(albedos: list[np.ndarray], weights: list[np.ndarray], reference: in
     """The albedos times their :func:`gains`, clipped to [0, 1]."""
     return [a if i == reference else np.clip(a * g, 0.0, 1.0)
             for i, (a, g) in enumerate(zip(albedos, gains(albedos, weights, reference), strict=True))]
+
+
+CONSENSUS_MIN_PHOTOS = 3  # a texel needs this many photos for a majority to outvote one of them
+CONSENSUS_SEEN = 0.05  # a photo takes part in a texel's vote where its weight is at least this
+CONSENSUS_SCALE = 0.1  # a colour this far from the median (relative to its luminance) keeps 1/2 its weight
+CONSENSUS_SIGMA = 1.5  # blur of the deviations (geometry-grid texels): occluders and shadows are regions
+
+
+def consensus(albedos: list[np.ndarray], weights: list[np.ndarray]) -> list[np.ndarray]:
+    """Per-photo factors (G, G) in [0, 1] that down-weight, texel by texel, a photo whose colour departs
+    from the median of the photos that see the texel: an occluder, a cast shadow or a highlight is in
+    one photo and not in the others, and a weighted mean would keep a share of it in the texture.
+
+    The vote is the per-channel median of the equalised colours of the photos seeing a texel (each photo
+    one vote, whatever its weight); a photo's deviation from it is its RGB distance relative to the
+    median's luminance, blurred over ``CONSENSUS_SIGMA`` texels; its factor is the Cauchy weight
+    1 / (1 + (deviation / ``CONSENSUS_SCALE``)^2), rescaled so that the most agreeing photo keeps 1
+    (the texel stays covered).  Factors are 1 where fewer than ``CONSENSUS_MIN_PHOTOS`` photos see it.
+    What is voted out are regions, so the vote is taken at half the size (a quarter of the cost)."""
+    size = weights[0].shape
+    if len(albedos) < CONSENSUS_MIN_PHOTOS:
+        return [np.ones(size, np.float32) for _ in weights]
+    factor = 2 if size[0] >= 64 else 1
+    albedos = [_shrink(np.ascontiguousarray(a, dtype=np.float32), factor) for a in albedos]
+    seen = np.stack([_shrink(np.ascontiguousarray(w, dtype=np.float32), factor) >= CONSENSUS_SEEN
+                     for w in weights])
+    colours = np.where(seen[..., None], np.stack(albedos), np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN texel: nobody votes there
+        median = np.nan_to_num(np.nanmedian(colours, axis=0))
+    scale = np.maximum(median.mean(-1), 0.05) * np.float32(CONSENSUS_SCALE)
+    agreement = []
+    for albedo in albedos:
+        deviation = np.sqrt(((albedo - median) ** 2).sum(-1)) / scale
+        deviation = _blur(deviation.astype(np.float32), CONSENSUS_SIGMA / factor)
+        agreement.append(1.0 / (1.0 + deviation * deviation))
+    stacked = np.stack(agreement) * seen
+    stacked /= np.maximum(stacked.max(0), 1e-6)
+    stacked[:, seen.sum(0) < CONSENSUS_MIN_PHOTOS] = 1.0
+    return [cv2.resize(f.astype(np.float32), size[::-1], interpolation=cv2.INTER_LINEAR) * (w > 0)
+            for f, w in zip(stacked, weights, strict=True)]
 
 
 def _sharpen(weight: np.ndarray) -> np.ndarray:

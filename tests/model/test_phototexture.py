@@ -213,3 +213,37 @@ def test_uv_alignment_finds_a_misplaced_photo_and_removes_the_ghost():
     assert blend.uv_shift(base, w, base, w) == pytest.approx((0.0, 0.0), abs=0.05)
     noise = rng.uniform(0, 1, (128, 128, 3)).astype(np.float32)  # unrelated: no trusted peak, no shift
     assert blend.uv_shift(base, w, noise, w) == (0.0, 0.0)
+
+
+def test_the_consensus_votes_out_an_occluder_that_one_photo_of_four_shows():
+    rng = np.random.default_rng(1)
+    skin = cv2.GaussianBlur(rng.uniform(0.3, 0.7, (64, 64, 3)).astype(np.float32), (0, 0), 3)
+    photos = [np.clip(skin * rng.uniform(0.97, 1.03, 3), 0, 1).astype(np.float32) for _ in range(4)]
+    photos[2][20:40, 10:30] = [0.1, 0.6, 0.1]  # a green hand in front of one photo
+    w = np.ones((64, 64), np.float32)
+    factors = blend.consensus(photos, [w] * 4)
+    assert factors[2][24:36, 14:26].max() < 0.1  # voted out inside the occluder
+    assert min(f[50:, 40:].min() for f in factors) > 0.9  # everyone keeps their weight elsewhere
+    assert np.max(factors, axis=0).min() > 0.9  # the best-agreeing photo keeps (about) full weight
+    mean, _ = blend.blend(photos, [w * f for f in factors])
+    plain, _ = blend.blend(photos, [w] * 4)
+    inside = (slice(24, 36), slice(14, 26))
+    assert np.abs(mean - skin)[inside].max() < 0.05 < np.abs(plain - skin)[inside].max()
+    two = blend.consensus(photos[:2], [w] * 2)  # two photos: no majority, no vote
+    assert all(np.array_equal(f, w) for f in two)
+    unseen = [w, w, np.zeros_like(w), w]  # a photo that sees nothing takes no part
+    assert blend.consensus(photos, unseen)[2].max() == 0.0
+
+
+def test_a_collection_texture_keeps_an_occluder_of_one_photo_out(model):
+    from lap_model.data.synthetic import SyntheticFaces
+
+    faces = SyntheticFaces()
+    coll = faces.render_collection(faces.heldout_index(3), 5, 0.3, rng_or_seed=3)
+    photos = [np.ascontiguousarray(im) for im in coll.images]
+    photos[2] = photos[2].copy()
+    photos[2][20:36, 18:34] = [0.05, 0.8, 0.1]  # over the nose and cheek of the target, one photo of five
+    rec = reconstruct(photos, target=2, resolution=64, detect=False, model=model, texture_size=128)
+    green = (rec.texture[..., 1] - rec.texture[..., [0, 2]].max(-1)) > 0.25
+    assert green.sum() < 10, green.sum()
+    assert rec.texture_photos == (0, 1, 2, 3, 4)
