@@ -62,6 +62,24 @@ def gain_psnr(estimate: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> floa
     return 10 * np.log10(1.0 / max(mse, 1e-12))
 
 
+def registered_psnr(estimate: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> float:
+    """:func:`gain_psnr` after the best small similarity (scale 0.94-1.06 about the centre, shifts up
+    to 1.5 texels, a grid search): how much of the error is where the texture's canonical frame sits
+    against the true one (the target's pose) rather than its colours."""
+    import cv2
+
+    size = estimate.shape[0]
+    best = gain_psnr(estimate, truth, mask)
+    for scale in np.linspace(0.94, 1.06, 7):
+        for dx in np.linspace(-1.5, 1.5, 7):
+            for dy in np.linspace(-1.5, 1.5, 7):
+                shift = (1 - scale) * size / 2
+                m = np.float32([[scale, 0, shift + dx], [0, scale, shift + dy]])
+                moved = cv2.warpAffine(estimate, m, (size, size), borderMode=cv2.BORDER_REPLICATE)
+                best = max(best, gain_psnr(moved, truth, mask))
+    return best
+
+
 def synthetic_section(model, count: int, resolution: int) -> dict:
     import cv2
 
@@ -70,7 +88,7 @@ def synthetic_section(model, count: int, resolution: int) -> dict:
     from lap_model.reconstruct import reconstruct
 
     faces = SyntheticFaces()
-    albedo_psnr, heldout_ssim, geometry_only = [], [], []
+    albedo_psnr, registered, heldout_ssim, geometry_only = [], [], [], []
     for k in range(count):
         coll = faces.render_collection(faces.heldout_index(k), 6, 0.6, rng_or_seed=k)
         photos = [np.ascontiguousarray(img) for img in coll.images]
@@ -79,6 +97,7 @@ def synthetic_section(model, count: int, resolution: int) -> dict:
         size = coll.canonical_albedo.shape[0]
         texture = cv2.resize(rec.texture, (size, size), interpolation=cv2.INTER_AREA)
         albedo_psnr.append(gain_psnr(texture, coll.canonical_albedo, coll.canonical_mask))
+        registered.append(registered_psnr(texture, coll.canonical_albedo, coll.canonical_mask))
         image, covered = render_photo(rec.texture, rec.texture_normal, rec.depth, rec.face_mask,
                                       rec.lights[0], rec.views[0], rec.fov_deg, rec.rot_center_depth)
         truth = cv2.resize(coll.images[0], (resolution, resolution), interpolation=cv2.INTER_CUBIC)
@@ -90,7 +109,8 @@ def synthetic_section(model, count: int, resolution: int) -> dict:
         image, covered = render_photo(true_albedo, rec.texture_normal, rec.depth, rec.face_mask,
                                       _true_light(coll, 0), rec.views[0], rec.fov_deg, rec.rot_center_depth)
         geometry_only.append(masked_ssim(image, np.clip(truth, 0, 1), mask & covered))
-    return {"albedo_psnr": albedo_psnr, "heldout_ssim": heldout_ssim, "geometry_only": geometry_only}
+    return {"albedo_psnr": albedo_psnr, "registered_psnr": registered, "heldout_ssim": heldout_ssim,
+            "geometry_only": geometry_only}
 
 
 def _true_light(coll, i: int):
@@ -257,6 +277,8 @@ def main(argv=None) -> None:
     print(f"held-out synthetic ({args.synthetic} collections x 6 photos, difficulty 0.6, photo 0 left out):")
     print(f"  texture vs ground-truth albedo (per-channel gain), face: PSNR "
           f"{np.mean(syn['albedo_psnr']):.2f} dB (min {np.min(syn['albedo_psnr']):.2f})  target >= 25")
+    print(f"  the same after the best small similarity onto the true frame (not the target's protocol): "
+          f"{np.mean(syn['registered_psnr']):.2f} dB")
     print(f"  left-out photo rendered from its predicted view: SSIM {np.mean(syn['heldout_ssim']):.3f} "
           f"(min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
     print(f"  the same render with the true albedo and light on the predicted depth and view: SSIM "
