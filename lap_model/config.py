@@ -86,6 +86,10 @@ class LossConfig:
     # of the depth plus (1 - cos) of the normals, against the photo's ground truth.
     view_depth_supervision: float = 0.0
     view_normal_supervision: float = 0.0
+    # The same, for the aggregated canonical depth d_c seen through every photo's predicted view
+    # (losses.set_view_depth_supervision: one shared depth must explain the whole set).
+    set_view_depth_supervision: float = 0.0
+    set_view_normal_supervision: float = 0.0
     # The same deviation for the viewpoint: each photo's view against its true pose
     # (losses.view_supervision: angle errors in tens of degrees plus shifts in 1 % of the frame).
     view_supervision: float = 0.0

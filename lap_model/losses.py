@@ -228,9 +228,15 @@ def view_depth_supervision(out, gt_view_depth: torch.Tensor, fov_deg: float):
     gt_view_depth (B, S, S), NaN off the face.  Returns (scale-invariant L1 of log depth in SIDE's
     1e-2 units, mean 1 - cos of the normals), both over the pixels both cover, eroded by one.
     """
+    return view_depth_errors(out.target_view_depth, out.target_mask, gt_view_depth, fov_deg)
+
+
+def view_depth_errors(pred: torch.Tensor, cover: torch.Tensor, gt_view_depth: torch.Tensor, fov_deg: float):
+    """(scale-invariant L1 of log depth in 1e-2 units, mean 1 - cos of the normals) of depths ``pred``
+    (B, R, R) seen in a photo's view, ``cover`` (B, R, R) bool, against ``gt_view_depth`` (B, S, S)
+    (NaN off the face), over the pixels both cover, eroded by one; means over the batch."""
     from .metrics import erode_mask, normals_from_depth
 
-    pred, cover = out.target_view_depth, out.target_mask
     size = gt_view_depth.shape[-1]
     if pred.shape[-1] != size:
         pred = F.interpolate(pred[:, None], size=(size, size), mode="bilinear", align_corners=False)[:, 0]
@@ -246,6 +252,26 @@ def view_depth_supervision(out, gt_view_depth: torch.Tensor, fov_deg: float):
     cos = (n_pred * n_gt).sum(-1)
     normal = ((1 - cos) * mask).flatten(1).sum(1) / count
     return si.mean() / 1e-2, normal.mean()
+
+
+def set_view_depth_supervision(out, gt_view_depth: torch.Tensor, set_mask: torch.Tensor, cfg):
+    """Documented deviation (docs/training.md): the *aggregated* canonical depth d_c seen through every
+    photo's predicted view against that photo's ground truth (:func:`view_depth_errors`).  One shared
+    depth has to explain every photo of the set, so the aggregation is rewarded for what each extra
+    photo tells it about the face (the bound in scripts/aggregation_bound.py, row f).
+
+    gt_view_depth (B, N, S, S) NaN off the face, set_mask (B, N) bool, ``cfg`` the RendererConfig.
+    Returns (scale-invariant L1 in 1e-2 units, 1 - cos of the normals), means over the valid photos.
+    """
+    from .renderer import warp_canonical
+
+    b, n = set_mask.shape
+    valid = set_mask.flatten()
+    depth = out.canon_depth[:, None].expand(b, n, *out.canon_depth.shape[1:]).flatten(0, 1)[valid]
+    views = out.view.flatten(0, 1)[valid]
+    ones = depth.new_ones(depth.shape[0], 1, *depth.shape[1:])
+    _, cover, view_depth = warp_canonical(ones, depth, views, cfg)
+    return view_depth_errors(view_depth, cover, gt_view_depth.flatten(0, 1)[valid], cfg.fov_deg)
 
 
 VIEW_ANGLE_UNIT_DEG = 10.0  # view_supervision counts an angle error in tens of degrees

@@ -3,6 +3,9 @@
     python scripts/graft_run.py runs/prior_v3 configs/ship_prior_guide.json runs/prior_v4
     lap-train --config configs/ship_prior_guide.json --out runs/prior_v4
 
+The source is a run folder (its checkpoint) or a weights file (``.safetensors``, checked on load), such
+as the shipped ``lap_model/weights/lap_default.safetensors``.
+
 Every tensor of the source checkpoint that the new model has is copied; where the new tensor is
 larger (an input channel added, such as the depth refiners' guide), the source fills its leading
 part and the rest keeps the new model's initialisation (zero for the guide, so the grafted model
@@ -41,7 +44,12 @@ def graft(source: dict, model: torch.nn.Module) -> list[str]:
 def main(argv=None) -> int:
     src_run, config_path, out = (Path(a) for a in (argv or sys.argv[1:]))
     cfg = load_config(config_path)
-    state, _, _, _ = CheckpointIO.load(src_run / CHECKPOINT_NAME)
+    if src_run.suffix == ".safetensors":
+        from lap_model.weights import load_model_file
+
+        state, _ = load_model_file(src_run)
+    else:
+        state, _, _, _ = CheckpointIO.load(src_run / CHECKPOINT_NAME)
     model = LAPModel(cfg.model)
     grown = graft(state, model)
     out.mkdir(parents=True, exist_ok=True)
