@@ -1,0 +1,59 @@
+"""The developer scripts' own functions (the scripts are run by hand; their maths is tested here)."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _rotation(pitch, yaw, roll):
+    """R = Rz(roll) Ry(yaw) Rx(pitch), the renderer's convention (lap_model.prior.rotation_to_euler_deg)."""
+    p, y, r = np.radians([pitch, yaw, roll])
+    rx = np.array([[1, 0, 0], [0, np.cos(p), -np.sin(p)], [0, np.sin(p), np.cos(p)]])
+    ry = np.array([[np.cos(y), 0, np.sin(y)], [0, 1, 0], [-np.sin(y), 0, np.cos(y)]])
+    rz = np.array([[np.cos(r), -np.sin(r), 0], [np.sin(r), np.cos(r), 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def test_set_pose_fits_recover_an_exact_pose_from_clean_landmarks():
+    from lap_model import prior as P
+
+    poses = _script("set_pose_alternatives")
+    template = P.reference_landmarks()
+    rigid = P.rigid_landmarks()
+    truths, points = [], []
+    for angles in ([5.0, -20.0, 3.0], [-8.0, 30.0, -2.0], [2.0, 5.0, 10.0]):
+        rotation = _rotation(*angles)
+        points.append(1.1 * (template - poses.C0) @ rotation.T + np.array([30.0, 33.0, 0.0]))
+        truths.append(np.array(angles))
+        assert np.allclose(P.rotation_to_euler_deg(rotation), angles)  # the convention, checked
+    fitted, scale, _ = poses.weak_perspective_pose(template, points[0], rigid)
+    assert np.allclose(P.rotation_to_euler_deg(fitted), truths[0], atol=0.05) and abs(scale - 1.1) < 1e-3
+    errors = poses.set_errors(points, truths, tie=1.0, rounds=5)
+    assert set(errors) == {"per photo (in use)", "set template, 3D", "set template, 2D",
+                           "bundle adjustment, 2D"}
+    for name, values in errors.items():
+        assert np.abs(np.array(values)).max() < 0.3, name
+
+
+def test_graft_run_starts_from_a_weights_file(tmp_path):
+    from lap_model.train import CHECKPOINT_NAME, CheckpointIO
+    from lap_model.weights import load_model_file
+
+    graft = _script("graft_run")
+    shipped = ROOT / "lap_model" / "weights" / "lap_default.safetensors"
+    assert graft.main([str(shipped), str(ROOT / "configs" / "ship_prior_setview.json"), str(tmp_path)]) == 0
+    state, _, _, _ = CheckpointIO.load(tmp_path / CHECKPOINT_NAME)
+    source, _ = load_model_file(shipped)
+    assert set(source) <= set(state)
+    assert all(torch.equal(state[k], v) for k, v in source.items())
