@@ -23,7 +23,9 @@ DETAIL_POWER = 8  # see _sharpen
 GAIN_RANGE = (0.5, 2.0)
 LOW_PASS_FRACTION = 1.0 / 64  # sigma of the low-pass, as a fraction of the texture size
 FEATHER_FRACTION = 1.0 / 128  # sigma of the coverage feathering
-FULL_WEIGHT = 0.33  # a texel with this total weight (cos^2 of 55 deg, full confidence) is fully covered
+# A texel with this total weight is fully covered: another photo facing it within 55 deg (cos^2, full
+# confidence), or the target (weight factor 2) within 73 deg, as 0.3's 0.33 with a factor of 4 did.
+FULL_WEIGHT = 0.165
 
 
 def _blur(image: np.ndarray, sigma: float) -> np.ndarray:

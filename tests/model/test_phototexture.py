@@ -103,7 +103,7 @@ def test_texture_from_a_real_photo_reproduces_the_crop(model):
     mask = rec.face_mask_view & covered
     psnr = 10 * np.log10(1 / ((image - rec.image) ** 2).mean(-1)[mask].mean())
     model_psnr = 10 * np.log10(1 / ((rec.rerender - rec.image) ** 2).mean(-1)[mask].mean())
-    assert psnr > 23 and psnr > model_psnr + 5, (psnr, model_psnr)
+    assert psnr > 30 and psnr > model_psnr + 5, (psnr, model_psnr)  # 0.4 with a lower coverage: 29.4
 
 
 def test_texture_options_model_size_and_exclude(model):
