@@ -9,7 +9,8 @@ R-pixel range [i R / T, (i + 1) R / T), see :mod:`lap_model.surface`).  For ever
 2. **De-light**: divide by the photo's predicted shading, ambient + diffuse * max(0, n . l), clamped.
 3. **Weight**: visibility (z-test against the photo's z-buffer), view angle cos^p, the photo's
    confidence map 1 / sigma; the target photo counts ``TARGET_BOOST`` times.
-4. **Blend** (:mod:`.blend`): equalise colours, weighted-mean low frequencies + best-facing detail,
+4. **Blend** (:mod:`.blend`): align in UV and equalise colours (both over the face only), vote out
+   what one photo shows and the others do not, weighted-mean low frequencies + best-facing detail,
    complete by symmetry, then by the network's albedo (colour-matched), feather, push colours past
    the face region.
 

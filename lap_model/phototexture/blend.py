@@ -1,7 +1,9 @@
 """Blend the de-lit photos into one albedo and complete what no photo saw.
 
 * Colours are equalised: each photo gets a per-channel gain onto the reference photo (the target)
-  over the texels both see.
+  over the face texels both see.
+* What one photo shows and the others do not (an occluder, a cast shadow, a highlight) is voted out:
+  :func:`consensus` down-weights, texel by texel, a photo far from the median of the photos.
 * Low frequencies come from the weighted mean of all photos; detail from the best-facing photo
   (weights raised to ``DETAIL_POWER``, a soft arg-max), so misregistered photos do not ghost.
 * Unseen texels are completed by symmetry (the canonical frame is mirror-symmetric by construction),
