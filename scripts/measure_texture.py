@@ -80,7 +80,7 @@ def registered_psnr(estimate: np.ndarray, truth: np.ndarray, mask: np.ndarray) -
     return best
 
 
-def synthetic_section(model, count: int, resolution: int) -> dict:
+def synthetic_section(model, count: int, resolution: int, first: int = 0) -> dict:
     import cv2
 
     from lap_model.data.synthetic import SyntheticFaces
@@ -89,7 +89,7 @@ def synthetic_section(model, count: int, resolution: int) -> dict:
 
     faces = SyntheticFaces()
     albedo_psnr, registered, heldout_ssim, geometry_only = [], [], [], []
-    for k in range(count):
+    for k in range(first, first + count):
         coll = faces.render_collection(faces.heldout_index(k), 6, 0.6, rng_or_seed=k)
         photos = [np.ascontiguousarray(img) for img in coll.images]
         rec = reconstruct(photos, target=1, resolution=resolution, detect=False, model=model,
@@ -121,13 +121,13 @@ def _true_light(coll, i: int):
     return Light(float(lights["ambient"][i]), float(lights["diffuse"][i]), direction)
 
 
-def reference_section(count: int, resolution: int) -> dict:
+def reference_section(count: int, resolution: int, first: int = 0) -> dict:
     """The synthetic section's two numbers from the ground truth instead of the model (module docstring)."""
     from lap_model.data.synthetic import SyntheticFaces
 
     faces = SyntheticFaces()
     albedo_psnr, heldout_ssim = [], []
-    for k in range(count):
+    for k in range(first, first + count):
         coll = faces.render_collection(faces.heldout_index(k), 6, 0.6, rng_or_seed=k)
         estimate, seen = _true_unwrapped_albedo(coll, range(1, len(coll)))
         albedo_psnr.append(gain_psnr(estimate, coll.canonical_albedo, coll.canonical_mask & seen))
@@ -255,6 +255,8 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--weights", default=None)
     parser.add_argument("--synthetic", type=int, default=10, help="held-out synthetic collections")
+    parser.add_argument("--first", type=int, default=0,
+                        help="the first held-out collection (0: the reported ones; 10-19 tuned 0.4's blend)")
     parser.add_argument("--samples", type=int, default=64, help="Cycles samples per pixel")
     parser.add_argument("--skip-blender", action="store_true")
     parser.add_argument("--geometry-factor", type=int, default=None,
@@ -273,8 +275,9 @@ def main(argv=None) -> None:
     print(f"model: {model.model_id} {model.version}")
     if not args.skip_blender:
         blender_section(real_photos(), args.samples)
-    syn = synthetic_section(model, args.synthetic, 128)
-    print(f"held-out synthetic ({args.synthetic} collections x 6 photos, difficulty 0.6, photo 0 left out):")
+    syn = synthetic_section(model, args.synthetic, 128, args.first)
+    print(f"held-out synthetic ({args.synthetic} collections from {args.first} x 6 photos, difficulty 0.6, "
+          "photo 0 left out):")
     print(f"  texture vs ground-truth albedo (per-channel gain), face: PSNR "
           f"{np.mean(syn['albedo_psnr']):.2f} dB (min {np.min(syn['albedo_psnr']):.2f})  target >= 25")
     print(f"  the same after the best small similarity onto the true frame (not the target's protocol): "
@@ -283,7 +286,7 @@ def main(argv=None) -> None:
           f"(min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
     print(f"  the same render with the true albedo and light on the predicted depth and view: SSIM "
           f"{np.mean(syn['geometry_only']):.3f}")
-    reference = reference_section(args.synthetic, 128)
+    reference = reference_section(args.synthetic, 128, args.first)
     print("  the ground-truth reference, same collections (the truth for every prediction, Lambertian):")
     print(f"    texture PSNR {np.mean(reference['albedo_psnr']):.2f} dB, left-out photo SSIM "
           f"{np.mean(reference['heldout_ssim']):.3f}")
