@@ -57,3 +57,17 @@ def test_graft_run_starts_from_a_weights_file(tmp_path):
     source, _ = load_model_file(shipped)
     assert set(source) <= set(state)
     assert all(torch.equal(state[k], v) for k, v in source.items())
+
+
+def test_registered_psnr_forgives_a_small_shift_and_gain_psnr_a_gain():
+    import cv2
+
+    measure = _script("measure_texture")
+    rng = np.random.default_rng(0)
+    truth = cv2.GaussianBlur(rng.uniform(0.2, 0.8, (64, 64, 3)).astype(np.float32), (0, 0), 2)
+    mask = np.zeros((64, 64), bool)
+    mask[8:-8, 8:-8] = True
+    assert measure.gain_psnr(truth * np.float32([0.8, 1.1, 0.9]), truth, mask) > 60
+    moved = np.roll(truth, 1, axis=0)  # one texel down
+    plain, registered = measure.gain_psnr(moved, truth, mask), measure.registered_psnr(moved, truth, mask)
+    assert registered > plain + 10 and registered > 45, (plain, registered)
