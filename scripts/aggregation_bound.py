@@ -40,6 +40,8 @@ All rows are scored by :func:`lap_model.compare.compare`, on the same pixels of 
   expression and the view net's biases).
 
 ``--issue-rows`` adds ``lap-eval --compare``'s other rows so that the shared pixels include theirs.
+``--true-view-rows`` adds (g1), (g6): the model at 1 and 6 photos with every photo's view replaced by
+its true pose in the model's frame (as (c*)), i.e. with views consistent across the set.
 
 Sanity check (printed first): row (e) against the target's depth re-rendered by the generator with a
 neutral expression should be near zero (it checks the frame, units and pose convention).
@@ -325,6 +327,50 @@ class FittedRow:
         return render_face(depth, view, true_cfg(), self.face, target.gt_depth.shape[0])
 
 
+class TrueViewsModelRow:
+    """Rows (g1), (g6) (``--true-view-rows``): the model itself at 1 or 6 photos, every photo's view
+    replaced by its true pose turned into the model's canonical frame of the identity (as (c*)):
+    views that are consistent across the set.  Does aggregation help once the views agree?"""
+
+    def __init__(self, model, rotations: dict, targets: list[Target], photos: int):
+        self.model, self.rotations, self.photos = model.eval(), rotations, photos
+        self.name = f"(g{photos}) LAP, {photos} photo(s), true views in the model frame"
+        by_identity: dict[int, list] = {}
+        for t in targets:
+            by_identity.setdefault(t.truth.index, []).append(t.truth)
+        # the set of target t is the next photos of its identity, cyclic (targets_from_evalset)
+        self.sets = {}
+        for t in targets:
+            own = by_identity[t.truth.index]
+            start = own.index(t.truth)
+            self.sets[id(t)] = [own[(start + k) % len(own)] for k in range(min(photos, len(own)))]
+
+    def _raw(self, truth: Truth, rotation: np.ndarray) -> np.ndarray:
+        rc = self.model.cfg.renderer
+        v = compose(raw_true_view(truth), true_cfg(), rotation.T)[0].numpy()
+        raw = [*(v[:3] / rc.xyz_rotation_range_deg), *(v[3:5] / rc.xy_translation_range), 0.0]
+        return np.clip(np.array(raw, np.float32), -1.0, 1.0)
+
+    @torch.no_grad()
+    def predict(self, target: Target):
+        from lap_model.evaluate import _to_tensor
+        from lap_model.inference.conversion import _face_masks
+
+        rotation = self.rotations[target.truth.index]
+        views = torch.from_numpy(np.stack([self._raw(t, rotation) for t in self.sets[id(target)]]))[None]
+        images = target.images[: self.photos]
+        photos = torch.stack([_to_tensor(im) for im in images])[None]
+        prior = inputs_for(target.landmarks[: self.photos], images[0].shape[0], self.model.cfg.renderer)
+        self.model._views = lambda *args, **kwargs: views  # shadows the method for this call only
+        try:
+            out = self.model(photos, resolution=64, personalize=True, render_set=False, prior=prior)
+        finally:
+            del self.model._views
+        _, seen = _face_masks(out, 64, self.model.cfg)
+        return _at_size(out.target_view_depth[0], out.target_mask[0] & torch.from_numpy(seen),
+                        target.gt_depth.shape[0])
+
+
 def neutral_view_depth(truth: GroundTruth, t: Truth, size: int) -> np.ndarray:
     """The photo's depth as the generator would render it with a neutral expression."""
     from lap_model.camera import view_transform
@@ -406,6 +452,8 @@ def main(argv=None) -> int:
     issue_help = "add lap-eval --compare's other rows, so (a) and (b) share its pixels"
     parser.add_argument("--issue-rows", action="store_true", help=issue_help)
     parser.add_argument("--fit-steps", type=int, default=150, help="row (f)'s Adam steps (0: no row (f))")
+    parser.add_argument("--true-view-rows", action="store_true",
+                        help="add rows (g1), (g6) (they narrow the shared pixels)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     model = load_row_model(args.weights)
@@ -423,6 +471,8 @@ def main(argv=None) -> int:
     )
     fitted = FittedRow(model, truth, rotations, targets, args.fit_steps) if args.fit_steps > 0 else None
     rows = build_rows(model, truth, rotations, args.issue_rows, fitted)
+    if args.true_view_rows:
+        rows += [TrueViewsModelRow(model, rotations, targets, k) for k in (1, PHOTOS)]
     print(format_rows(compare(targets, rows), len(targets)))
     return 0
 
