@@ -96,7 +96,6 @@ class ModelRow:
     @torch.no_grad()
     def predict(self, target: Target) -> tuple[np.ndarray, np.ndarray] | None:
         from .evaluate import _to_tensor
-        from .inference.conversion import _face_masks
 
         images = target.images[: self.photos]
         photos = torch.stack([_to_tensor(im) for im in images])[None]
@@ -106,9 +105,16 @@ class ModelRow:
             prior = inputs_for(target.landmarks[: self.photos], images[0].shape[0], cfg.renderer)
         out = self.model(photos, target_index=0, resolution=64, personalize=self.personalize,
                          render_set=False, prior=prior)  # fmt: skip
-        _, seen = _face_masks(out, 64, cfg)  # the face region in the view, as reconstructions cut it
-        cover = out.target_mask[0] & torch.from_numpy(seen)
-        return _at_size(out.target_view_depth[0], cover, target.gt_depth.shape[0])
+        return target_face_depth(out, cfg, target.gt_depth.shape[0])
+
+
+def target_face_depth(out, cfg, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """(depth, cover) (size, size) of a forward pass's target (batch item 0) in its own view, covered
+    where the mesh is and the face region lies (as reconstructions cut it); ``cfg`` the ModelConfig."""
+    from .inference.conversion import _face_masks
+
+    _, seen = _face_masks(out, 64, cfg)
+    return _at_size(out.target_view_depth[0], out.target_mask[0] & torch.from_numpy(seen), size)
 
 
 def _at_size(depth: torch.Tensor, cover: torch.Tensor, size: int) -> tuple[np.ndarray, np.ndarray]:

@@ -66,9 +66,9 @@ from lap_model import metrics  # noqa: E402
 from lap_model.compare import (  # noqa: E402
     ModelRow,
     Target,
-    _at_size,
     compare,
     load_row_model,
+    target_face_depth,
     targets_from_evalset,
 )
 from lap_model.config import RendererConfig, SyntheticConfig  # noqa: E402
@@ -194,7 +194,6 @@ class OracleRow:
     @torch.no_grad()
     def predict(self, target: Target):
         from lap_model.evaluate import _to_tensor
-        from lap_model.inference.conversion import _face_masks
 
         depth = self.truth.canonical(target.truth.index)
         original = self.model.aggregate
@@ -212,8 +211,7 @@ class OracleRow:
         finally:
             del self.model.aggregate
         if self.rotations is None:  # the model's own render of the target, cut as ModelRow cuts it
-            _, seen = _face_masks(out, 64, self.model.cfg)
-            return _at_size(out.target_view_depth[0], out.target_mask[0] & torch.from_numpy(seen), size)
+            return target_face_depth(out, self.model.cfg, size)
         view = compose(out.target_view, self.model.cfg.renderer, self.rotations[target.truth.index])
         return render_face(out.target_depth, view, true_cfg(), self.face, size)
 
@@ -327,14 +325,15 @@ class FittedRow:
         return render_face(depth, view, true_cfg(), self.face, target.gt_depth.shape[0])
 
 
-class TrueViewsModelRow:
-    """Rows (g1), (g6) (``--true-view-rows``): the model itself at 1 or 6 photos, every photo's view
-    replaced by its true pose turned into the model's canonical frame of the identity (as (c*)):
-    views that are consistent across the set.  Does aggregation help once the views agree?"""
+class TrueViewsModelRow(ModelRow):
+    """Rows (g1), (g6) (``--true-view-rows``): the model itself at 1 or 6 photos (a :class:`ModelRow`),
+    every photo's view replaced by its true pose turned into the model's canonical frame of the
+    identity (as (c*)): views that are consistent across the set.  Does aggregation help once the
+    views agree?"""
 
     def __init__(self, model, rotations: dict, targets: list[Target], photos: int):
-        self.model, self.rotations, self.photos = model.eval(), rotations, photos
-        self.name = f"(g{photos}) LAP, {photos} photo(s), true views in the model frame"
+        super().__init__(model, f"(g{photos}) LAP, {photos} photo(s), true views in the model frame", photos)
+        self.rotations = rotations
         by_identity: dict[int, list] = {}
         for t in targets:
             by_identity.setdefault(t.truth.index, []).append(t.truth)
@@ -351,24 +350,14 @@ class TrueViewsModelRow:
         raw = [*(v[:3] / rc.xyz_rotation_range_deg), *(v[3:5] / rc.xy_translation_range), 0.0]
         return np.clip(np.array(raw, np.float32), -1.0, 1.0)
 
-    @torch.no_grad()
     def predict(self, target: Target):
-        from lap_model.evaluate import _to_tensor
-        from lap_model.inference.conversion import _face_masks
-
         rotation = self.rotations[target.truth.index]
         views = torch.from_numpy(np.stack([self._raw(t, rotation) for t in self.sets[id(target)]]))[None]
-        images = target.images[: self.photos]
-        photos = torch.stack([_to_tensor(im) for im in images])[None]
-        prior = inputs_for(target.landmarks[: self.photos], images[0].shape[0], self.model.cfg.renderer)
         self.model._views = lambda *args, **kwargs: views  # shadows the method for this call only
         try:
-            out = self.model(photos, resolution=64, personalize=True, render_set=False, prior=prior)
+            return super().predict(target)
         finally:
             del self.model._views
-        _, seen = _face_masks(out, 64, self.model.cfg)
-        return _at_size(out.target_view_depth[0], out.target_mask[0] & torch.from_numpy(seen),
-                        target.gt_depth.shape[0])
 
 
 def neutral_view_depth(truth: GroundTruth, t: Truth, size: int) -> np.ndarray:

@@ -22,6 +22,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))  # measure_texture's scoring
 
 
 def most_occluded(coll) -> int:
@@ -52,10 +53,12 @@ def textures(coll, target: int, model) -> tuple[np.ndarray, np.ndarray]:
 
 
 def gain_matched(texture: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, float]:
-    e, t = texture[mask].astype(np.float64), truth[mask].astype(np.float64)
-    gain = (e * t).sum(0) / np.maximum((e * e).sum(0), 1e-12)
-    psnr = 10 * np.log10(1.0 / max(float(((e * gain - t) ** 2).mean()), 1e-12))
-    return np.clip(texture * gain, 0, 1) * mask[..., None], psnr
+    """(the texture times its best per-channel gain, inside ``mask``; its PSNR), as measure_texture.py
+    scores it."""
+    from measure_texture import best_gain, gain_psnr
+
+    gain = best_gain(texture, truth, mask)
+    return np.clip(texture * gain, 0, 1) * mask[..., None], gain_psnr(texture, truth, mask)
 
 
 def draw(rows: list, out: Path) -> None:

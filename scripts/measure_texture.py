@@ -54,11 +54,16 @@ def masked_psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
     return 10 * np.log10(1.0 / max(mse, 1e-12))
 
 
+def best_gain(estimate: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(3,) the per-channel gain that brings ``estimate`` closest to ``truth`` in ``mask`` (least squares)."""
+    e, t = estimate[mask].astype(np.float64), truth[mask].astype(np.float64)
+    return (e * t).sum(0) / np.maximum((e * e).sum(0), 1e-12)
+
+
 def gain_psnr(estimate: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> float:
     """PSNR of ``estimate`` against ``truth`` in ``mask`` after the best per-channel gain."""
     e, t = estimate[mask].astype(np.float64), truth[mask].astype(np.float64)
-    gain = (e * t).sum(0) / np.maximum((e * e).sum(0), 1e-12)
-    mse = float(((e * gain - t) ** 2).mean())
+    mse = float(((e * best_gain(estimate, truth, mask) - t) ** 2).mean())
     return 10 * np.log10(1.0 / max(mse, 1e-12))
 
 

@@ -16,24 +16,16 @@ def _script(name: str):
     return module
 
 
-def _rotation(pitch, yaw, roll):
-    """R = Rz(roll) Ry(yaw) Rx(pitch), the renderer's convention (lap_model.prior.rotation_to_euler_deg)."""
-    p, y, r = np.radians([pitch, yaw, roll])
-    rx = np.array([[1, 0, 0], [0, np.cos(p), -np.sin(p)], [0, np.sin(p), np.cos(p)]])
-    ry = np.array([[np.cos(y), 0, np.sin(y)], [0, 1, 0], [-np.sin(y), 0, np.cos(y)]])
-    rz = np.array([[np.cos(r), -np.sin(r), 0], [np.sin(r), np.cos(r), 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
 def test_set_pose_fits_recover_an_exact_pose_from_clean_landmarks():
     from lap_model import prior as P
+    from lap_model.camera import rotation_matrix
 
     poses = _script("set_pose_alternatives")
     template = P.reference_landmarks()
     rigid = P.rigid_landmarks()
     truths, points = [], []
     for angles in ([5.0, -20.0, 3.0], [-8.0, 30.0, -2.0], [2.0, 5.0, 10.0]):
-        rotation = _rotation(*angles)
+        rotation = rotation_matrix(angles)
         points.append(1.1 * (template - poses.C0) @ rotation.T + np.array([30.0, 33.0, 0.0]))
         truths.append(np.array(angles))
         assert np.allclose(P.rotation_to_euler_deg(rotation), angles)  # the convention, checked
