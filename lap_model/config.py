@@ -33,6 +33,13 @@ class RendererConfig:
     # Lighting: ambient and diffuse in [0, 1], direction (lx, ly, 1) normalised.
     light_xy_range: float = 1.0
 
+    def in_view_units(self) -> RendererConfig:
+        """This camera with every view range set to 1, so that a raw view is a
+        :class:`~lap_model.results.View` as such: (pitch, yaw, roll) in degrees, then the translation in
+        model units."""
+        return dataclasses.replace(self, xyz_rotation_range_deg=1.0, xy_translation_range=1.0,
+                                   z_translation_range=1.0)  # fmt: skip
+
 
 @dataclass(frozen=True)
 class NetworkConfig:

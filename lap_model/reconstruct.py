@@ -36,12 +36,14 @@ from .inference.progress import ProgressCallback
 from .inference.progress import Steps as _Steps
 from .inference.refinement import DEFAULT_REFINE_LR, _prior_labels, refine_model
 from .phototexture import TextureOptions
+from .phototexture.register import Registration, register_photo, render_registered
 from .results import Reconstruction
 from .timing import StageClock
 
 __all__ = [
-    "DEFAULT_REFINE_LR", "LoadedModel", "PreparedPhoto", "ProgressCallback", "check_device", "load_model",
-    "prepare_photo", "reconstruct", "reconstruct_all", "refine_model", "wrap_model", "_photo_tensor",
+    "DEFAULT_REFINE_LR", "LoadedModel", "PreparedPhoto", "ProgressCallback", "Registration", "check_device",
+    "load_model", "prepare_photo", "reconstruct", "reconstruct_all", "refine_model", "register_photo",
+    "render_registered", "wrap_model", "_photo_tensor",
     "_predict", "_prior_labels", "_to_reconstruction",
 ]  # fmt: skip
 

@@ -94,8 +94,7 @@ class Truth:
 
 def true_cfg() -> RendererConfig:
     """The renderer config whose raw view is (pitch, yaw, roll in degrees, tx, ty, tz)."""
-    return dataclasses.replace(RendererConfig(), xyz_rotation_range_deg=1.0, xy_translation_range=1.0,
-                               z_translation_range=1.0)  # fmt: skip
+    return RendererConfig().in_view_units()
 
 
 def raw_true_view(truth: Truth) -> torch.Tensor:

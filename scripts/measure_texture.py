@@ -93,7 +93,8 @@ def synthetic_section(model, count: int, resolution: int, first: int = 0) -> dic
     from lap_model.reconstruct import reconstruct
 
     faces = SyntheticFaces()
-    albedo_psnr, registered, heldout_ssim, geometry_only = [], [], [], []
+    scores = {key: [] for key in ("albedo_psnr", "registered_psnr", "heldout_ssim", "heldout_registered",
+                                  "own_ssim", "own_registered", "geometry_only")}  # fmt: skip
     for k in range(first, first + count):
         coll = faces.render_collection(faces.heldout_index(k), 6, 0.6, rng_or_seed=k)
         photos = [np.ascontiguousarray(img) for img in coll.images]
@@ -101,21 +102,41 @@ def synthetic_section(model, count: int, resolution: int, first: int = 0) -> dic
                           texture_exclude=(0,))
         size = coll.canonical_albedo.shape[0]
         texture = cv2.resize(rec.texture, (size, size), interpolation=cv2.INTER_AREA)
-        albedo_psnr.append(gain_psnr(texture, coll.canonical_albedo, coll.canonical_mask))
-        registered.append(registered_psnr(texture, coll.canonical_albedo, coll.canonical_mask))
-        image, covered = render_photo(rec.texture, rec.texture_normal, rec.depth, rec.face_mask,
-                                      rec.lights[0], rec.views[0], rec.fov_deg, rec.rot_center_depth)
+        scores["albedo_psnr"].append(gain_psnr(texture, coll.canonical_albedo, coll.canonical_mask))
+        scores["registered_psnr"].append(registered_psnr(texture, coll.canonical_albedo, coll.canonical_mask))
         truth = cv2.resize(coll.images[0], (resolution, resolution), interpolation=cv2.INTER_CUBIC)
+        truth = np.clip(truth, 0, 1)
         mask = cv2.resize(coll.mask[0].astype(np.uint8), (resolution, resolution),
                           interpolation=cv2.INTER_NEAREST) > 0
-        heldout_ssim.append(masked_ssim(image, np.clip(truth, 0, 1), mask & covered))
+        _append(scores, ("heldout_ssim", "heldout_registered"), left_out_ssims(rec, truth, mask))
+        own = reconstruct(photos, target=0, resolution=resolution, detect=False, model=model,
+                          texture_exclude=(0,))  # photo 0's own depth, the texture from photos 1..5
+        _append(scores, ("own_ssim", "own_registered"), left_out_ssims(own, truth, mask))
         size = rec.texture.shape[:2][::-1]
         true_albedo = cv2.resize(coll.canonical_albedo, size, interpolation=cv2.INTER_CUBIC)
         image, covered = render_photo(true_albedo, rec.texture_normal, rec.depth, rec.face_mask,
                                       _true_light(coll, 0), rec.views[0], rec.fov_deg, rec.rot_center_depth)
-        geometry_only.append(masked_ssim(image, np.clip(truth, 0, 1), mask & covered))
-    return {"albedo_psnr": albedo_psnr, "registered_psnr": registered, "heldout_ssim": heldout_ssim,
-            "geometry_only": geometry_only}
+        scores["geometry_only"].append(masked_ssim(image, truth, mask & covered))
+    return scores
+
+
+def _append(scores: dict, keys: tuple, values: tuple) -> None:
+    for key, value in zip(keys, values, strict=True):
+        scores[key].append(value)
+
+
+def left_out_ssims(rec, truth: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
+    """SSIM of photo 0 (``truth``, left out of ``rec``'s texture) against the texture rendered from its
+    predicted view and light, then from the view, light and tint found by registering it to the asset
+    (``register_photo``, from the predicted ones; the ground-truth ``mask`` only scores)."""
+    from lap_model.phototexture import render_photo
+    from lap_model.reconstruct import register_photo, render_registered
+
+    image, covered = render_photo(rec.texture, rec.texture_normal, rec.depth, rec.face_mask, rec.lights[0],
+                                  rec.views[0], rec.fov_deg, rec.rot_center_depth)
+    predicted = masked_ssim(image, truth, mask & covered)
+    image, covered = render_registered(rec, register_photo(rec, truth, rec.views[0], rec.lights[0]))
+    return predicted, masked_ssim(image, truth, mask & covered)
 
 
 def _true_light(coll, i: int):
@@ -153,14 +174,11 @@ def cv2_resize(image: np.ndarray, size: int) -> np.ndarray:
 def _true_view(coll, i: int):
     """(raw view (1, 6), renderer config) that make the renderer apply photo i's true pose in degrees
     and translation (the config's ranges set to 1)."""
-    import dataclasses
-
     import torch
 
     from lap_model.config import RendererConfig
 
-    cfg = dataclasses.replace(RendererConfig(), xyz_rotation_range_deg=1.0, xy_translation_range=1.0,
-                              z_translation_range=1.0)  # fmt: skip
+    cfg = RendererConfig().in_view_units()
     return torch.tensor([[*coll.poses[i], *coll.translations[i]]], dtype=torch.float32), cfg
 
 
@@ -289,6 +307,11 @@ def main(argv=None) -> None:
           f"{np.mean(syn['registered_psnr']):.2f} dB")
     print(f"  left-out photo rendered from its predicted view: SSIM {np.mean(syn['heldout_ssim']):.3f} "
           f"(min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
+    print("    registered to the asset (view, light and tint fitted): SSIM "
+          f"{np.mean(syn['heldout_registered']):.3f}")
+    print(f"    on its own depth (the reconstruction with photo 0 as target, the texture from 1..5): SSIM "
+          f"{np.mean(syn['own_ssim']):.3f}; registered {np.mean(syn['own_registered']):.3f} "
+          f"(min {np.min(syn['own_registered']):.3f})")
     print(f"  the same render with the true albedo and light on the predicted depth and view: SSIM "
           f"{np.mean(syn['geometry_only']):.3f}")
     reference = reference_section(args.synthetic, 128, args.first)

@@ -218,8 +218,7 @@ def render_photo(texture: np.ndarray, normal: np.ndarray, depth: np.ndarray, fac
     shading = cv2.resize(light.ambient + light.diffuse * cosine, texture.shape[:2][::-1])
     shaded_r = upsample_rgb(texture * shading[..., None], resolution)
     base = surface_depth(depth, face)
-    cfg = RendererConfig(fov_deg=fov_deg, rot_center_depth=rot_center_depth, xyz_rotation_range_deg=1.0,
-                         xy_translation_range=1.0, z_translation_range=1.0)
+    cfg = RendererConfig(fov_deg=fov_deg, rot_center_depth=rot_center_depth).in_view_units()
     raw = torch.tensor([[*view.rotation_deg, *view.translation]], dtype=torch.float32)
     image = torch.from_numpy(np.ascontiguousarray(shaded_r.transpose(2, 0, 1)))[None]
     with torch.no_grad():

@@ -104,7 +104,6 @@ def test_view_supervision_is_zero_at_the_true_pose_and_ignores_padding():
 
 
 def test_set_view_depth_supervision_is_small_for_the_true_shape_and_views_and_trains_the_depth():
-    import dataclasses
     from types import SimpleNamespace
 
     import numpy as np
@@ -115,8 +114,7 @@ def test_set_view_depth_supervision_is_small_for_the_true_shape_and_views_and_tr
 
     faces = SyntheticFaces()
     coll = faces.render_collection(faces.heldout_index(0), 3, 0.3, rng_or_seed=0)
-    cfg = dataclasses.replace(RendererConfig(), xyz_rotation_range_deg=1.0, xy_translation_range=1.0,
-                              z_translation_range=1.0)  # raw views in degrees and model units
+    cfg = RendererConfig().in_view_units()  # raw views in degrees and model units
     views = torch.from_numpy(np.concatenate([coll.poses, coll.translations], 1).astype(np.float32))
     views = torch.cat([views, torch.zeros(1, 6)])[None]  # a padded fourth photo
     truth = torch.from_numpy(np.nan_to_num(coll.canonical_depth, nan=1.05).astype(np.float32))[None]

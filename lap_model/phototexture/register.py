@@ -1,0 +1,170 @@
+"""Register a photo to a finished asset: the view, light and colour gain under which the asset's texture,
+on its surface, looks most like the photo (analysis by synthesis).
+
+The model predicts each photo's view and light from that photo alone, a few degrees off in its own way
+(``scripts/pose_errors.py``).  Once the asset exists, a photo can be fitted to it instead: 13 numbers
+(3 angles, 3 translations, ambient, diffuse, the light's two slopes, 3 colour gains) by a few Adam
+steps on the mean absolute error in the photo's face region, through the model's own differentiable
+renderer.  The texture and the depth stay fixed, so a registration cannot repaint the face: it can only
+move, light and tint it.  This is the held-out-photo check's second row (a photo the texture never saw,
+registered, then rendered) and the way to place a new photo of the person against an existing asset.
+
+The face region is the canonical face prior seen from the photo's *starting* view, kept fixed while the
+view moves, so the fit cannot shrink its own region.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+
+from ..config import RendererConfig
+from ..errors import ConfigError
+from ..results import Light, View
+from ..surface import surface_depth
+
+REGISTER_STEPS = 100  # 60 leave about 1 degree of a 3-degree offset at 64 px (tests)
+REGISTER_LR = 0.1
+# One Adam unit of each parameter: degrees for the angles, 0.01 model units for the translations (the
+# face spans about 0.2), 0.1 for ambient and diffuse, 0.3 for the light's slopes, 10 % (log) for a gain.
+# The gains are a tint (their geometric mean is 1): the brightness is the light's, or the two would trade.
+_VIEW_STEP = (1.0, 1.0, 1.0, 0.01, 0.01, 0.01)
+_LIGHT_STEP = (0.1, 0.1, 0.3, 0.3)
+_GAIN_STEP = 0.1
+
+
+@dataclass(frozen=True)
+class Registration:
+    view: View
+    light: Light
+    gain: tuple[float, float, float]  # per channel, multiplies the render; geometric mean 1 (a tint)
+    error_before: float  # mean absolute error per channel in the face region, at the starting view and light
+    error_after: float
+    steps: int
+
+
+@dataclass(frozen=True)
+class _Scene:
+    """The fixed half of the fit, as tensors at the reconstruction's resolution R."""
+
+    texture: torch.Tensor  # (1, 3, R, R) the texture at R
+    normals: torch.Tensor  # (R, R, 3) unit normals of the surface, camera space
+    depth: torch.Tensor  # (1, R, R) the texture's surface (filled depth)
+    photo: torch.Tensor  # (1, 3, R, R)
+    region: torch.Tensor  # (1, 1, R, R) the face region in the photo, 0 / 1
+    cfg: RendererConfig  # raw views in degrees (:meth:`RendererConfig.in_view_units`)
+    light_sign: float  # the sign of the light's z (towards the camera: -1)
+
+
+def register_photo(rec, crop: np.ndarray, view: View | None = None, light: Light | None = None,
+                   steps: int = REGISTER_STEPS) -> Registration:
+    """Fit ``crop`` (R, R, 3) float in [0, 1], a photo cropped at the reconstruction's resolution
+    (``prepare_photo(path, rec.resolution, ...).crop``), to the asset ``rec`` (a Reconstruction with a
+    texture), starting from ``view`` and ``light`` (default: the target's).  ConfigError if the crop
+    does not fit the reconstruction."""
+    view, light = view or rec.view, light or rec.light
+    scene = _scene(rec, crop, view)
+    params = [torch.zeros(6, requires_grad=True), torch.zeros(4, requires_grad=True),
+              torch.zeros(3, requires_grad=True)]  # fmt: skip
+    start = _start(view, light)
+    optimiser = torch.optim.Adam(params, lr=REGISTER_LR)
+    with torch.no_grad():
+        before = float(_error(scene, *_unpack(start, params)))
+    for _ in range(steps):
+        loss = _error(scene, *_unpack(start, params))
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    with torch.no_grad():
+        raw_view, light_params, gain = _unpack(start, params)
+        after = float(_error(scene, raw_view, light_params, gain))
+    return Registration(_as_view(raw_view), _as_light(light_params, scene.light_sign),
+                        tuple(float(g) for g in gain), before, after, int(steps))  # fmt: skip
+
+
+def render_registered(rec, registration: Registration) -> tuple[np.ndarray, np.ndarray]:
+    """The asset rendered as the registration found the photo: (image (R, R, 3) in [0, 1], covered (R, R))."""
+    from . import render_photo
+
+    image, covered = render_photo(rec.texture, rec.texture_normal, rec.depth, rec.face_mask,
+                                  registration.light, registration.view, rec.fov_deg, rec.rot_center_depth)
+    return np.clip(image * np.asarray(registration.gain, np.float32), 0.0, 1.0), covered
+
+
+def _scene(rec, crop: np.ndarray, view: View) -> _Scene:
+    resolution = rec.resolution
+    if rec.texture is None or rec.texture_normal is None:
+        raise ConfigError("register_photo needs a reconstruction with a texture")
+    crop = np.asarray(crop, dtype=np.float32)
+    if crop.shape != (resolution, resolution, 3):
+        raise ConfigError(f"register_photo: the crop is {crop.shape}, the reconstruction needs "
+                          f"({resolution}, {resolution}, 3) (prepare_photo at resolution {resolution})")
+    cfg = RendererConfig(fov_deg=rec.fov_deg, rot_center_depth=rec.rot_center_depth).in_view_units()
+    normals = cv2.resize(rec.texture_normal, (resolution, resolution), interpolation=cv2.INTER_AREA)
+    normals /= np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-6)
+    texture = cv2.resize(np.ascontiguousarray(rec.texture, dtype=np.float32), (resolution, resolution),
+                         interpolation=cv2.INTER_AREA)  # fmt: skip
+    depth = torch.from_numpy(surface_depth(rec.depth, rec.face_mask))[None]
+    region = _face_region(rec, depth, _start(view, rec.light)[0], cfg)
+    return _Scene(_chw(texture), torch.from_numpy(normals), depth, _chw(np.clip(crop, 0.0, 1.0)), region, cfg,
+                  -1.0 if rec.light.direction[2] <= 0 else 1.0)  # fmt: skip
+
+
+def _chw(image: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1)))[None]
+
+
+def _face_region(rec, depth: torch.Tensor, raw_view: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
+    """(1, 1, R, R): the canonical face prior seen from the starting view, where the surface covers."""
+    from ..renderer import warp_canonical
+
+    if rec.face_mask is None:
+        face = torch.ones((1, 1, *depth.shape[1:]))
+    else:
+        face = torch.from_numpy(rec.face_mask.astype(np.float32))[None, None]
+    with torch.no_grad():
+        seen, covered, _ = warp_canonical(face, depth, raw_view[None], cfg)
+    return ((seen > 0.5) & covered[:, None]).float()
+
+
+def _start(view: View, light: Light) -> tuple[torch.Tensor, torch.Tensor]:
+    """(raw view (6,) in degrees and model units, light (4,): ambient, diffuse, x and y slope)."""
+    d = np.asarray(light.direction, dtype=np.float64)
+    z = max(abs(d[2]), 1e-3)
+    raw = torch.tensor([*view.rotation_deg, *view.translation], dtype=torch.float32)
+    return raw, torch.tensor([light.ambient, light.diffuse, d[0] / z, d[1] / z], dtype=torch.float32)
+
+
+def _unpack(start, params) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    (raw, light), (dv, dl, dg) = start, params
+    return (raw + dv * torch.tensor(_VIEW_STEP), light + dl * torch.tensor(_LIGHT_STEP),
+            torch.exp(_GAIN_STEP * (dg - dg.mean())))  # fmt: skip
+
+
+def _error(scene: _Scene, raw_view: torch.Tensor, light: torch.Tensor, gain: torch.Tensor) -> torch.Tensor:
+    """The mean absolute error per channel in the face region, of the texture shaded, tinted and seen
+    from ``raw_view``."""
+    from ..renderer import warp_canonical
+
+    direction = torch.stack([light[2], light[3], torch.tensor(scene.light_sign)])
+    direction = direction / direction.norm()
+    shading = light[0] + light[1] * (scene.normals @ direction).clamp(min=0)
+    image = scene.texture * shading[None, None] * gain[None, :, None, None]
+    recon, covered, _ = warp_canonical(image, scene.depth, raw_view[None], scene.cfg)
+    weight = scene.region * covered[:, None].float()
+    return ((recon - scene.photo).abs() * weight).sum() / weight.sum().clamp(min=1.0) / 3
+
+
+def _as_view(raw: torch.Tensor) -> View:
+    values = [float(v) for v in raw]
+    return View(tuple(values[:3]), tuple(values[3:]))
+
+
+def _as_light(light: torch.Tensor, sign: float) -> Light:
+    ambient, diffuse, sx, sy = (float(v) for v in light)
+    direction = np.array([sx, sy, sign]) * (abs(sign) / np.sqrt(sx * sx + sy * sy + 1.0))
+    return Light(float(np.clip(ambient, 0.0, 1.0)), float(np.clip(diffuse, 0.0, 1.0)),
+                 tuple(float(v) for v in direction))  # fmt: skip
