@@ -33,6 +33,7 @@ class Request:
     resolution: int = 128
     detect: bool = True
     refine_steps: int = 0
+    collection_fit: bool = True  # fit the face to every photo (3 photos or more)
     step: int = 1  # mesh density: every step-th depth row/column
     depth_scale: float = 1.0
     device: str = "cpu"
@@ -106,6 +107,7 @@ def compute(
         list(request.photos), target=request.target, resolution=request.resolution, detect=request.detect,
         refine_steps=request.refine_steps, model=model, device=request.device,
         progress=_scaled(progress, 0.05, 0.9), cancel=cancel, timings=timings,
+        collection_fit=request.collection_fit,
     )  # fmt: skip
     _step(progress, cancel, 0.92, "Building the mesh")
     computed = assemble(rec, request, timings)

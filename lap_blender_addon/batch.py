@@ -98,6 +98,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--density", default="FULL", choices=("FULL", "HALF", "QUARTER"))
     p.add_argument("--depth-scale", type=float, default=1.0)
     p.add_argument("--refine-steps", type=int, default=0)
+    p.add_argument("--no-collection-fit", action="store_true",
+                   help="do not fit the face to every photo of a person (3 photos or more)")
     p.add_argument("--no-detect", action="store_true", help="photos are already square face crops")
     p.add_argument("--normal-map", action="store_true", help="add a tangent-space normal map")
     p.add_argument(
@@ -174,7 +176,7 @@ def _settings(args, formats: tuple[str, ...]) -> BatchSettings:
     request = api.Request(
         photos=(), resolution=args.resolution, detect=not args.no_detect, refine_steps=args.refine_steps,
         step=DENSITY_STEPS[args.density], depth_scale=args.depth_scale, device=args.device,
-        weights_path=args.weights, normal_map=args.normal_map,
+        weights_path=args.weights, normal_map=args.normal_map, collection_fit=not args.no_collection_fit,
     )  # fmt: skip
     return BatchSettings(Path(args.output), formats, bool(args.overwrite), request)
 

@@ -65,6 +65,7 @@ class LAP_PT_reconstruct(_SidebarPanel, bpy.types.Panel):
         col.prop(s, "resolution")
         col.prop(s, "mesh_density")
         col.prop(s, "depth_scale")
+        col.prop(s, "collection_fit")
         col.prop(s, "refine_steps")
         col.prop(s, "device")
         col.prop(s, "detect")

@@ -134,6 +134,12 @@ class LAP_PG_settings(bpy.types.PropertyGroup):
         soft_max=100,
         max=1000,
     )
+    collection_fit: BoolProperty(
+        name="Fit to All Photos",
+        description="With 3 photos or more, fit the face's shape, and each photo's view and light, to "
+        "every photo after the model has run (a few seconds; more accurate depth, docs/model.md)",
+        default=True,
+    )
     detect: BoolProperty(
         name="Detect Face",
         description="Find and crop the face; off: the photo is already a square face crop",

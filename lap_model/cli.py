@@ -77,6 +77,10 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--refine-steps", type=int, default=0, metavar="K", help="fine-tune on these photos for K steps first"
     )
+    parser.add_argument(
+        "--no-collection-fit", action="store_true",
+        help="do not fit the face to every photo after the model (done from 3 photos on)",
+    )  # fmt: skip
     parser.add_argument("--overwrite", action="store_true", help="replace existing result files")
     parser.add_argument("--weights", metavar="PATH", help="a weights file (default: the shipped model)")
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
@@ -131,6 +135,7 @@ def _reconstruct_run(args) -> int:
     results = reconstruct_all(
         prepared, resolution=args.resolution, detect=not args.no_detect, refine_steps=args.refine_steps,
         model=loaded, device=args.device, progress=bar, targets=targets,
+        collection_fit=not args.no_collection_fit,
     )  # fmt: skip
     for rec in results:
         i = kept[rec.target_index]

@@ -90,8 +90,9 @@ class PriorRow:
 class ModelRow:
     """A LAP model reconstructing the target from ``photos`` photos (itself first)."""
 
-    def __init__(self, model, name: str, photos: int = 1, personalize: bool = True):
+    def __init__(self, model, name: str, photos: int = 1, personalize: bool = True, fit=None):
         self.model, self.name, self.photos, self.personalize = model.eval(), name, photos, personalize
+        self.fit = fit  # a CollectionFitConfig: the product's collection fit after the forward pass
 
     @torch.no_grad()
     def predict(self, target: Target) -> tuple[np.ndarray, np.ndarray] | None:
@@ -105,6 +106,10 @@ class ModelRow:
             prior = inputs_for(target.landmarks[: self.photos], images[0].shape[0], cfg.renderer)
         out = self.model(photos, target_index=0, resolution=64, personalize=self.personalize,
                          render_set=False, prior=prior)  # fmt: skip
+        if self.fit is not None:
+            from .inference.collection_fit import fitted_output
+
+            out, _ = fitted_output(self.model, out, photos, self.fit)
         return target_face_depth(out, cfg, target.gt_depth.shape[0])
 
 
@@ -182,9 +187,16 @@ def format_table(summaries: list[dict], n_targets: int) -> str:
 
 def standard_rows(ours, baseline=None, counts=(1, 2, 4, 6), extra=()) -> list:
     """Issue 9's rows: MediaPipe alone, the prior alone (1 and max photos), LAP with the prior at each
-    count, LAP without it (``baseline``), then ``extra`` (name, model) rows at one photo."""
+    count as the product runs it (the collection fit from its ``min_photos`` on), the same without the
+    fit where it would run, LAP without the prior (``baseline``), then ``extra`` (name, model) rows at one
+    photo."""
+    from .config import CollectionFitConfig
+
+    fit = CollectionFitConfig()
     rows = [MediaPipeRow(), PriorRow(1), PriorRow(max(counts))]
-    rows += [ModelRow(ours, f"LAP with the landmark prior, {k} photo(s)", k) for k in counts]
+    rows += [ModelRow(ours, f"LAP with the landmark prior, {k} photo(s)", k, fit=fit) for k in counts]
+    rows += [ModelRow(ours, f"  the same without the collection fit, {k} photos", k)
+             for k in counts if k >= fit.min_photos]  # fmt: skip
     if baseline is not None:
         rows.append(ModelRow(baseline, "LAP without the prior (lap-noprior), 1 photo", 1))
     rows += [ModelRow(model, name, 1) for name, model in extra]

@@ -179,6 +179,22 @@ class ModelConfig:
 
 
 @dataclass(frozen=True)
+class CollectionFitConfig:
+    """The test-time fit of the personalised face to every photo of the collection
+    (:mod:`lap_model.inference.collection_fit`; not part of a model, so not stamped in its weights)."""
+
+    min_photos: int = 3  # with fewer the shared albedo absorbs what the shape should explain
+    steps: int = 150
+    coarse: int = 16  # the shared depth residual's grid side (bicubic up to the canonical size)
+    smooth: float = 1e-3  # weight of the residual grid's bending (mean squared Laplacian)
+    lr: float = 0.05  # Adam, on parameters in the step units of the module
+
+    def __post_init__(self):
+        if self.min_photos < 2 or self.steps < 0 or self.coarse < 3 or self.smooth < 0 or self.lr <= 0:
+            raise ConfigError(f"collection fit: invalid settings {self}")
+
+
+@dataclass(frozen=True)
 class Config:
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)

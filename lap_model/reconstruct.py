@@ -18,7 +18,9 @@ from collections.abc import Sequence
 
 import torch
 
+from .config import CollectionFitConfig
 from .errors import ConfigError
+from .inference.collection_fit import fitted_output
 from .inference.conversion import _to_reconstruction, _with_prior
 from .inference.loading import LoadedModel, check_device, load_model, wrap_model
 from .inference.preparation import (
@@ -80,13 +82,16 @@ def reconstruct_all(
     texture_size: int = 512,
     texture_exclude: Sequence[int] = (),
     timings: dict[str, float] | None = None,
+    collection_fit: bool | CollectionFitConfig = True,
 ) -> list[Reconstruction]:
     """One :class:`Reconstruction` per photo (or per index of ``targets``), each the target in turn;
     photos are loaded and cropped (and the model refined) once.  ``texture``: "photos" (default,
     :mod:`lap_model.phototexture`) or "model" (the network's albedo), ``texture_size`` 16 to 2048,
     ``texture_exclude`` photos left out of it (the held-out check).  ``device``: where the shipped
     model loads when ``model`` is None (a given model runs where it is, never moved).  ``timings``
-    gets each stage's seconds ("load model", "load photos", "detect", "model"), as does every result."""
+    gets each stage's seconds ("load model", "load photos", "detect", "model"), as does every result.
+    ``collection_fit``: fit the personalised face to every photo once the networks have spoken
+    (:mod:`lap_model.inference.collection_fit`; from 3 photos on; a config tunes it, False turns it off)."""
     steps = _Steps(progress, cancel)
     steps.check()
     clock = StageClock(timings)
@@ -99,6 +104,7 @@ def reconstruct_all(
         raise ConfigError(f"refine_steps must be >= 0, not {refine_steps}")
     sources = _as_list(photos)
     options = TextureOptions.checked(texture, texture_size, texture_exclude, len(sources))
+    fit_config = _fit_config(collection_fit)
     targets = (
         list(range(len(sources))) if targets is None else [int(t) for t in _valid(targets, len(sources))]
     )
@@ -118,8 +124,9 @@ def reconstruct_all(
     for k, t in enumerate(targets):
         steps.report(start + (1 - start) * k / len(targets), f"reconstructing photo {t + 1}/{len(prepared)}")
         out = _predict(loaded, photo_tensor, t, resolution, prior)
+        out, fit_error = fitted_output(loaded.model, out, photo_tensor, fit_config)
         rec = _to_reconstruction(out, prepared, t, resolution, loaded, options)
-        results.append(_with_prior(rec, landmark_prior))
+        results.append(dataclasses.replace(_with_prior(rec, landmark_prior), fit_error=fit_error))
     steps.report(1.0, "done")
     clock.add("model", started)
     return [dataclasses.replace(rec, timings=dict(clock.seconds)) for rec in results]
@@ -140,6 +147,7 @@ def reconstruct(
     texture_size: int = 512,
     texture_exclude: Sequence[int] = (),
     timings: dict[str, float] | None = None,
+    collection_fit: bool | CollectionFitConfig = True,
 ) -> Reconstruction:
     """Reconstruct the face of photo ``target`` of a collection of photos of one person (N >= 1).
 
@@ -149,4 +157,13 @@ def reconstruct(
     return reconstruct_all(
         photos, resolution, detect, refine_steps, model, device, progress, cancel, [target], refine_lr,
         texture=texture, texture_size=texture_size, texture_exclude=texture_exclude, timings=timings,
+        collection_fit=collection_fit,
     )[0]
+
+
+def _fit_config(collection_fit) -> CollectionFitConfig | None:
+    if isinstance(collection_fit, CollectionFitConfig):
+        return collection_fit
+    if isinstance(collection_fit, bool):
+        return CollectionFitConfig() if collection_fit else None
+    raise ConfigError(f"collection_fit must be True, False or a CollectionFitConfig, not {collection_fit!r}")

@@ -106,8 +106,10 @@ class Reconstruction:
     texture_coverage: np.ndarray | None = None  # (T, T) float32 in [0, 1], seen by a photo or its mirror
     texture_normal: np.ndarray | None = None  # (G, G, 3) float32 surface normals, G = min(T, 2R)
     texture_photos: tuple[int, ...] = ()  # the photos the texture was made from (texture_exclude left out)
-    views: tuple[View, ...] = ()  # every photo's predicted view (held-out photos included)
-    lights: tuple[Light, ...] = ()  # every photo's predicted light
+    views: tuple[View, ...] = ()  # every photo's view (predicted, or collection-fitted), held-out included
+    lights: tuple[Light, ...] = ()  # every photo's light (predicted, or collection-fitted)
+    # the collection fit's photometric error (mean absolute, per channel) before and after; None: no fit
+    fit_error: tuple[float, float] | None = None
     # seconds per stage of the call that made it ("load model", "load photos", "detect", "model"),
     # shared by every target of one reconstruct_all call
     timings: dict[str, float] = field(default_factory=dict)

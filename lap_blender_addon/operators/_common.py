@@ -76,6 +76,7 @@ def request_from_settings(context, scene=None) -> Request:
         resolution=int(s.resolution),
         detect=s.detect,
         refine_steps=s.refine_steps,
+        collection_fit=s.collection_fit,
         step=DENSITY_STEPS[s.mesh_density],
         depth_scale=s.depth_scale,
         device=device,

@@ -1,0 +1,184 @@
+"""The collection fit: the aggregate fitted to the photos at test time (a documented deviation).
+
+LAP aggregates *amortised*: the networks look at the photos once and guess an ID-consistent depth.
+After a short training on 2 cores that guess does not improve with more photos (docs/training.md:
+d_c alone is as far from the truth at 6 photos as at 1), although the photos hold what is needed.  So
+once the networks have spoken, the personalised face is fitted to every photo of the collection:
+
+* a smooth depth residual shared by all photos (a ``coarse`` x ``coarse`` grid, bicubic), added to d_t;
+* a free albedo at the canonical size, shared by all photos (initialised from a_t);
+* each photo's view (angles and x, y translation), light and colour tint (geometric mean 1),
+
+by Adam on the mean absolute error of each photo in its face region (the canonical face prior seen
+from its predicted view, fixed), plus a bending penalty on the residual.  The albedo is shared, so
+what differs between the photos (the shading under different lights, the parallax of different
+views) has to be explained by the shape: photometric stereo and multi-view stereo inside LAP's own
+Lambertian renderer.  With one photo the albedo absorbs everything and the fit only hurts (SIDE +6 %,
+docs/model.md), so it runs from ``CollectionFitConfig.min_photos`` photos on.
+
+Everything runs at the canonical size (64 px) whatever the output size R; the residual is upsampled
+onto d_t at R.  Nothing here trains the networks: the model is untouched.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..config import CollectionFitConfig, RendererConfig
+from ..renderer import light_from_raw, warp_canonical
+from ..renderer.shading import depth_to_normals, lambertian_shading
+
+# One Adam unit of each raw parameter: 1 degree of the view's angles, 0.01 model units of its x, y
+# translation, 0.1 of ambient and diffuse, 0.3 of the light's slopes, 10 % (log) of a tint, 0.01
+# model units of depth (the face's relief is about 0.1).
+_VIEW_STEP_DEG, _VIEW_STEP_XY = 1.0, 0.01
+_LIGHT_STEP = (0.2, 0.2, 0.3, 0.3)  # raw: ambient = raw / 2 + 0.5
+_TINT_STEP = 0.1
+_DEPTH_STEP = 0.01
+
+
+@dataclass(frozen=True)
+class CollectionFit:
+    """What the fit found, for batch item 0; raw units are the model's (tanh) ones."""
+
+    residual: torch.Tensor  # (1, 1, C, C) the shared depth residual's grid, model units / _DEPTH_STEP
+    view: torch.Tensor  # (N, 6) raw views
+    light: torch.Tensor  # (N, 4) raw lights
+    error_before: float  # mean absolute error per channel (photos in [0, 1]) in the face regions
+    error_after: float
+
+    def depth_residual(self, size: int) -> torch.Tensor:
+        """(1, size, size) the residual in model units, bicubic on the grid."""
+        up = F.interpolate(self.residual, size=(size, size), mode="bicubic", align_corners=True)
+        return _DEPTH_STEP * up[:, 0]
+
+
+@dataclass(frozen=True)
+class _Problem:
+    photos: torch.Tensor  # (N, 3, S, S) in [0, 1]
+    region: torch.Tensor  # (N, 1, S, S) 0 / 1
+    depth: torch.Tensor  # (1, S, S) d_t at S
+    view: torch.Tensor  # (N, 6) raw, predicted
+    light: torch.Tensor  # (N, 4) raw, predicted
+    cfg: RendererConfig
+
+
+def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConfig,
+                   cfg: CollectionFitConfig) -> CollectionFit:  # fmt: skip
+    """Fit forward pass ``out``'s target (batch item 0) to all its ``photos`` (1, N, 3, S, S) in
+    [-1, 1], ``face`` (S, S) the canonical face prior; see the module docstring."""
+    problem = _problem(out, photos, face, renderer)
+    n, size = problem.photos.shape[0], problem.photos.shape[-1]
+    albedo0 = F.interpolate(out.target_albedo[:1].detach().float().clone() / 2 + 0.5, size=(size, size),
+                            mode="area").clamp(0, 1)  # fmt: skip
+    albedo = albedo0.clone().requires_grad_(True)
+    # the residual grid, then each photo's view (angles, x, y), light and tint
+    shapes = [(1, 1, cfg.coarse, cfg.coarse), (n, 5), (n, 4), (n, 3)]
+    deltas = [torch.zeros(shape, requires_grad=True) for shape in shapes]
+    optimiser = torch.optim.Adam([albedo, *deltas], lr=cfg.lr)
+    with torch.no_grad():
+        before = float(_photo_error(problem, albedo, *deltas))
+    for _ in range(cfg.steps):
+        loss = _photo_error(problem, albedo, *deltas) + cfg.smooth * _bending(deltas[0])
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+        with torch.no_grad():
+            albedo.clamp_(0.0, 1.0)
+    with torch.no_grad():
+        after = float(_photo_error(problem, albedo, *deltas))
+        view, light = _views(problem, deltas[1]), _lights(problem, deltas[2])
+    return CollectionFit(deltas[0].detach(), view, light, before, after)
+
+
+def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConfig) -> _Problem:
+    size = photos.shape[-1]
+    # clones: the forward pass ran in inference mode, and its tensors cannot enter autograd
+    images = (photos[0].detach().float().clone() / 2 + 0.5).clamp(0, 1)
+    depth = out.target_depth[:1, None].detach().float().clone()
+    depth = F.interpolate(depth, size=(size, size), mode="area")[:, 0]
+    view, light = out.view[0].detach().float().clone(), out.light[0].detach().float().clone()
+    n = images.shape[0]
+    prior = torch.from_numpy(face.astype(np.float32))[None, None].expand(n, 1, size, size).contiguous()
+    with torch.no_grad():
+        seen, covered, _ = warp_canonical(prior, depth.expand(n, size, size).contiguous(), view, renderer)
+    region = ((seen > 0.5) & covered[:, None]).float()
+    return _Problem(images, region, depth, view, light, renderer)
+
+
+def _views(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
+    """(N, 6) raw views: the predicted ones moved by ``delta`` (N, 5) (angles, x, y; z stays)."""
+    cfg = problem.cfg
+    steps = [_VIEW_STEP_DEG / cfg.xyz_rotation_range_deg] * 3 + [_VIEW_STEP_XY / cfg.xy_translation_range] * 2
+    steps = torch.tensor(steps)
+    return problem.view + F.pad(delta * steps, (0, 1))
+
+
+def _lights(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
+    light = problem.light + delta * torch.tensor(_LIGHT_STEP)
+    return torch.cat([light[:, :2].clamp(-1.0, 1.0), light[:, 2:]], 1)
+
+
+def _depth(problem: _Problem, residual: torch.Tensor) -> torch.Tensor:
+    size = problem.depth.shape[-1]
+    up = F.interpolate(residual, size=(size, size), mode="bicubic", align_corners=True)[:, 0]
+    return problem.depth + _DEPTH_STEP * up
+
+
+def _photo_error(problem: _Problem, albedo, residual, view_delta, light_delta, tint_delta) -> torch.Tensor:
+    """The mean absolute error per channel of every photo rebuilt from the shared albedo and depth under
+    its own view, light and tint, over the photos' face regions."""
+    n, size = problem.photos.shape[0], problem.photos.shape[-1]
+    depth = _depth(problem, residual)
+    ambient, diffuse, direction = light_from_raw(_lights(problem, light_delta), problem.cfg)
+    shading = lambertian_shading(depth_to_normals(depth, problem.cfg.fov_deg).expand(n, size, size, 3),
+                                 ambient, diffuse, direction)  # fmt: skip
+    tint = torch.exp(_TINT_STEP * (tint_delta - tint_delta.mean(1, keepdim=True)))
+    image = albedo * shading * tint[:, :, None, None]
+    views = _views(problem, view_delta)
+    recon, covered, _ = warp_canonical(image, depth.expand(n, size, size), views, problem.cfg)
+    weight = problem.region * covered[:, None].float()
+    return ((recon - problem.photos).abs() * weight).sum() / weight.sum().clamp(min=1.0) / 3
+
+
+def _bending(residual: torch.Tensor) -> torch.Tensor:
+    """The mean squared discrete Laplacian of the residual's grid (a smooth residual costs little)."""
+    r = residual[0, 0]
+    lap = 4 * r[1:-1, 1:-1] - r[:-2, 1:-1] - r[2:, 1:-1] - r[1:-1, :-2] - r[1:-1, 2:]
+    return lap.square().mean()
+
+
+def apply_fit(model, out, fit: CollectionFit):
+    """``out`` (a :class:`~lap_model.model.LAPOutput`) with the fitted depth, views and lights, the
+    target re-rendered through the model's own renderer (batch item 0 only)."""
+    resolution = out.target_depth.shape[-1]
+    depth = out.target_depth[:1] + fit.depth_residual(resolution).to(out.target_depth)
+    target = int(out.target_index[0])
+    view_t, light_t = fit.view[target : target + 1], fit.light[target : target + 1]
+    recon, _, mask, result = model._render_pair(out.target_albedo[:1], depth, light_t, view_t, resolution,
+                                                flip=False)  # fmt: skip
+    return dataclasses.replace(
+        out, view=fit.view[None], light=fit.light[None], target_depth=depth, target_view=view_t,
+        target_light=light_t, target_normal=result.normals, target_shading=result.shading,
+        target_recon=recon, target_mask=mask, target_view_depth=result.view_depth,
+    )  # fmt: skip
+
+
+def fitted_output(model, out, photos: torch.Tensor, cfg: CollectionFitConfig | None):
+    """(out, (error before, error after)) after the collection fit, or (out, None) when ``cfg`` is None
+    or the collection has fewer than ``cfg.min_photos`` photos.  ``model`` the LAPModel that made ``out``
+    from ``photos`` (1, N, 3, S, S) in [-1, 1]."""
+    from .face_region import canonical_face_mask
+
+    if cfg is None or photos.shape[1] < cfg.min_photos:
+        return out, None
+    size = photos.shape[-1]
+    with torch.inference_mode(False), torch.enable_grad():
+        fit = fit_collection(out, photos, canonical_face_mask(size), model.cfg.renderer, cfg)
+    with torch.inference_mode():
+        return apply_fit(model, out, fit), (fit.error_before, fit.error_after)

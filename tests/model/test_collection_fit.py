@@ -1,0 +1,60 @@
+"""The collection fit (lap_model.inference.collection_fit): the personalised face fitted to every photo."""
+
+import numpy as np
+import pytest
+import torch
+
+from lap_model import metrics
+from lap_model.config import CollectionFitConfig
+from lap_model.data.synthetic import SyntheticFaces
+from lap_model.errors import ConfigError
+from lap_model.reconstruct import load_model, reconstruct
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model()
+
+
+def _collection(index: int, photos: int):
+    faces = SyntheticFaces()
+    coll = faces.render_collection(faces.heldout_index(index), photos, 0.6, rng_or_seed=index)
+    return coll, [np.ascontiguousarray(im) for im in coll.images]
+
+
+def _side(rec, coll) -> float:
+    gt = torch.from_numpy(coll.depth_view[rec.target_index])[None]
+    pred = torch.from_numpy(rec.depth_view)[None]
+    mask = metrics.evaluation_mask(gt, torch.isfinite(pred))
+    return float(metrics.side(torch.nan_to_num(pred, nan=1.0), gt, mask)[0]) / metrics.SIDE_TABLE_UNIT
+
+
+def test_the_fit_lowers_the_photometric_error_and_the_depth_error_of_six_photos(model):
+    sides = []
+    for index in (21, 22, 23):  # not the collections the fit's settings were chosen on (heldout 10-14)
+        coll, photos = _collection(index, 6)
+        plain = reconstruct(photos, resolution=64, detect=False, model=model, texture_size=64,
+                            collection_fit=False)
+        fitted = reconstruct(photos, resolution=64, detect=False, model=model, texture_size=64)
+        before, after = fitted.fit_error
+        assert after < 0.8 * before, fitted.fit_error
+        assert plain.fit_error is None and len(fitted.views) == 6
+        assert np.isfinite(fitted.depth).all() and np.abs(fitted.depth - plain.depth).max() < 0.1
+        sides.append((_side(plain, coll), _side(fitted, coll)))
+    plain_side, fitted_side = np.mean(sides, axis=0)
+    assert fitted_side < 0.95 * plain_side, sides
+
+
+def test_the_fit_needs_three_photos_and_can_be_tuned_or_turned_off(model):
+    _, photos = _collection(24, 3)
+    pair = reconstruct(photos[:2], resolution=64, detect=False, model=model, texture_size=64)
+    assert pair.fit_error is None
+    short = CollectionFitConfig(steps=5)
+    rec = reconstruct(photos, resolution=64, detect=False, model=model, texture_size=64, collection_fit=short)
+    assert rec.fit_error is not None and rec.fit_error[1] < rec.fit_error[0]
+    with pytest.raises(ConfigError, match="collection_fit"):
+        reconstruct(photos, resolution=64, detect=False, model=model, collection_fit="yes")
+    with pytest.raises(ConfigError, match="collection fit"):
+        CollectionFitConfig(min_photos=1)
