@@ -105,9 +105,8 @@ def reconstruct_all(
     sources = _as_list(photos)
     options = TextureOptions.checked(texture, texture_size, texture_exclude, len(sources))
     fit_config = _fit_config(collection_fit)
-    targets = (
-        list(range(len(sources))) if targets is None else [int(t) for t in _valid(targets, len(sources))]
-    )
+    count = len(sources)
+    targets = list(range(count)) if targets is None else [int(t) for t in _valid(targets, count)]
     prepared = _prepare_all(sources, resolution, detect, steps, span=0.2, clock=clock)
     started = time.perf_counter()  # "model": all that follows (refinement and texture included)
     photo_tensor = _photo_tensor(prepared, loaded.config.network.image_size, device)
@@ -123,13 +122,20 @@ def reconstruct_all(
     results = []
     for k, t in enumerate(targets):
         steps.report(start + (1 - start) * k / len(targets), f"reconstructing photo {t + 1}/{len(prepared)}")
-        out = _predict(loaded, photo_tensor, t, resolution, prior)
-        out, fit_error = fitted_output(loaded.model, out, photo_tensor, fit_config)
-        rec = _to_reconstruction(out, prepared, t, resolution, loaded, options)
-        results.append(dataclasses.replace(_with_prior(rec, landmark_prior), fit_error=fit_error))
+        results.append(_reconstruct_target(loaded, prepared, photo_tensor, t, resolution,
+                                           (prior, landmark_prior), options, fit_config))  # fmt: skip
     steps.report(1.0, "done")
     clock.add("model", started)
     return [dataclasses.replace(rec, timings=dict(clock.seconds)) for rec in results]
+
+
+def _reconstruct_target(loaded, prepared, photo_tensor, target: int, resolution: int, priors, options,
+                        fit_config) -> Reconstruction:
+    """One target: the forward pass, the collection fit, the Reconstruction (priors: tensors, numpy)."""
+    out = _predict(loaded, photo_tensor, target, resolution, priors[0])
+    out, fit_error = fitted_output(loaded.model, out, photo_tensor, fit_config, options.exclude)
+    rec = _to_reconstruction(out, prepared, target, resolution, loaded, options)
+    return dataclasses.replace(_with_prior(rec, priors[1]), fit_error=fit_error)
 
 
 def reconstruct(

@@ -69,10 +69,12 @@ class _Problem:
 
 
 def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConfig,
-                   cfg: CollectionFitConfig) -> CollectionFit:  # fmt: skip
-    """Fit forward pass ``out``'s target (batch item 0) to all its ``photos`` (1, N, 3, S, S) in
-    [-1, 1], ``face`` (S, S) the canonical face prior; see the module docstring."""
-    problem = _problem(out, photos, face, renderer)
+                   cfg: CollectionFitConfig, keep: list[int] | None = None) -> CollectionFit:  # fmt: skip
+    """Fit forward pass ``out``'s target (batch item 0) to its ``photos`` (1, N, 3, S, S) in [-1, 1]
+    of indices ``keep`` (default all; the others keep their predicted view and light), ``face`` (S, S)
+    the canonical face prior; see the module docstring."""
+    keep = list(range(photos.shape[1])) if keep is None else list(keep)
+    problem = _problem(out, photos[:, keep], face, renderer, keep)
     n, size = problem.photos.shape[0], problem.photos.shape[-1]
     albedo0 = F.interpolate(out.target_albedo[:1].detach().float().clone() / 2 + 0.5, size=(size, size),
                             mode="area").clamp(0, 1)  # fmt: skip
@@ -93,16 +95,19 @@ def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: Render
     with torch.no_grad():
         after = float(_photo_error(problem, albedo, *deltas))
         view, light = _views(problem, deltas[1]), _lights(problem, deltas[2])
-    return CollectionFit(deltas[0].detach(), view, light, before, after)
+    all_views, all_lights = out.view[0].detach().float().clone(), out.light[0].detach().float().clone()
+    all_views[keep], all_lights[keep] = view, light
+    return CollectionFit(deltas[0].detach(), all_views, all_lights, before, after)
 
 
-def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConfig) -> _Problem:
+def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConfig,
+             keep: list[int]) -> _Problem:  # fmt: skip
     size = photos.shape[-1]
     # clones: the forward pass ran in inference mode, and its tensors cannot enter autograd
     images = (photos[0].detach().float().clone() / 2 + 0.5).clamp(0, 1)
     depth = out.target_depth[:1, None].detach().float().clone()
     depth = F.interpolate(depth, size=(size, size), mode="area")[:, 0]
-    view, light = out.view[0].detach().float().clone(), out.light[0].detach().float().clone()
+    view, light = out.view[0, keep].detach().float().clone(), out.light[0, keep].detach().float().clone()
     n = images.shape[0]
     prior = torch.from_numpy(face.astype(np.float32))[None, None].expand(n, 1, size, size).contiguous()
     with torch.no_grad():
@@ -169,16 +174,18 @@ def apply_fit(model, out, fit: CollectionFit):
     )  # fmt: skip
 
 
-def fitted_output(model, out, photos: torch.Tensor, cfg: CollectionFitConfig | None):
+def fitted_output(model, out, photos: torch.Tensor, cfg: CollectionFitConfig | None, exclude=()):
     """(out, (error before, error after)) after the collection fit, or (out, None) when ``cfg`` is None
-    or the collection has fewer than ``cfg.min_photos`` photos.  ``model`` the LAPModel that made ``out``
-    from ``photos`` (1, N, 3, S, S) in [-1, 1]."""
+    or fewer than ``cfg.min_photos`` photos take part.  ``model`` the LAPModel that made ``out`` from
+    ``photos`` (1, N, 3, S, S) in [-1, 1]; ``exclude``: photos kept out of the fit (those kept out of
+    the texture: a held-out photo must not shape the face it is checked against)."""
     from .face_region import canonical_face_mask
 
-    if cfg is None or photos.shape[1] < cfg.min_photos:
+    keep = [i for i in range(photos.shape[1]) if i not in set(exclude)]
+    if cfg is None or len(keep) < cfg.min_photos:
         return out, None
     size = photos.shape[-1]
     with torch.inference_mode(False), torch.enable_grad():
-        fit = fit_collection(out, photos, canonical_face_mask(size), model.cfg.renderer, cfg)
+        fit = fit_collection(out, photos, canonical_face_mask(size), model.cfg.renderer, cfg, keep)
     with torch.inference_mode():
         return apply_fit(model, out, fit), (fit.error_before, fit.error_after)

@@ -58,3 +58,15 @@ def test_the_fit_needs_three_photos_and_can_be_tuned_or_turned_off(model):
         reconstruct(photos, resolution=64, detect=False, model=model, collection_fit="yes")
     with pytest.raises(ConfigError, match="collection fit"):
         CollectionFitConfig(min_photos=1)
+
+
+def test_photos_left_out_of_the_texture_are_left_out_of_the_fit(model):
+    _, photos = _collection(25, 4)
+    kwargs = dict(resolution=64, detect=False, model=model, texture_size=64, target=1)
+    plain = reconstruct(photos, collection_fit=False, **kwargs)
+    fitted = reconstruct(photos, texture_exclude=(0,), collection_fit=CollectionFitConfig(steps=20), **kwargs)
+    assert fitted.fit_error is not None  # three photos take part
+    assert fitted.views[0] == plain.views[0] and fitted.lights[0] == plain.lights[0]
+    assert fitted.views[2] != plain.views[2]
+    two_left = reconstruct(photos, texture_exclude=(0, 2), **kwargs)
+    assert two_left.fit_error is None
