@@ -186,7 +186,7 @@ class CollectionFitConfig:
     min_photos: int = 3  # with fewer the shared albedo absorbs what the shape should explain
     steps: int = 150
     coarse: int = 16  # the shared depth residual's grid side (bicubic up to the canonical size)
-    smooth: float = 1e-3  # weight of the residual grid's bending (mean squared Laplacian)
+    smooth: float = 0.01  # weight of the residual grid's bending (mean squared Laplacian)
     lr: float = 0.05  # Adam, on parameters in the step units of the module
 
     def __post_init__(self):
