@@ -203,3 +203,16 @@ def test_missing_dependencies_are_reported(prefs, astronaut_png, monkeypatch):
     add_photo(astronaut_png)
     with pytest.raises(RuntimeError, match="cannot find PyTorch"):
         bpy.ops.lap.reconstruct()
+
+
+def test_the_collection_fit_setting_reaches_the_request_and_the_batch(prefs, astronaut_png):
+    from lap_blender_addon import batch
+    from lap_blender_addon.operators._common import request_from_settings
+
+    add_photo(astronaut_png)
+    assert request_from_settings(bpy.context).collection_fit is True
+    bpy.context.scene.lap.collection_fit = False
+    assert request_from_settings(bpy.context).collection_fit is False
+    args = batch._parser().parse_args(["in", "out", "--no-collection-fit"])
+    assert batch._settings(args, ("blend",)).request.collection_fit is False
+    assert batch._settings(batch._parser().parse_args(["in", "out"]), ("blend",)).request.collection_fit

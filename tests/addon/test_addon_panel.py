@@ -75,7 +75,7 @@ def test_empty_panel(addon):
         layout.operators()
     )
     drawn = {c[1][1] for c in layout.of("prop")}
-    assert {"resolution", "mesh_density", "depth_scale", "refine_steps", "device"} <= drawn
+    assert {"resolution", "mesh_density", "depth_scale", "collection_fit", "refine_steps", "device"} <= drawn
     assert not layout.of("progress")
     # with no photo the Reconstruct row is disabled
     result = draw(panels.LAP_PT_result)

@@ -94,6 +94,7 @@ def test_enabling_does_not_import_torch_or_the_model():
         ("mesh_density", "FULL"),
         ("depth_scale", 1.0),
         ("refine_steps", 0),
+        ("collection_fit", True),
         ("device", "DEFAULT"),
         ("detect", True),
     ],
