@@ -58,6 +58,26 @@ def _landmarks(samples) -> list:
     return [f[0] if f else None for f in found]
 
 
+def _scores(out, sample, fov: float) -> tuple[float, float, float] | None:
+    """(SIDE x1e-2, MAD deg, SSIM) of one forward pass's target against ``sample``'s ground truth, or
+    None when no pixel is usable."""
+    gt = torch.from_numpy(sample.depth.astype(np.float32))[None]
+    size = gt.shape[-1]
+    pred, pred_mask = out.target_view_depth, out.target_mask
+    if pred.shape[-1] != size:
+        pred = F.interpolate(pred[:, None], size=(size, size), mode="bilinear", align_corners=True)[:, 0]
+        pred_mask = F.interpolate(pred_mask[:, None].float(), size=(size, size), mode="nearest")[:, 0] > 0.5
+    mask = metrics.evaluation_mask(gt, pred_mask.cpu())
+    if not bool(mask.any()):
+        return None
+    side = float(metrics.side(pred.cpu(), gt, mask)[0]) / metrics.SIDE_TABLE_UNIT
+    mad = float(metrics.mad(pred.cpu(), gt, mask, fov)[0])
+    recon = F.interpolate(out.target_recon, size=(size, size), mode="bilinear", align_corners=False)
+    photo = torch.from_numpy(sample.image.astype(np.float32)).permute(2, 0, 1)[None]
+    face = torch.isfinite(gt) & pred_mask.cpu()
+    return side, mad, float(metrics.ssim((recon.cpu() / 2 + 0.5).clamp(0, 1), photo, face)[0])
+
+
 @torch.no_grad()
 def evaluate(
     model: LAPModel,
@@ -67,8 +87,12 @@ def evaluate(
     device: str = "cpu",
     max_identities: int | None = None,
     personalize: bool = True,
+    collection_fit=None,
 ) -> EvalResult:
+    """``collection_fit``: a CollectionFitConfig to run the product's collection fit after each forward
+    pass (from its ``min_photos`` on; None: the networks alone)."""
     from .data.evalset import read_evalset
+    from .inference.collection_fit import fitted_output
 
     model = model.to(device).eval()
     groups = _group_by_identity(read_evalset(root))
@@ -95,26 +119,11 @@ def evaluate(
                 render_set=False,
                 prior=prior,
             )
-            gt = torch.from_numpy(samples[t].depth.astype(np.float32))[None]
-            size = gt.shape[-1]
-            pred = out.target_view_depth
-            pred_mask = out.target_mask
-            if pred.shape[-1] != size:
-                pred = F.interpolate(pred[:, None], size=(size, size), mode="bilinear", align_corners=True)[
-                    :, 0
-                ]
-                pred_mask = (
-                    F.interpolate(pred_mask[:, None].float(), size=(size, size), mode="nearest")[:, 0] > 0.5
-                )
-            mask = metrics.evaluation_mask(gt, pred_mask.cpu())
-            if not bool(mask.any()):
-                continue
-            sides.append(float(metrics.side(pred.cpu(), gt, mask)[0]) / metrics.SIDE_TABLE_UNIT)
-            mads.append(float(metrics.mad(pred.cpu(), gt, mask, fov)[0]))
-            recon = F.interpolate(out.target_recon, size=(size, size), mode="bilinear", align_corners=False)
-            photo = torch.from_numpy(samples[t].image.astype(np.float32)).permute(2, 0, 1)[None]
-            face = torch.isfinite(gt) & pred_mask.cpu()
-            ssims.append(float(metrics.ssim((recon.cpu() / 2 + 0.5).clamp(0, 1), photo, face)[0]))
+            out, _ = fitted_output(model, out, photos[idx][None], collection_fit)
+            scores = _scores(out, samples[t], fov)
+            if scores is not None:
+                for values, score in zip((sides, mads, ssims), scores, strict=True):
+                    values.append(score)
     if not sides:
         raise ValueError(f"{root}: no photo had a usable evaluation mask")
     return EvalResult(len(sides), metrics.summarize(sides), metrics.summarize(mads), metrics.summarize(ssims))
@@ -134,6 +143,9 @@ def main(argv=None) -> int:
     p.add_argument("--photos", type=int, default=1, help="photos aggregated per target (1 = single image)")
     p.add_argument("--resolution", type=int, default=64)
     p.add_argument("--no-personalize", action="store_true", help="use d_c instead of the refined d_t")
+    p.add_argument("--collection-fit", action="store_true",
+                   help="run the product's collection fit after the networks (from 3 photos on); "
+                   "--compare has rows with and without it")  # fmt: skip
     p.add_argument("--max-identities", type=int, default=None)
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", default=None, help="also write the numbers to this JSON file")
@@ -152,6 +164,7 @@ def main(argv=None) -> int:
         return _compare_main(args)
     try:
         from .compare import load_row_model
+        from .config import CollectionFitConfig
 
         model = load_row_model(args.weights, args.checkpoint)
         res = evaluate(
@@ -162,6 +175,7 @@ def main(argv=None) -> int:
             device=args.device,
             max_identities=args.max_identities,
             personalize=not args.no_personalize,
+            collection_fit=CollectionFitConfig() if args.collection_fit else None,
         )
     except (LapError, ValueError) as exc:
         print(f"lap-eval: {exc}", file=sys.stderr)

@@ -70,3 +70,17 @@ def test_photos_left_out_of_the_texture_are_left_out_of_the_fit(model):
     assert fitted.views[2] != plain.views[2]
     two_left = reconstruct(photos, texture_exclude=(0, 2), **kwargs)
     assert two_left.fit_error is None
+
+
+def test_lap_eval_runs_the_collection_fit_when_asked(tmp_path, model):
+    from lap_model import evaluate as E
+    from lap_model.data.evalset import write_synthetic_evalset
+
+    root = write_synthetic_evalset(tmp_path, "tiny", SyntheticFaces(seed=0), identities=1,
+                                   photos_per_identity=4, difficulty=0.6)  # fmt: skip
+    plain = E.evaluate(model.model, root, n_photos=4)
+    fitted = E.evaluate(model.model, root, n_photos=4, collection_fit=CollectionFitConfig())
+    assert plain.count == fitted.count == 4
+    # it ran (not every collection gains: this one goes from 0.484 to 0.506; the mean over 30 does,
+    # docs/model.md), and stays near the networks' answer
+    assert fitted.side[0] != plain.side[0] and abs(fitted.side[0] - plain.side[0]) < 0.2 * plain.side[0]
