@@ -1,4 +1,5 @@
-"""Speed of the collection fit (lap_model.inference.collection_fit): 3, 4 and 6 photos, 2 threads.
+"""Speed of the collection fit (lap_model.inference.collection_fit): 3, 4 and 6 photos, 2 threads;
+and of registering a left-out photo to the finished asset (``register_photo``).
 
     python benchmarks/bench_collection_fit.py [--repeat 3] [--steps 150]
 
@@ -6,7 +7,8 @@ Times ``reconstruct`` at 128 px with the 512 px photo texture, on held-out synth
 (``detect=False``: the crops are given), with the collection fit and, side by side in the same run,
 without it (the baseline: the networks alone), the median and the minimum of ``--repeat`` runs after a
 warm-up.  The fit's own seconds are the difference.  The machine's load average is printed: on a
-shared machine, read the minimum.
+shared machine, read the minimum.  Last, ``register_photo`` of photo 0 (left out of the texture) to
+the six-photo asset at 128 px, with its default steps.
 """
 
 from __future__ import annotations
@@ -14,7 +16,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -23,15 +24,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-
-def timed(call, repeat: int) -> list[float]:
-    call()  # warm-up
-    times = []
-    for _ in range(repeat):
-        started = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - started)
-    return times
+from bench_texture import timed  # noqa: E402  (this folder is on sys.path when a benchmark runs)
 
 
 def main(argv=None) -> None:
@@ -62,6 +55,23 @@ def main(argv=None) -> None:
                   f"min {1e3 * min(times):7.0f} ms")
         extra = 1e3 * (np.median(row[1]) - np.median(row[0]))
         print(f"{count} photos, the fit itself (the difference): median {extra:7.0f} ms")
+    register_left_out(model, photos, args.repeat)
+
+
+def register_left_out(model, photos, repeat: int) -> None:
+    from lap_model.reconstruct import reconstruct, register_photo
+
+    rec = reconstruct(photos, target=1, resolution=128, detect=False, model=model, texture_exclude=(0,))
+    crop = prepare_crop(photos[0], rec.resolution)
+    times = timed(lambda: register_photo(rec, crop, rec.views[0], rec.lights[0]), repeat)
+    print(f"register_photo, 128 px, default steps: median {1e3 * np.median(times):7.0f} ms, "
+          f"min {1e3 * min(times):7.0f} ms")
+
+
+def prepare_crop(image: np.ndarray, resolution: int) -> np.ndarray:
+    from lap_model.reconstruct import prepare_photo
+
+    return prepare_photo(image, resolution, detect=False).crop
 
 
 if __name__ == "__main__":

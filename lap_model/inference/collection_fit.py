@@ -30,8 +30,8 @@ import torch
 import torch.nn.functional as F
 
 from ..config import CollectionFitConfig, RendererConfig
-from ..renderer import light_from_raw, warp_canonical
-from ..renderer.shading import depth_to_normals, lambertian_shading
+from ..renderer import depth_to_normals, light_from_raw
+from ..renderer.photometric import face_region, rebuild_error, tint_gains
 
 # One Adam unit of each raw parameter: 1 degree of the view's angles, 0.01 model units of its x, y
 # translation, 0.1 of ambient and diffuse, 0.3 of the light's slopes, 10 % (log) of a tint, 0.01
@@ -54,8 +54,12 @@ class CollectionFit:
 
     def depth_residual(self, size: int) -> torch.Tensor:
         """(1, size, size) the residual in model units, bicubic on the grid."""
-        up = F.interpolate(self.residual, size=(size, size), mode="bicubic", align_corners=True)
-        return _DEPTH_STEP * up[:, 0]
+        return _residual_at(self.residual, size)
+
+
+def _residual_at(grid: torch.Tensor, size: int) -> torch.Tensor:
+    """(1, size, size) in model units: the residual grid (1, 1, C, C) in steps, bicubic."""
+    return _DEPTH_STEP * F.interpolate(grid, size=(size, size), mode="bicubic", align_corners=True)[:, 0]
 
 
 @dataclass(frozen=True)
@@ -76,9 +80,8 @@ def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: Render
     keep = list(range(photos.shape[1])) if keep is None else list(keep)
     problem = _problem(out, photos[:, keep], face, renderer, keep)
     n, size = problem.photos.shape[0], problem.photos.shape[-1]
-    albedo0 = F.interpolate(out.target_albedo[:1].detach().float().clone() / 2 + 0.5, size=(size, size),
-                            mode="area").clamp(0, 1)  # fmt: skip
-    albedo = albedo0.clone().requires_grad_(True)
+    albedo = F.interpolate(out.target_albedo[:1].detach().float().clone() / 2 + 0.5, size=(size, size),
+                           mode="area").clamp(0, 1).requires_grad_(True)  # fmt: skip
     # the residual grid, then each photo's view (angles, x, y), light and tint
     shapes = [(1, 1, cfg.coarse, cfg.coarse), (n, 5), (n, 4), (n, 3)]
     deltas = [torch.zeros(shape, requires_grad=True) for shape in shapes]
@@ -108,11 +111,7 @@ def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConf
     depth = out.target_depth[:1, None].detach().float().clone()
     depth = F.interpolate(depth, size=(size, size), mode="area")[:, 0]
     view, light = out.view[0, keep].detach().float().clone(), out.light[0, keep].detach().float().clone()
-    n = images.shape[0]
-    prior = torch.from_numpy(face.astype(np.float32))[None, None].expand(n, 1, size, size).contiguous()
-    with torch.no_grad():
-        seen, covered, _ = warp_canonical(prior, depth.expand(n, size, size).contiguous(), view, renderer)
-    region = ((seen > 0.5) & covered[:, None]).float()
+    region = face_region(torch.from_numpy(face.astype(np.float32))[None, None], depth, view, renderer)
     return _Problem(images, region, depth, view, light, renderer)
 
 
@@ -129,26 +128,14 @@ def _lights(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
     return torch.cat([light[:, :2].clamp(-1.0, 1.0), light[:, 2:]], 1)
 
 
-def _depth(problem: _Problem, residual: torch.Tensor) -> torch.Tensor:
-    size = problem.depth.shape[-1]
-    up = F.interpolate(residual, size=(size, size), mode="bicubic", align_corners=True)[:, 0]
-    return problem.depth + _DEPTH_STEP * up
-
-
 def _photo_error(problem: _Problem, albedo, residual, view_delta, light_delta, tint_delta) -> torch.Tensor:
     """The mean absolute error per channel of every photo rebuilt from the shared albedo and depth under
     its own view, light and tint, over the photos' face regions."""
-    n, size = problem.photos.shape[0], problem.photos.shape[-1]
-    depth = _depth(problem, residual)
-    ambient, diffuse, direction = light_from_raw(_lights(problem, light_delta), problem.cfg)
-    shading = lambertian_shading(depth_to_normals(depth, problem.cfg.fov_deg).expand(n, size, size, 3),
-                                 ambient, diffuse, direction)  # fmt: skip
-    tint = torch.exp(_TINT_STEP * (tint_delta - tint_delta.mean(1, keepdim=True)))
-    image = albedo * shading * tint[:, :, None, None]
-    views = _views(problem, view_delta)
-    recon, covered, _ = warp_canonical(image, depth.expand(n, size, size), views, problem.cfg)
-    weight = problem.region * covered[:, None].float()
-    return ((recon - problem.photos).abs() * weight).sum() / weight.sum().clamp(min=1.0) / 3
+    depth = problem.depth + _residual_at(residual, problem.depth.shape[-1])
+    light = light_from_raw(_lights(problem, light_delta), problem.cfg)
+    return rebuild_error(albedo, depth_to_normals(depth, problem.cfg.fov_deg), depth, light,
+                         tint_gains(tint_delta, _TINT_STEP), _views(problem, view_delta), problem.cfg,
+                         problem.photos, problem.region)  # fmt: skip
 
 
 def _bending(residual: torch.Tensor) -> torch.Tensor:

@@ -23,6 +23,7 @@ import torch
 
 from ..config import RendererConfig
 from ..errors import ConfigError
+from ..renderer.photometric import face_region, rebuild_error, tint_gains
 from ..results import Light, View
 from ..surface import surface_depth
 
@@ -51,7 +52,7 @@ class _Scene:
     """The fixed half of the fit, as tensors at the reconstruction's resolution R."""
 
     texture: torch.Tensor  # (1, 3, R, R) the texture at R
-    normals: torch.Tensor  # (R, R, 3) unit normals of the surface, camera space
+    normals: torch.Tensor  # (1, R, R, 3) unit normals of the surface, camera space
     depth: torch.Tensor  # (1, R, R) the texture's surface (filled depth)
     photo: torch.Tensor  # (1, 3, R, R)
     region: torch.Tensor  # (1, 1, R, R) the face region in the photo, 0 / 1
@@ -109,8 +110,9 @@ def _scene(rec, crop: np.ndarray, view: View) -> _Scene:
                          interpolation=cv2.INTER_AREA)  # fmt: skip
     depth = torch.from_numpy(surface_depth(rec.depth, rec.face_mask))[None]
     region = _face_region(rec, depth, _start(view, rec.light)[0], cfg)
-    return _Scene(_chw(texture), torch.from_numpy(normals), depth, _chw(np.clip(crop, 0.0, 1.0)), region, cfg,
-                  -1.0 if rec.light.direction[2] <= 0 else 1.0)  # fmt: skip
+    photo = _chw(np.clip(crop, 0.0, 1.0))
+    sign = -1.0 if rec.light.direction[2] <= 0 else 1.0
+    return _Scene(_chw(texture), torch.from_numpy(normals)[None], depth, photo, region, cfg, sign)
 
 
 def _chw(image: np.ndarray) -> torch.Tensor:
@@ -119,15 +121,11 @@ def _chw(image: np.ndarray) -> torch.Tensor:
 
 def _face_region(rec, depth: torch.Tensor, raw_view: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
     """(1, 1, R, R): the canonical face prior seen from the starting view, where the surface covers."""
-    from ..renderer import warp_canonical
-
     if rec.face_mask is None:
         face = torch.ones((1, 1, *depth.shape[1:]))
     else:
         face = torch.from_numpy(rec.face_mask.astype(np.float32))[None, None]
-    with torch.no_grad():
-        seen, covered, _ = warp_canonical(face, depth, raw_view[None], cfg)
-    return ((seen > 0.5) & covered[:, None]).float()
+    return face_region(face, depth, raw_view[None], cfg)
 
 
 def _start(view: View, light: Light) -> tuple[torch.Tensor, torch.Tensor]:
@@ -141,21 +139,16 @@ def _start(view: View, light: Light) -> tuple[torch.Tensor, torch.Tensor]:
 def _unpack(start, params) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     (raw, light), (dv, dl, dg) = start, params
     return (raw + dv * torch.tensor(_VIEW_STEP), light + dl * torch.tensor(_LIGHT_STEP),
-            torch.exp(_GAIN_STEP * (dg - dg.mean())))  # fmt: skip
+            tint_gains(dg, _GAIN_STEP))  # fmt: skip
 
 
 def _error(scene: _Scene, raw_view: torch.Tensor, light: torch.Tensor, gain: torch.Tensor) -> torch.Tensor:
     """The mean absolute error per channel in the face region, of the texture shaded, tinted and seen
     from ``raw_view``."""
-    from ..renderer import warp_canonical
-
     direction = torch.stack([light[2], light[3], torch.tensor(scene.light_sign)])
-    direction = direction / direction.norm()
-    shading = light[0] + light[1] * (scene.normals @ direction).clamp(min=0)
-    image = scene.texture * shading[None, None] * gain[None, :, None, None]
-    recon, covered, _ = warp_canonical(image, scene.depth, raw_view[None], scene.cfg)
-    weight = scene.region * covered[:, None].float()
-    return ((recon - scene.photo).abs() * weight).sum() / weight.sum().clamp(min=1.0) / 3
+    lights = (light[0].view(1, 1), light[1].view(1, 1), (direction / direction.norm())[None])
+    return rebuild_error(scene.texture, scene.normals, scene.depth, lights, gain[None], raw_view[None],
+                         scene.cfg, scene.photo, scene.region)  # fmt: skip
 
 
 def _as_view(raw: torch.Tensor) -> View:
