@@ -59,6 +59,9 @@ class LAPOutput:
     target_mask: torch.Tensor  # (B, R, R) bool
     target_view_depth: torch.Tensor  # (B, R, R) depth in the target photo's view (fill outside the mask)
     attention: tuple[torch.Tensor, ...]  # filtered-connection masks A of the depth refiner, (B, 1, h, w)
+    # (B, N) model units: each photo's depth shift, added to its view's z translation.  The networks
+    # predict none (the model's z range is 0); the collection fit finds one (the target's stays 0).
+    view_z: torch.Tensor | None = None
 
 
 def rescale_depth(normalised: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:

@@ -15,7 +15,9 @@ when the model changes.  Sections:
   texture made from photos 1..5 (photo 0 left out) against the ground-truth canonical albedo after
   a per-channel gain (PSNR in the face); photo 0 rendered from its own predicted view with that
   texture against photo 0 itself (SSIM in the face), and the same render with the true albedo and
-  light on the predicted depth and view (what the predicted geometry alone allows).
+  light on the predicted depth and view (what the predicted geometry alone allows).  Photo 0's
+  predicted view is the one the collection fit places it at (its view, light and tint fitted to the
+  face photos 1..5 shape, which it never shapes); the networks' view of it is printed beside.
 * **the ground-truth reference** of the same collections, side by side: the same two numbers with the
   ground truth in place of every prediction (depth, view, light, albedo).  Photos 1..5 de-lit by their
   true Lambertian shading, unwrapped into the canonical frame through the true depth and view
@@ -93,8 +95,9 @@ def synthetic_section(model, count: int, resolution: int, first: int = 0) -> dic
     from lap_model.reconstruct import reconstruct
 
     faces = SyntheticFaces()
-    scores = {key: [] for key in ("albedo_psnr", "registered_psnr", "heldout_ssim", "heldout_registered",
-                                  "own_ssim", "own_registered", "geometry_only")}  # fmt: skip
+    keys = ("albedo_psnr", "registered_psnr", "heldout_ssim", "heldout_registered", "heldout_network",
+            "own_ssim", "own_registered", "geometry_only")
+    scores = {key: [] for key in keys}
     for k in range(first, first + count):
         coll = faces.render_collection(faces.heldout_index(k), 6, 0.6, rng_or_seed=k)
         photos = [np.ascontiguousarray(img) for img in coll.images]
@@ -109,6 +112,10 @@ def synthetic_section(model, count: int, resolution: int, first: int = 0) -> dic
         mask = cv2.resize(coll.mask[0].astype(np.uint8), (resolution, resolution),
                           interpolation=cv2.INTER_NEAREST) > 0
         _append(scores, ("heldout_ssim", "heldout_registered"), left_out_ssims(rec, truth, mask))
+        networks = reconstruct(photos, target=1, resolution=resolution, detect=False, model=model,
+                               texture="model", collection_fit=False)  # the networks' view of photo 0
+        image, covered = render_from(rec, networks.views[0], networks.lights[0])
+        scores["heldout_network"].append(masked_ssim(image, truth, mask & covered))
         own = reconstruct(photos, target=0, resolution=resolution, detect=False, model=model,
                           texture_exclude=(0,))  # photo 0's own depth, the texture from photos 1..5
         _append(scores, ("own_ssim", "own_registered"), left_out_ssims(own, truth, mask))
@@ -129,14 +136,20 @@ def left_out_ssims(rec, truth: np.ndarray, mask: np.ndarray) -> tuple[float, flo
     """SSIM of photo 0 (``truth``, left out of ``rec``'s texture) against the texture rendered from its
     predicted view and light, then from the view, light and tint found by registering it to the asset
     (``register_photo``, from the predicted ones; the ground-truth ``mask`` only scores)."""
-    from lap_model.phototexture import render_photo
     from lap_model.reconstruct import register_photo, render_registered
 
-    image, covered = render_photo(rec.texture, rec.texture_normal, rec.depth, rec.face_mask, rec.lights[0],
-                                  rec.views[0], rec.fov_deg, rec.rot_center_depth)
+    image, covered = render_from(rec, rec.views[0], rec.lights[0])
     predicted = masked_ssim(image, truth, mask & covered)
     image, covered = render_registered(rec, register_photo(rec, truth, rec.views[0], rec.lights[0]))
     return predicted, masked_ssim(image, truth, mask & covered)
+
+
+def render_from(rec, view, light) -> tuple[np.ndarray, np.ndarray]:
+    """(image, covered): ``rec``'s texture on its surface, seen from ``view`` under ``light``."""
+    from lap_model.phototexture import render_photo
+
+    return render_photo(rec.texture, rec.texture_normal, rec.depth, rec.face_mask, light, view, rec.fov_deg,
+                        rec.rot_center_depth)  # fmt: skip
 
 
 def _true_light(coll, i: int):
@@ -305,8 +318,10 @@ def main(argv=None) -> None:
           f"{np.mean(syn['albedo_psnr']):.2f} dB (min {np.min(syn['albedo_psnr']):.2f})  target >= 25")
     print(f"  the same after the best small similarity onto the true frame (not the target's protocol): "
           f"{np.mean(syn['registered_psnr']):.2f} dB")
-    print(f"  left-out photo rendered from its predicted view: SSIM {np.mean(syn['heldout_ssim']):.3f} "
-          f"(min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
+    print(f"  left-out photo rendered from its predicted view (placed by the collection fit): SSIM "
+          f"{np.mean(syn['heldout_ssim']):.3f} (min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
+    print(f"    from the networks' view of it alone (before the fit placed it): SSIM "
+          f"{np.mean(syn['heldout_network']):.3f}")
     print("    registered to the asset (view, light and tint fitted): SSIM "
           f"{np.mean(syn['heldout_registered']):.3f}")
     print(f"    on its own depth (the reconstruction with photo 0 as target, the texture from 1..5): SSIM "

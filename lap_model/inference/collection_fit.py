@@ -36,7 +36,7 @@ from ..renderer.photometric import face_region, rebuild_error, tint_gains
 # One Adam unit of each raw parameter: 1 degree of the view's angles, 0.01 model units of its x, y
 # translation, 0.1 of ambient and diffuse, 0.3 of the light's slopes, 10 % (log) of a tint, 0.01
 # model units of depth (the face's relief is about 0.1).
-_VIEW_STEP_DEG, _VIEW_STEP_XY = 1.0, 0.01
+_VIEW_STEP_DEG, _VIEW_STEP_XY, _VIEW_STEP_Z = 1.0, 0.01, 0.01
 _LIGHT_STEP = (0.2, 0.2, 0.3, 0.3)  # raw: ambient = raw / 2 + 0.5
 _TINT_STEP = 0.1
 _DEPTH_STEP = 0.01
@@ -47,9 +47,10 @@ class CollectionFit:
     """What the fit found, for batch item 0; raw units are the model's (tanh) ones."""
 
     residual: torch.Tensor  # (1, 1, C, C) the shared depth residual's grid, model units / _DEPTH_STEP
-    view: torch.Tensor  # (N, 6) raw views
+    view: torch.Tensor  # (N, 6) raw views (their z is the model's: none, its range is 0)
+    view_z: torch.Tensor  # (N,) each photo's depth shift, model units (the target's is 0: it sets the frame)
     light: torch.Tensor  # (N, 4) raw lights
-    error_before: float  # mean absolute error per channel (photos in [0, 1]) in the face regions
+    error_before: float  # mean absolute error per channel (photos in [0, 1]), shaping photos' face regions
     error_after: float
 
     def depth_residual(self, size: int) -> torch.Tensor:
@@ -69,58 +70,73 @@ class _Problem:
     depth: torch.Tensor  # (1, S, S) d_t at S
     view: torch.Tensor  # (N, 6) raw, predicted
     light: torch.Tensor  # (N, 4) raw, predicted
-    cfg: RendererConfig
+    cfg: RendererConfig  # the model's camera, raw z in model units (z_translation_range 1)
+    shaping: int  # photos [0, shaping) shape the face; the rest are only placed against it
+    z_free: torch.Tensor  # (N,) 1, and 0 for the target, whose depth shift stays 0
 
 
 def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConfig,
-                   cfg: CollectionFitConfig, keep: list[int] | None = None) -> CollectionFit:  # fmt: skip
+                   cfg: CollectionFitConfig, keep: list[int] | None = None,
+                   place: list[int] = ()) -> CollectionFit:  # fmt: skip
     """Fit forward pass ``out``'s target (batch item 0) to its ``photos`` (1, N, 3, S, S) in [-1, 1]
-    of indices ``keep`` (default all; the others keep their predicted view and light), ``face`` (S, S)
-    the canonical face prior; see the module docstring."""
+    of indices ``keep`` (default all), ``face`` (S, S) the canonical face prior; see the module
+    docstring.  The photos ``place`` are only placed: their view, light and tint are fitted to the face
+    the others shape (its albedo and depth detached from their error), so they never shape it; any
+    photo in neither keeps its predicted view and light."""
     keep = list(range(photos.shape[1])) if keep is None else list(keep)
-    problem = _problem(out, photos[:, keep], face, renderer, keep)
+    order = keep + [i for i in place if i not in keep]
+    problem = _problem(out, photos[:, order], face, renderer, order, len(keep), int(out.target_index[0]))
     n, size = problem.photos.shape[0], problem.photos.shape[-1]
     albedo = F.interpolate(out.target_albedo[:1].detach().float().clone() / 2 + 0.5, size=(size, size),
                            mode="area").clamp(0, 1).requires_grad_(True)  # fmt: skip
-    # the residual grid, then each photo's view (angles, x, y), light and tint
-    shapes = [(1, 1, cfg.coarse, cfg.coarse), (n, 5), (n, 4), (n, 3)]
+    # the residual grid, then each photo's view (angles, x, y, z), light and tint
+    shapes = [(1, 1, cfg.coarse, cfg.coarse), (n, 6), (n, 4), (n, 3)]
     deltas = [torch.zeros(shape, requires_grad=True) for shape in shapes]
     optimiser = torch.optim.Adam([albedo, *deltas], lr=cfg.lr)
     with torch.no_grad():
-        before = float(_photo_error(problem, albedo, *deltas))
+        before = float(_photo_error(problem, albedo, *deltas)[0])
     for _ in range(cfg.steps):
-        loss = _photo_error(problem, albedo, *deltas) + cfg.smooth * _bending(deltas[0])
+        loss = sum(_photo_error(problem, albedo, *deltas)) + cfg.smooth * _bending(deltas[0])
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
         with torch.no_grad():
             albedo.clamp_(0.0, 1.0)
     with torch.no_grad():
-        after = float(_photo_error(problem, albedo, *deltas))
+        after = float(_photo_error(problem, albedo, *deltas)[0])
         view, light = _views(problem, deltas[1]), _lights(problem, deltas[2])
     all_views, all_lights = out.view[0].detach().float().clone(), out.light[0].detach().float().clone()
-    all_views[keep], all_lights[keep] = view, light
-    return CollectionFit(deltas[0].detach(), all_views, all_lights, before, after)
+    all_z = torch.zeros(all_views.shape[0])
+    all_views[order, :5], all_lights[order], all_z[order] = view[:, :5], light, view[:, 5]
+    return CollectionFit(deltas[0].detach(), all_views, all_z, all_lights, before, after)
 
 
 def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConfig,
-             keep: list[int]) -> _Problem:  # fmt: skip
+             order: list[int], shaping: int, target: int) -> _Problem:  # fmt: skip
     size = photos.shape[-1]
     # clones: the forward pass ran in inference mode, and its tensors cannot enter autograd
     images = (photos[0].detach().float().clone() / 2 + 0.5).clamp(0, 1)
     depth = out.target_depth[:1, None].detach().float().clone()
     depth = F.interpolate(depth, size=(size, size), mode="area")[:, 0]
-    view, light = out.view[0, keep].detach().float().clone(), out.light[0, keep].detach().float().clone()
-    region = face_region(torch.from_numpy(face.astype(np.float32))[None, None], depth, view, renderer)
-    return _Problem(images, region, depth, view, light, renderer)
+    view, light = out.view[0, order].detach().float().clone(), out.light[0, order].detach().float().clone()
+    # The networks predict no depth shift (z range 0), so photos at other distances from the camera
+    # than the target's, a few per cent bigger or smaller, cannot be matched by any view: the fit gives
+    # each photo one, in model units, with the target's kept at 0 (it sets the frame's scale).
+    view[:, 5] = 0.0
+    cfg = dataclasses.replace(renderer, z_translation_range=1.0)
+    region = face_region(torch.from_numpy(face.astype(np.float32))[None, None], depth, view, cfg)
+    z_free = torch.tensor([0.0 if i == target else 1.0 for i in order])
+    return _Problem(images, region, depth, view, light, cfg, shaping, z_free)
 
 
 def _views(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
-    """(N, 6) raw views: the predicted ones moved by ``delta`` (N, 5) (angles, x, y; z stays)."""
+    """(N, 6) raw views in ``problem.cfg``: the predicted ones moved by ``delta`` (N, 6) (angles, x, y,
+    z; the target's z stays 0)."""
     cfg = problem.cfg
     steps = [_VIEW_STEP_DEG / cfg.xyz_rotation_range_deg] * 3 + [_VIEW_STEP_XY / cfg.xy_translation_range] * 2
-    steps = torch.tensor(steps)
-    return problem.view + F.pad(delta * steps, (0, 1))
+    steps = torch.tensor([*steps, _VIEW_STEP_Z])
+    delta = torch.cat([delta[:, :5], delta[:, 5:] * problem.z_free[:, None]], 1)
+    return problem.view + delta * steps
 
 
 def _lights(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
@@ -128,14 +144,20 @@ def _lights(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
     return torch.cat([light[:, :2].clamp(-1.0, 1.0), light[:, 2:]], 1)
 
 
-def _photo_error(problem: _Problem, albedo, residual, view_delta, light_delta, tint_delta) -> torch.Tensor:
-    """The mean absolute error per channel of every photo rebuilt from the shared albedo and depth under
-    its own view, light and tint, over the photos' face regions."""
+def _photo_error(problem: _Problem, albedo, residual, view_delta, light_delta, tint_delta) -> list:
+    """[shaping, placed (when there are)]: the mean absolute error per channel of the shaping photos
+    rebuilt from the shared albedo and depth under their own view, light and tint, over their face
+    regions; then the same for the placed photos, the albedo and depth detached, so that their error
+    moves only their own view, light and tint."""
     depth = problem.depth + _residual_at(residual, problem.depth.shape[-1])
-    light = light_from_raw(_lights(problem, light_delta), problem.cfg)
-    return rebuild_error(albedo, depth_to_normals(depth, problem.cfg.fov_deg), depth, light,
-                         tint_gains(tint_delta, _TINT_STEP), _views(problem, view_delta), problem.cfg,
-                         problem.photos, problem.region)  # fmt: skip
+    normals = depth_to_normals(depth, problem.cfg.fov_deg)
+    ambient, diffuse, direction = light_from_raw(_lights(problem, light_delta), problem.cfg)
+    tint, views = tint_gains(tint_delta, _TINT_STEP), _views(problem, view_delta)
+    surfaces = [(albedo, normals, depth), (albedo.detach(), normals.detach(), depth.detach())]
+    groups = [slice(0, problem.shaping), slice(problem.shaping, None)]
+    return [rebuild_error(*surface, (ambient[g], diffuse[g], direction[g]), tint[g], views[g], problem.cfg,
+                          problem.photos[g], problem.region[g])  # fmt: skip
+            for surface, g in zip(surfaces, groups, strict=True) if len(views[g])]
 
 
 def _bending(residual: torch.Tensor) -> torch.Tensor:
@@ -155,7 +177,8 @@ def apply_fit(model, out, fit: CollectionFit):
     recon, _, mask, result = model._render_pair(out.target_albedo[:1], depth, light_t, view_t, resolution,
                                                 flip=False)  # fmt: skip
     return dataclasses.replace(
-        out, view=fit.view[None], light=fit.light[None], target_depth=depth, target_view=view_t,
+        out, view=fit.view[None], view_z=fit.view_z[None], light=fit.light[None], target_depth=depth,
+        target_view=view_t,
         target_light=light_t, target_normal=result.normals, target_shading=result.shading,
         target_recon=recon, target_mask=mask, target_view_depth=result.view_depth,
     )  # fmt: skip
@@ -164,8 +187,10 @@ def apply_fit(model, out, fit: CollectionFit):
 def fitted_output(model, out, photos: torch.Tensor, cfg: CollectionFitConfig | None, exclude=()):
     """(out, (error before, error after)) after the collection fit, or (out, None) when ``cfg`` is None
     or fewer than ``cfg.min_photos`` photos take part.  ``model`` the LAPModel that made ``out`` from
-    ``photos`` (1, N, 3, S, S) in [-1, 1]; ``exclude``: photos kept out of the fit (those kept out of
-    the texture: a held-out photo must not shape the face it is checked against)."""
+    ``photos`` (1, N, 3, S, S) in [-1, 1]; ``exclude``: photos that do not shape the face (those kept
+    out of the texture: a held-out photo must not shape the face it is checked against).  They are
+    still placed against it: their views and lights are fitted to the face the others shape, so that
+    they sit in its frame (the networks' views do not, once the fit has moved the others')."""
     from .face_region import canonical_face_mask
 
     keep = [i for i in range(photos.shape[1]) if i not in set(exclude)]
@@ -173,6 +198,7 @@ def fitted_output(model, out, photos: torch.Tensor, cfg: CollectionFitConfig | N
         return out, None
     size = photos.shape[-1]
     with torch.inference_mode(False), torch.enable_grad():
-        fit = fit_collection(out, photos, canonical_face_mask(size), model.cfg.renderer, cfg, keep)
+        fit = fit_collection(out, photos, canonical_face_mask(size), model.cfg.renderer, cfg, keep,
+                             place=sorted(set(exclude) - set(keep)))
     with torch.inference_mode():
         return apply_fit(model, out, fit), (fit.error_before, fit.error_after)

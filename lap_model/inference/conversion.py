@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from ..config import ModelConfig
-from ..phototexture import TextureOptions, texture_fields
+from ..phototexture import TextureOptions, photo_z, texture_fields
 from ..results import Light, Reconstruction, View
 from .loading import LoadedModel
 from .preparation import PreparedPhoto
@@ -36,14 +36,15 @@ def _light(raw: torch.Tensor, config: ModelConfig) -> Light:
     return Light(float(ambient[0, 0]), float(diffuse[0, 0]), tuple(float(v) for v in direction[0]))
 
 
-def _view(raw: torch.Tensor, config: ModelConfig) -> View:
+def _view(raw: torch.Tensor, config: ModelConfig, z_shift: float = 0.0) -> View:
+    """The View of a raw view, plus ``z_shift`` model units of depth (a fit's, :attr:`LAPOutput.view_z`)."""
     r = config.renderer
     raw = raw.detach().float().cpu()
     rotation = tuple(float(v) * r.xyz_rotation_range_deg for v in raw[:3])
     translation = (
         float(raw[3]) * r.xy_translation_range,
         float(raw[4]) * r.xy_translation_range,
-        float(raw[5]) * r.z_translation_range,
+        float(raw[5]) * r.z_translation_range + z_shift,
     )
     return View(rotation, translation)
 
@@ -102,7 +103,7 @@ def _to_reconstruction(
         face_mask=face_mask,
         face_mask_view=face_view,
         **textured,
-        views=tuple(_view(out.view[0, i], loaded.config) for i in range(len(prepared))),
+        views=tuple(_view(out.view[0, i], loaded.config, photo_z(out, i)) for i in range(len(prepared))),
         lights=tuple(_light(out.light[0, i], loaded.config) for i in range(len(prepared))),
     )
 

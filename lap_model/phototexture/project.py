@@ -59,9 +59,11 @@ class PhotoGeometry:
     inverse_shading: np.ndarray  # (G, G) float32, 1 / max(shading, MIN_SHADING)
 
 
-def rotation_translation(view_raw: torch.Tensor, cfg: RendererConfig) -> tuple[np.ndarray, np.ndarray]:
+def rotation_translation(view_raw: torch.Tensor, cfg: RendererConfig,
+                         z_shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(R (3, 3), T (3,)) of a raw view, ``z_shift`` model units added to T's z (a fit's depth shift)."""
     rot, trans = view_to_rt(view_raw.detach().double().reshape(1, 6).cpu(), cfg)
-    return rot[0].numpy(), trans[0].numpy()
+    return rot[0].numpy(), trans[0].numpy() + np.array([0.0, 0.0, z_shift])
 
 
 def to_view(points: np.ndarray, rot: np.ndarray, trans: np.ndarray, rot_center: float) -> np.ndarray:
@@ -191,8 +193,9 @@ def photo_weight(surface: Surface, rot, trans, cfg: RendererConfig, sigma) -> tu
     return uv, weight
 
 
-def photo_geometry(surface: Surface, photo, view_raw, light_raw, sigma, cfg: RendererConfig) -> PhotoGeometry:
-    rot, trans = rotation_translation(view_raw, cfg)
+def photo_geometry(surface: Surface, photo, view_raw, light_raw, sigma, cfg: RendererConfig,
+                   z_shift: float = 0.0) -> PhotoGeometry:  # fmt: skip
+    rot, trans = rotation_translation(view_raw, cfg, z_shift)
     uv, weight = photo_weight(surface, rot, trans, cfg, sigma)
     shading = shading_map(surface.normals, light_raw, cfg)
     image, xy = _photo_source(photo, uv, surface.resolution, surface.size / surface.resolution)

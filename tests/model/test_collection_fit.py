@@ -60,16 +60,60 @@ def test_the_fit_needs_three_photos_and_can_be_tuned_or_turned_off(model):
         CollectionFitConfig(min_photos=1)
 
 
-def test_photos_left_out_of_the_texture_are_left_out_of_the_fit(model):
+def test_photos_left_out_of_the_texture_are_placed_but_never_shape_the_face(model):
+    from lap_model.inference.collection_fit import fit_collection
+    from lap_model.inference.face_region import canonical_face_mask
+    from lap_model.phototexture import render_photo
+
     _, photos = _collection(25, 4)
     kwargs = dict(resolution=64, detect=False, model=model, texture_size=64, target=1)
     plain = reconstruct(photos, collection_fit=False, **kwargs)
-    fitted = reconstruct(photos, texture_exclude=(0,), collection_fit=CollectionFitConfig(steps=20), **kwargs)
-    assert fitted.fit_error is not None  # three photos take part
-    assert fitted.views[0] == plain.views[0] and fitted.lights[0] == plain.lights[0]
-    assert fitted.views[2] != plain.views[2]
+    fitted = reconstruct(photos, texture_exclude=(0,), **kwargs)
+    assert fitted.fit_error is not None  # three photos shape the face
+    assert fitted.views[0] != plain.views[0] and fitted.lights[0] != plain.lights[0]  # photo 0 placed
+    # the face the three shape is exactly the face without photo 0 in the fit at all
+    out, tensor = _forward(model, photos, target=1)
+    face, renderer, cfg = canonical_face_mask(64), model.model.cfg.renderer, CollectionFitConfig(steps=20)
+    alone = fit_collection(out, tensor, face, renderer, cfg, keep=[1, 2, 3])
+    placed = fit_collection(out, tensor, face, renderer, cfg, keep=[1, 2, 3], place=[0])
+    assert torch.allclose(alone.residual, placed.residual, atol=1e-6)
+    assert torch.allclose(alone.view[1:], placed.view[1:], atol=1e-6)
+    assert torch.equal(alone.view[0], out.view[0, 0]) and not torch.equal(placed.view[0], out.view[0, 0])
+    # placing it is what makes the left-out photo line up with the asset: rendered from its placed view
+    # it is closer to itself than from the networks' view of it
+    truth, errors = photos[0], []
+    for view, light in ((fitted.views[0], fitted.lights[0]), (plain.views[0], plain.lights[0])):
+        image, covered = render_photo(fitted.texture, fitted.texture_normal, fitted.depth, fitted.face_mask,
+                                      light, view, fitted.fov_deg, fitted.rot_center_depth)  # fmt: skip
+        region = covered & (fitted.face_mask > 0.5)
+        errors.append(np.abs(image - truth)[region].mean())
+    assert errors[0] < 0.9 * errors[1], errors
     two_left = reconstruct(photos, texture_exclude=(0, 2), **kwargs)
     assert two_left.fit_error is None
+
+
+def test_the_fit_finds_each_photos_distance_to_the_camera(model):
+    """The networks predict no depth shift (z range 0); the synthetic photos are up to 4 % nearer or
+    farther than the target, and the fit finds that, relative to the target (whose z is 0)."""
+    correlations = []
+    for index in (21, 23, 25):
+        coll, photos = _collection(index, 6)
+        rec = reconstruct(photos, target=1, resolution=64, detect=False, model=model, texture_size=64)
+        fitted = np.array([v.translation[2] for v in rec.views])
+        true = coll.translations[:, 2] - coll.translations[1, 2]
+        assert fitted[1] == 0.0 and np.abs(fitted).max() > 0.005
+        correlations.append(np.corrcoef(fitted, true)[0, 1])
+    assert np.mean(correlations) > 0.5, correlations
+
+
+def _forward(model, photos, target: int):
+    """(LAPOutput, photos (1, N, 3, 64, 64) in [-1, 1]) of the networks alone."""
+    from lap_model.reconstruct import _predict
+
+    stacked = np.stack([p.transpose(2, 0, 1) for p in photos]).astype(np.float32)
+    tensor = torch.from_numpy(stacked)[None] * 2 - 1
+    with torch.inference_mode():
+        return _predict(model, tensor, target, 64), tensor
 
 
 def test_lap_eval_runs_the_collection_fit_when_asked(tmp_path, model):

@@ -51,9 +51,14 @@ def test_registration_recovers_a_known_view_light_and_tint(left_out):
 
 def test_registering_the_left_out_photo_brings_the_render_closer_to_it(left_out):
     rec, photos = left_out
-    found = register_photo(rec, photos[0], rec.views[0], rec.lights[0])
+    # from the networks' view of it (the collection fit has already placed rec.views[0] against the face)
+    networks = reconstruct(photos, target=1, resolution=64, detect=False, model=load_model(), texture="model",
+                           collection_fit=False)  # fmt: skip
+    found = register_photo(rec, photos[0], networks.views[0], networks.lights[0])
     assert found.error_after < 0.9 * found.error_before, (found.error_before, found.error_after)
-    assert np.abs(np.subtract(found.view.rotation_deg, rec.views[0].rotation_deg)).max() < 10
+    assert np.abs(np.subtract(found.view.rotation_deg, networks.views[0].rotation_deg)).max() < 10
+    placed = register_photo(rec, photos[0], rec.views[0], rec.lights[0])
+    assert placed.error_before < found.error_before  # the placed view starts closer
     image, covered = render_registered(rec, found)
     assert image.shape == (64, 64, 3) and covered.mean() > 0.5 and 0 <= image.min() and image.max() <= 1
     assert isinstance(found.light, Light) and abs(np.linalg.norm(found.light.direction) - 1) < 1e-5
