@@ -7,7 +7,9 @@ once the networks have spoken, the personalised face is fitted to every photo of
 
 * a smooth depth residual shared by all photos (a ``coarse`` x ``coarse`` grid, bicubic), added to d_t;
 * a free albedo at the canonical size, shared by all photos (initialised from a_t);
-* each photo's view (angles and x, y translation), light and colour tint (geometric mean 1),
+* each photo's view (angles, x, y translation and a depth shift: the networks predict none, their z
+  range is 0, but photos are taken nearer or farther; the target's stays 0, it sets the frame's
+  scale), light and colour tint (geometric mean 1),
 
 by Adam on the mean absolute error of each photo in its face region (the canonical face prior seen
 from its predicted view, fixed), plus a bending penalty on the residual.  The albedo is shared, so
@@ -15,6 +17,10 @@ what differs between the photos (the shading under different lights, the paralla
 views) has to be explained by the shape: photometric stereo and multi-view stereo inside LAP's own
 Lambertian renderer.  With one photo the albedo absorbs everything and the fit only hurts (SIDE +6 %,
 docs/model.md), so it runs from ``CollectionFitConfig.min_photos`` photos on.
+
+Photos kept out of the texture (the held-out check) never shape the face, but they are *placed*
+against it in the same loop: their view, light and tint are fitted with the albedo and depth detached
+from their error, so the face comes out exactly as without them and their views sit in its frame.
 
 Everything runs at the canonical size (64 px) whatever the output size R; the residual is upsampled
 onto d_t at R.  Nothing here trains the networks: the model is untouched.
@@ -178,9 +184,9 @@ def apply_fit(model, out, fit: CollectionFit):
                                                 flip=False)  # fmt: skip
     return dataclasses.replace(
         out, view=fit.view[None], view_z=fit.view_z[None], light=fit.light[None], target_depth=depth,
-        target_view=view_t,
-        target_light=light_t, target_normal=result.normals, target_shading=result.shading,
-        target_recon=recon, target_mask=mask, target_view_depth=result.view_depth,
+        target_view=view_t, target_light=light_t, target_normal=result.normals,
+        target_shading=result.shading, target_recon=recon, target_mask=mask,
+        target_view_depth=result.view_depth,
     )  # fmt: skip
 
 
