@@ -53,8 +53,8 @@ class CollectionFit:
     """What the fit found, for batch item 0; raw units are the model's (tanh) ones."""
 
     residual: torch.Tensor  # (1, 1, C, C) the shared depth residual's grid, model units / _DEPTH_STEP
-    view: torch.Tensor  # (N, 6) raw views (their z is the model's: none, its range is 0)
-    view_z: torch.Tensor  # (N,) each photo's depth shift, model units (the target's is 0: it sets the frame)
+    view: torch.Tensor  # (N, 6) raw views (their z is the networks')
+    view_z: torch.Tensor  # (N,) each photo's depth shift on top of it, model units (the target's is 0)
     light: torch.Tensor  # (N, 4) raw lights
     error_before: float  # mean absolute error per channel (photos in [0, 1]), shaping photos' face regions
     error_after: float
@@ -112,8 +112,9 @@ def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: Render
         after = float(_photo_error(problem, albedo, *deltas)[0])
         view, light = _views(problem, deltas[1]), _lights(problem, deltas[2])
     all_views, all_lights = out.view[0].detach().float().clone(), out.light[0].detach().float().clone()
-    all_z = torch.zeros(all_views.shape[0])
-    all_views[order, :5], all_lights[order], all_z[order] = view[:, :5], light, view[:, 5]
+    all_z = torch.zeros(all_views.shape[0])  # the shift found, on top of the networks' z
+    all_views[order, :5], all_lights[order] = view[:, :5], light
+    all_z[order] = view[:, 5] - problem.view[:, 5]
     return CollectionFit(deltas[0].detach(), all_views, all_z, all_lights, before, after)
 
 
@@ -125,10 +126,11 @@ def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConf
     depth = out.target_depth[:1, None].detach().float().clone()
     depth = F.interpolate(depth, size=(size, size), mode="area")[:, 0]
     view, light = out.view[0, order].detach().float().clone(), out.light[0, order].detach().float().clone()
-    # The networks predict no depth shift (z range 0), so photos at other distances from the camera
-    # than the target's, a few per cent bigger or smaller, cannot be matched by any view: the fit gives
-    # each photo one, in model units, with the target's kept at 0 (it sets the frame's scale).
-    view[:, 5] = 0.0
+    # The networks predict no depth shift (the shipped z range is 0), so photos at other distances from
+    # the camera than the target's, a few per cent bigger or smaller, cannot be matched by any view: the
+    # fit gives each photo one, in model units (raw z in a camera of z range 1), on top of the networks'
+    # z, with the target's kept (it sets the frame's scale).
+    view[:, 5] = view[:, 5] * renderer.z_translation_range
     cfg = dataclasses.replace(renderer, z_translation_range=1.0)
     region = face_region(torch.from_numpy(face.astype(np.float32))[None, None], depth, view, cfg)
     z_free = torch.tensor([0.0 if i == target else 1.0 for i in order])
