@@ -139,7 +139,7 @@ def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConf
 
 def _views(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
     """(N, 6) raw views in ``problem.cfg``: the predicted ones moved by ``delta`` (N, 6) (angles, x, y,
-    z; the target's z stays 0)."""
+    z; the target's z stays the networks')."""
     cfg = problem.cfg
     steps = [_VIEW_STEP_DEG / cfg.xyz_rotation_range_deg] * 3 + [_VIEW_STEP_XY / cfg.xy_translation_range] * 2
     steps = torch.tensor([*steps, _VIEW_STEP_Z])
