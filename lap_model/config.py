@@ -188,9 +188,13 @@ class CollectionFitConfig:
     coarse: int = 16  # the shared depth residual's grid side (bicubic up to the canonical size)
     smooth: float = 0.01  # weight of the residual grid's bending (mean squared Laplacian)
     lr: float = 0.05  # Adam, on parameters in the step units of the module
+    # Each pixel's error is Cauchy-weighted at this many times its photo's median error (0: a plain
+    # absolute error).  4 was chosen on held-out collections 10-19 (3, 4, 6, 8: docs/texture.md).
+    robust: float = 4.0
 
     def __post_init__(self):
-        if self.min_photos < 2 or self.steps < 0 or self.coarse < 3 or self.smooth < 0 or self.lr <= 0:
+        invalid = self.steps < 0 or self.coarse < 3 or self.smooth < 0 or self.lr <= 0 or self.robust < 0
+        if self.min_photos < 2 or invalid:
             raise ConfigError(f"collection fit: invalid settings {self}")
 
 

@@ -11,10 +11,13 @@ once the networks have spoken, the personalised face is fitted to every photo of
   range is 0, but photos are taken nearer or farther; the target's stays 0, it sets the frame's
   scale), light and colour tint (geometric mean 1),
 
-by Adam on the mean absolute error of each photo in its face region (the canonical face prior seen
-from its predicted view, fixed), plus a bending penalty on the residual.  The albedo is shared, so
-what differs between the photos (the shading under different lights, the parallax of different
-views) has to be explained by the shape: photometric stereo and multi-view stereo inside LAP's own
+by Adam on the absolute error of each photo in its face region (the canonical face prior seen from its
+predicted view, fixed), plus a bending penalty on the residual.  The error is *robust*: each pixel's
+is Cauchy-weighted against its photo's median error (``CollectionFitConfig.robust``), so that what the
+Lambertian surface cannot explain (a hand, glasses, an open mouth, a cast shadow) does not drag the
+views and the depth after it (docs/texture.md, "0.7").  The albedo is shared, so what differs between
+the photos (the shading under different lights, the parallax of different views) has to be explained
+by the shape: photometric stereo and multi-view stereo inside LAP's own
 Lambertian renderer.  With one photo the albedo absorbs everything and the fit only hurts (SIDE +6 %,
 docs/model.md), so it runs from ``CollectionFitConfig.min_photos`` photos on.
 
@@ -102,7 +105,8 @@ def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: Render
     with torch.no_grad():
         before = float(_photo_error(problem, albedo, *deltas)[0])
     for _ in range(cfg.steps):
-        loss = sum(_photo_error(problem, albedo, *deltas)) + cfg.smooth * _bending(deltas[0])
+        errors = _photo_error(problem, albedo, *deltas, robust=cfg.robust)
+        loss = sum(errors) + cfg.smooth * _bending(deltas[0])
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
@@ -152,11 +156,13 @@ def _lights(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
     return torch.cat([light[:, :2].clamp(-1.0, 1.0), light[:, 2:]], 1)
 
 
-def _photo_error(problem: _Problem, albedo, residual, view_delta, light_delta, tint_delta) -> list:
+def _photo_error(problem: _Problem, albedo, residual, view_delta, light_delta, tint_delta,
+                 robust: float = 0.0) -> list:  # fmt: skip
     """[shaping, placed (when there are)]: the mean absolute error per channel of the shaping photos
     rebuilt from the shared albedo and depth under their own view, light and tint, over their face
-    regions; then the same for the placed photos, the albedo and depth detached, so that their error
-    moves only their own view, light and tint."""
+    regions (Cauchy-weighted with ``robust`` > 0: :func:`~lap_model.renderer.photometric.rebuild_error`);
+    then the same for the placed photos, the albedo and depth detached, so that their error moves only
+    their own view, light and tint."""
     depth = problem.depth + _residual_at(residual, problem.depth.shape[-1])
     normals = depth_to_normals(depth, problem.cfg.fov_deg)
     ambient, diffuse, direction = light_from_raw(_lights(problem, light_delta), problem.cfg)
@@ -164,7 +170,7 @@ def _photo_error(problem: _Problem, albedo, residual, view_delta, light_delta, t
     surfaces = [(albedo, normals, depth), (albedo.detach(), normals.detach(), depth.detach())]
     groups = [slice(0, problem.shaping), slice(problem.shaping, None)]
     return [rebuild_error(*surface, (ambient[g], diffuse[g], direction[g]), tint[g], views[g], problem.cfg,
-                          problem.photos[g], problem.region[g])  # fmt: skip
+                          problem.photos[g], problem.region[g], robust)  # fmt: skip
             for surface, g in zip(surfaces, groups, strict=True) if len(views[g])]
 
 

@@ -30,10 +30,11 @@ def tint_gains(delta: Tensor, step: float) -> Tensor:
 
 def rebuild_error(
     albedo: Tensor, normals: Tensor, depth: Tensor, light: tuple[Tensor, Tensor, Tensor], tint: Tensor,
-    views: Tensor, cfg: RendererConfig, photos: Tensor, region: Tensor,
+    views: Tensor, cfg: RendererConfig, photos: Tensor, region: Tensor, robust: float = 0.0,
 ) -> Tensor:
     """The mean absolute error per channel, over ``region``, of each photo rebuilt from the shared
-    albedo and surface under its own light, tint and view.
+    albedo and surface under its own light, tint and view; with ``robust`` > 0, each pixel's error
+    weighted by :func:`cauchy_weights` at that many times its photo's median error.
 
     albedo (1, 3, S, S) in [0, 1]; normals (1, S, S, 3) of the surface; depth (1, S, S); light
     (ambient (N, 1), diffuse (N, 1), direction (N, 3)) as :func:`~.shading.light_from_raw` gives them;
@@ -44,4 +45,21 @@ def rebuild_error(
     image = albedo * shading * tint[:, :, None, None]
     recon, covered, _ = warp_canonical(image, depth.expand(n, size, size), views, cfg)
     weight = region * covered[:, None].float()
-    return ((recon - photos).abs() * weight).sum() / weight.sum().clamp(min=1.0) / 3
+    error = (recon - photos).abs().mean(1, keepdim=True)  # (N, 1, S, S)
+    total = weight.sum().clamp(min=1.0)
+    if robust > 0:
+        weight = weight * cauchy_weights(error, weight, robust)
+    return (error * weight).sum() / total
+
+
+def cauchy_weights(error: Tensor, region: Tensor, scale: float) -> Tensor:
+    """(N, 1, S, S) in (0, 1]: 1 / (1 + (e / c)^2) for each pixel's error ``error`` (N, 1, S, S), c being
+    ``scale`` times the median error of its photo over ``region`` (N, 1, S, S) > 0.  Re-estimated at each
+    step and not differentiated (iteratively reweighted): a pixel the surface cannot explain, a hand
+    over the mouth, glasses, a cast shadow, pulls a view or the depth no more than a few pixels do,
+    whereas under a plain absolute error every pixel pulls equally hard, however wrong it is."""
+    with torch.no_grad():
+        inside = torch.where(region > 0, error, torch.full_like(error, float("nan"))).flatten(1)
+        median = torch.nanmedian(inside, dim=1).values.nan_to_num(1.0).clamp(min=1e-3)
+        ratio = error / (scale * median[:, None, None, None])
+        return 1.0 / (1.0 + ratio * ratio)

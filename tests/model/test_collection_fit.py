@@ -106,6 +106,35 @@ def test_the_fit_finds_each_photos_distance_to_the_camera(model):
     assert np.mean(correlations) > 0.5, correlations
 
 
+def test_an_occluder_in_one_photo_barely_moves_the_robust_fit(model):
+    """A skin-coloured patch over one photo's mouth (a hand): the Cauchy-weighted error lets the views
+    and the depth stay near where the clean collection puts them; the plain absolute error follows it."""
+    import cv2
+
+    from lap_model.inference.collection_fit import fit_collection
+    from lap_model.inference.face_region import canonical_face_mask
+
+    face = canonical_face_mask(64)
+    inside = torch.from_numpy(face > 0.5)
+    moved = {0.0: [], 4.0: []}
+    for index in (26, 27):  # not collections the weighting was chosen on (heldout 10-19)
+        _, photos = _collection(index, 4)
+        hand = np.zeros((64, 64), np.uint8)
+        cv2.ellipse(hand, (32, 44), (14, 9), 0, 0, 360, 1, -1)
+        occluded = [p.copy() for p in photos]
+        occluded[2][hand > 0] = (0.9, 0.75, 0.6)
+        for robust in moved:
+            cfg = CollectionFitConfig(robust=robust)
+            renderer = model.model.cfg.renderer
+            clean, hidden = (fit_collection(*_forward(model, ph, target=1), face, renderer, cfg)
+                             for ph in (photos, occluded))  # fmt: skip
+            views = float((hidden.view[:, :3] - clean.view[:, :3]).abs().max())
+            depth = float((hidden.depth_residual(64) - clean.depth_residual(64)).abs()[0][inside].mean())
+            moved[robust].append((views, depth))
+    plain, robust = np.mean(moved[0.0], axis=0), np.mean(moved[4.0], axis=0)
+    assert (robust < 0.6 * plain).all(), moved
+
+
 def _forward(model, photos, target: int):
     """(LAPOutput, photos (1, N, 3, 64, 64) in [-1, 1]) of the networks alone."""
     from lap_model.reconstruct import _predict

@@ -594,3 +594,41 @@ def test_sample_canonical_on_a_renders_view_depth_equals_a_second_warp():
     warped, warped_mask, _ = warp_canonical(other, depth, view, CFG, 32)
     assert torch.equal(mask, warped_mask) and torch.allclose(sampled, warped)
     assert float(mask.float().mean()) > 0.5
+
+
+def test_cauchy_weights_keep_typical_pixels_and_silence_outliers():
+    from lap_model.renderer.photometric import cauchy_weights
+
+    error = torch.full((2, 1, 8, 8), 0.02)
+    error[0, 0, :2, :2] = 0.5  # an occluder in photo 0, 25 times its median error
+    error[1] *= 3  # photo 1 fits worse everywhere: its scale is its own median
+    region = torch.ones(2, 1, 8, 8)
+    region[0, 0, 7] = 0  # outside the region: it does not count towards the median
+    error[0, 0, 7] = 9.0
+    weights = cauchy_weights(error, region, 4.0)
+    assert weights.shape == error.shape and not weights.requires_grad
+    assert torch.allclose(weights[0, 0, 4, 4], torch.tensor(1 / (1 + 1 / 16)))
+    assert torch.allclose(weights[1], torch.full((1, 8, 8), 1 / (1 + 1 / 16)))
+    assert torch.allclose(weights[0, 0, 0, 0], torch.tensor(1 / (1 + (0.5 / 0.08) ** 2)))
+    assert float(weights[0, 0, 0, 0]) < 0.03
+
+
+def test_robust_rebuild_error_discounts_an_occluder_that_the_plain_error_counts_in_full():
+    from lap_model.renderer.photometric import rebuild_error
+
+    size, cfg = 16, RendererConfig(fov_deg=10.0, rot_center_depth=1.0).in_view_units()
+    albedo = torch.full((1, 3, size, size), 0.5)
+    normals = torch.tensor([0.0, 0.0, -1.0]).expand(1, size, size, 3)  # facing the camera
+    depth = torch.ones(1, size, size)
+    light = (torch.ones(1, 1), torch.zeros(1, 1), torch.tensor([[0.0, 0.0, -1.0]]))
+    views, region = torch.zeros(1, 6), torch.ones(1, 1, size, size)
+    photo = torch.full((1, 3, size, size), 0.51)
+    args = (albedo, normals, depth, light, torch.ones(1, 3), views, cfg)
+    clean = float(rebuild_error(*args, photo, region))
+    occluded = photo.clone()
+    occluded[..., 4:8, 4:8] = 1.0  # a bright patch on 1/16 of the face
+    plain = float(rebuild_error(*args, occluded, region))
+    robust = float(rebuild_error(*args, occluded, region, 4.0))
+    assert clean == pytest.approx(0.01, abs=2e-3)
+    assert plain > 3 * clean  # the patch dominates the plain error
+    assert robust < 1.2 * clean  # and barely moves the robust one
