@@ -154,6 +154,7 @@ def test_lap_eval_runs_the_collection_fit_when_asked(tmp_path, model):
     plain = E.evaluate(model.model, root, n_photos=4)
     fitted = E.evaluate(model.model, root, n_photos=4, collection_fit=CollectionFitConfig())
     assert plain.count == fitted.count == 4
-    # it ran (not every collection gains: this one goes from 0.484 to 0.506; the mean over 30 does,
-    # docs/model.md), and stays near the networks' answer
-    assert fitted.side[0] != plain.side[0] and abs(fitted.side[0] - plain.side[0]) < 0.2 * plain.side[0]
+    # it ran, and stays in the networks' neighbourhood (not every collection gains; this one went from
+    # 0.484 to 0.506 with 0.6's plain error and goes to 0.367 with 0.7's robust one; the mean over 30
+    # is in docs/model.md)
+    assert fitted.side[0] != plain.side[0] and abs(fitted.side[0] - plain.side[0]) < 0.35 * plain.side[0]
