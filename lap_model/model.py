@@ -63,6 +63,10 @@ class LAPOutput:
     # predict none (the model's z range is 0); the collection fit finds one (the target's stays 0).
     view_z: torch.Tensor | None = None
 
+    def depth_shift(self, index: int) -> float:
+        """Photo ``index``'s depth shift of batch item 0 (:attr:`view_z`), model units; 0 without one."""
+        return 0.0 if self.view_z is None else float(self.view_z[0, index])
+
 
 def rescale_depth(normalised: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
     """[-1, 1] -> [min_depth, max_depth]."""

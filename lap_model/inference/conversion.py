@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from ..config import ModelConfig
-from ..phototexture import TextureOptions, photo_z, texture_fields
+from ..phototexture import TextureOptions, texture_fields
 from ..results import Light, Reconstruction, View
 from .loading import LoadedModel
 from .preparation import PreparedPhoto
@@ -103,7 +103,7 @@ def _to_reconstruction(
         face_mask=face_mask,
         face_mask_view=face_view,
         **textured,
-        views=tuple(_view(out.view[0, i], loaded.config, photo_z(out, i)) for i in range(len(prepared))),
+        views=tuple(_view(out.view[0, i], loaded.config, out.depth_shift(i)) for i in range(len(prepared))),
         lights=tuple(_light(out.light[0, i], loaded.config) for i in range(len(prepared))),
     )
 

@@ -141,7 +141,7 @@ def photo_texture(
     if not keep:
         return model_texture(albedo_r, surface)
     geometries = [photo_geometry(surface, prepared[i], out.view[0, i], out.light[0, i], _sigma(out, i), cfg,
-                                 photo_z(out, i)) for i in keep]  # fmt: skip
+                                 out.depth_shift(i)) for i in keep]  # fmt: skip
     boosts = [TARGET_BOOST if i == target else 1.0 for i in keep]
     weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
     reference = keep.index(target) if target in keep else int(np.argmax([w.sum() for w in weights]))
@@ -199,11 +199,6 @@ def align(geometries: list, weights: list, reference: int) -> tuple[list, list]:
         out_g.append(g)
         out_c.append(c)
     return out_g, out_c
-
-
-def photo_z(out, index: int) -> float:
-    """Photo ``index``'s depth shift in model units (``LAPOutput.view_z``; 0 without one)."""
-    return 0.0 if out.view_z is None else float(out.view_z[0, index])
 
 
 def _sigma(out, index: int) -> np.ndarray:
