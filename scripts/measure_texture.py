@@ -96,7 +96,7 @@ def synthetic_section(model, count: int, resolution: int, first: int = 0) -> dic
 
     faces = SyntheticFaces()
     keys = ("albedo_psnr", "registered_psnr", "heldout_ssim", "heldout_registered", "heldout_network",
-            "own_ssim", "own_registered", "geometry_only")
+            "heldout_unoccluded", "own_ssim", "own_registered", "geometry_only")
     scores = {key: [] for key in keys}
     for k in range(first, first + count):
         coll = faces.render_collection(faces.heldout_index(k), 6, 0.6, rng_or_seed=k)
@@ -112,6 +112,9 @@ def synthetic_section(model, count: int, resolution: int, first: int = 0) -> dic
         mask = cv2.resize(coll.mask[0].astype(np.uint8), (resolution, resolution),
                           interpolation=cv2.INTER_NEAREST) > 0
         _append(scores, ("heldout_ssim", "heldout_registered"), left_out_ssims(rec, truth, mask))
+        clear = mask & ~_at(coll.occluded[0], resolution)  # diagnostic: the ground truth's occluders out
+        image, covered = render_from(rec, rec.views[0], rec.lights[0])
+        scores["heldout_unoccluded"].append(masked_ssim(image, truth, clear & covered))
         networks = reconstruct(photos, target=1, resolution=resolution, detect=False, model=model,
                                texture="model", collection_fit=False)  # the networks' view of photo 0
         image, covered = render_from(rec, networks.views[0], networks.lights[0])
@@ -125,6 +128,13 @@ def synthetic_section(model, count: int, resolution: int, first: int = 0) -> dic
                                       _true_light(coll, 0), rec.views[0], rec.fov_deg, rec.rot_center_depth)
         scores["geometry_only"].append(masked_ssim(image, truth, mask & covered))
     return scores
+
+
+def _at(mask: np.ndarray, resolution: int) -> np.ndarray:
+    """A (S, S) bool mask at ``resolution`` (nearest)."""
+    import cv2
+
+    return cv2.resize(mask.astype(np.uint8), (resolution, resolution), interpolation=cv2.INTER_NEAREST) > 0
 
 
 def _append(scores: dict, keys: tuple, values: tuple) -> None:
@@ -165,7 +175,7 @@ def reference_section(count: int, resolution: int, first: int = 0) -> dict:
     from lap_model.data.synthetic import SyntheticFaces
 
     faces = SyntheticFaces()
-    albedo_psnr, heldout_ssim = [], []
+    albedo_psnr, heldout_ssim, unoccluded = [], [], []
     for k in range(first, first + count):
         coll = faces.render_collection(faces.heldout_index(k), 6, 0.6, rng_or_seed=k)
         estimate, seen = _true_unwrapped_albedo(coll, range(1, len(coll)))
@@ -173,8 +183,10 @@ def reference_section(count: int, resolution: int, first: int = 0) -> dict:
         image, covered = _true_lambertian_render(coll, 0)
         up = lambda x: cv2_resize(x, resolution)  # noqa: E731
         mask = up((coll.mask[0] & covered).astype(np.float32)) > 0.5
-        heldout_ssim.append(masked_ssim(np.clip(up(image), 0, 1), np.clip(up(coll.images[0]), 0, 1), mask))
-    return {"albedo_psnr": albedo_psnr, "heldout_ssim": heldout_ssim}
+        render, photo = np.clip(up(image), 0, 1), np.clip(up(coll.images[0]), 0, 1)
+        heldout_ssim.append(masked_ssim(render, photo, mask))
+        unoccluded.append(masked_ssim(render, photo, mask & ~_at(coll.occluded[0], resolution)))
+    return {"albedo_psnr": albedo_psnr, "heldout_ssim": heldout_ssim, "heldout_unoccluded": unoccluded}
 
 
 def cv2_resize(image: np.ndarray, size: int) -> np.ndarray:
@@ -322,6 +334,9 @@ def main(argv=None) -> None:
           f"{np.mean(syn['heldout_ssim']):.3f} (min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
     print(f"    from the networks' view of it alone (before the fit placed it): SSIM "
           f"{np.mean(syn['heldout_network']):.3f}")
+    print(f"    the placed view, scored outside the pixels an occluder covers in photo 0 (the generator's "
+          f"ground truth; not the target's protocol): SSIM {np.mean(syn['heldout_unoccluded']):.3f} "
+          f"(min {np.min(syn['heldout_unoccluded']):.3f})")
     print("    registered to the asset (view, light and tint fitted): SSIM "
           f"{np.mean(syn['heldout_registered']):.3f}")
     print(f"    on its own depth (the reconstruction with photo 0 as target, the texture from 1..5): SSIM "
@@ -332,7 +347,8 @@ def main(argv=None) -> None:
     reference = reference_section(args.synthetic, 128, args.first)
     print("  the ground-truth reference, same collections (the truth for every prediction, Lambertian):")
     print(f"    texture PSNR {np.mean(reference['albedo_psnr']):.2f} dB, left-out photo SSIM "
-          f"{np.mean(reference['heldout_ssim']):.3f}")
+          f"{np.mean(reference['heldout_ssim']):.3f} (outside photo 0's occluders "
+          f"{np.mean(reference['heldout_unoccluded']):.3f})")
 
 
 if __name__ == "__main__":
