@@ -109,19 +109,17 @@ def synthetic_section(model, count: int, resolution: int, first: int = 0) -> dic
         scores["registered_psnr"].append(registered_psnr(texture, coll.canonical_albedo, coll.canonical_mask))
         truth = cv2.resize(coll.images[0], (resolution, resolution), interpolation=cv2.INTER_CUBIC)
         truth = np.clip(truth, 0, 1)
-        mask = cv2.resize(coll.mask[0].astype(np.uint8), (resolution, resolution),
-                          interpolation=cv2.INTER_NEAREST) > 0
-        _append(scores, ("heldout_ssim", "heldout_registered"), left_out_ssims(rec, truth, mask))
+        mask = _at(coll.mask[0], resolution)
         clear = mask & ~_at(coll.occluded[0], resolution)  # diagnostic: the ground truth's occluders out
-        image, covered = render_from(rec, rec.views[0], rec.lights[0])
-        scores["heldout_unoccluded"].append(masked_ssim(image, truth, clear & covered))
+        _append(scores, ("heldout_ssim", "heldout_registered", "heldout_unoccluded"),
+                left_out_ssims(rec, truth, mask, clear))
         networks = reconstruct(photos, target=1, resolution=resolution, detect=False, model=model,
                                texture="model", collection_fit=False)  # the networks' view of photo 0
         image, covered = render_from(rec, networks.views[0], networks.lights[0])
         scores["heldout_network"].append(masked_ssim(image, truth, mask & covered))
         own = reconstruct(photos, target=0, resolution=resolution, detect=False, model=model,
                           texture_exclude=(0,))  # photo 0's own depth, the texture from photos 1..5
-        _append(scores, ("own_ssim", "own_registered"), left_out_ssims(own, truth, mask))
+        _append(scores, ("own_ssim", "own_registered"), left_out_ssims(own, truth, mask)[:2])
         size = rec.texture.shape[:2][::-1]
         true_albedo = cv2.resize(coll.canonical_albedo, size, interpolation=cv2.INTER_CUBIC)
         image, covered = render_photo(true_albedo, rec.texture_normal, rec.depth, rec.face_mask,
@@ -142,16 +140,20 @@ def _append(scores: dict, keys: tuple, values: tuple) -> None:
         scores[key].append(value)
 
 
-def left_out_ssims(rec, truth: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
+def left_out_ssims(rec, truth: np.ndarray, mask: np.ndarray,
+                   clear: np.ndarray | None = None) -> tuple[float, float, float]:  # fmt: skip
     """SSIM of photo 0 (``truth``, left out of ``rec``'s texture) against the texture rendered from its
     predicted view and light, then from the view, light and tint found by registering it to the asset
-    (``register_photo``, from the predicted ones; the ground-truth ``mask`` only scores)."""
+    (``register_photo``, from the predicted ones; the ground-truth ``mask`` only scores), then the
+    first render again scored on ``clear`` (default ``mask``) instead."""
     from lap_model.reconstruct import register_photo, render_registered
 
+    clear = mask if clear is None else clear
     image, covered = render_from(rec, rec.views[0], rec.lights[0])
     predicted = masked_ssim(image, truth, mask & covered)
+    on_clear = masked_ssim(image, truth, clear & covered)
     image, covered = render_registered(rec, register_photo(rec, truth, rec.views[0], rec.lights[0]))
-    return predicted, masked_ssim(image, truth, mask & covered)
+    return predicted, masked_ssim(image, truth, mask & covered), on_clear
 
 
 def render_from(rec, view, light) -> tuple[np.ndarray, np.ndarray]:

@@ -114,7 +114,7 @@ def test_an_occluder_in_one_photo_barely_moves_the_robust_fit(model):
     from lap_model.inference.collection_fit import fit_collection
     from lap_model.inference.face_region import canonical_face_mask
 
-    face = canonical_face_mask(64)
+    face, renderer = canonical_face_mask(64), model.model.cfg.renderer
     inside = torch.from_numpy(face > 0.5)
     moved = {0.0: [], 4.0: []}
     for index in (26, 27):  # not collections the weighting was chosen on (heldout 10-19)
@@ -125,7 +125,6 @@ def test_an_occluder_in_one_photo_barely_moves_the_robust_fit(model):
         occluded[2][hand > 0] = (0.9, 0.75, 0.6)
         for robust in moved:
             cfg = CollectionFitConfig(robust=robust)
-            renderer = model.model.cfg.renderer
             clean, hidden = (fit_collection(*_forward(model, ph, target=1), face, renderer, cfg)
                              for ph in (photos, occluded))  # fmt: skip
             views = float((hidden.view[:, :3] - clean.view[:, :3]).abs().max())
