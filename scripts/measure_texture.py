@@ -309,6 +309,7 @@ def main(argv=None) -> None:
                         help="the first held-out collection (0: the reported ones; 10-19 tuned 0.4's blend)")
     parser.add_argument("--samples", type=int, default=64, help="Cycles samples per pixel")
     parser.add_argument("--skip-blender", action="store_true")
+    parser.add_argument("--json", default=None, help="also write every per-collection score to this file")
     parser.add_argument("--geometry-factor", type=int, default=None,
                         help="the photo texture's geometry grid, times the crop's (default: the package's)")
     args = parser.parse_args(argv)
@@ -333,7 +334,7 @@ def main(argv=None) -> None:
     print(f"  the same after the best small similarity onto the true frame (not the target's protocol): "
           f"{np.mean(syn['registered_psnr']):.2f} dB")
     print(f"  left-out photo rendered from its predicted view (placed by the collection fit): SSIM "
-          f"{np.mean(syn['heldout_ssim']):.3f} (min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
+          f"{np.mean(syn['heldout_ssim']):.4f} (min {np.min(syn['heldout_ssim']):.3f})  target >= 0.75")
     print(f"    from the networks' view of it alone (before the fit placed it): SSIM "
           f"{np.mean(syn['heldout_network']):.3f}")
     print(f"    the placed view, scored outside the pixels an occluder covers in photo 0 (the generator's "
@@ -351,6 +352,20 @@ def main(argv=None) -> None:
     print(f"    texture PSNR {np.mean(reference['albedo_psnr']):.2f} dB, left-out photo SSIM "
           f"{np.mean(reference['heldout_ssim']):.3f} (outside photo 0's occluders "
           f"{np.mean(reference['heldout_unoccluded']):.3f})")
+    if args.json:
+        write_scores(args.json, model, args.first, syn, reference)
+
+
+def write_scores(path: str, model, first: int, synthetic: dict, reference: dict) -> None:
+    """Every per-collection score of the synthetic section and its reference, as JSON."""
+    import json
+
+    collections = list(range(first, first + len(synthetic["albedo_psnr"])))
+    data = {"model": f"{model.model_id} {model.version}", "collections": collections,
+            "ours": {k: [round(float(v), 5) for v in vs] for k, vs in synthetic.items()},
+            "reference": {k: [round(float(v), 5) for v in vs] for k, vs in reference.items()}}
+    Path(path).write_text(json.dumps(data, indent=1) + "\n")
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -4,8 +4,8 @@
   over the face texels both see.
 * What one photo shows and the others do not (an occluder, a cast shadow, a highlight) is voted out:
   :func:`consensus` down-weights, texel by texel, a photo far from the median of the photos.
-* Low frequencies come from the weighted mean of all photos; detail from the best-facing photo
-  (weights raised to ``DETAIL_POWER``, a soft arg-max), so misregistered photos do not ghost.
+* Low frequencies come from the weighted mean of all photos; detail from the photos that face the
+  texel best (weights raised to ``DETAIL_POWER``, a soft arg-max), so misregistered photos do not ghost.
 * Unseen texels are completed by symmetry (the canonical frame is mirror-symmetric by construction),
   then by the network's own albedo, colour-matched; coverage is feathered.
 * Outside the face region the colours are pushed outwards (push-pull), so that bilinear filtering and
@@ -21,7 +21,11 @@ import numpy as np
 
 from ..surface import push_pull_fill
 
-DETAIL_POWER = 8  # see _sharpen
+DETAIL_POWER = 2  # see _sharpen.  8 until 0.7 (nearly one photo's detail); with the photos denoised
+# and the views fitted to each other, squared weights average more photos' detail and less of one photo's
+# noise.  On the tuning collections 10-19 (photos denoised), 8 / 4 / 2 / 1 gave texture PSNR 26.62 /
+# 26.66 / 26.70 / 26.73 dB and held-out SSIM 0.804 / 0.806 / 0.808 / 0.809; 2 keeps a best-facing
+# detail against ghosting at almost the mean's gain (docs/texture.md, 0.8)
 GAIN_RANGE = (0.5, 2.0)
 LOW_PASS_FRACTION = 1.0 / 64  # sigma of the low-pass, as a fraction of the texture size
 FEATHER_FRACTION = 1.0 / 128  # sigma of the coverage feathering
@@ -128,11 +132,8 @@ def consensus(albedos: list[np.ndarray], weights: list[np.ndarray]) -> list[np.n
 
 
 def _sharpen(weight: np.ndarray) -> np.ndarray:
-    """weight ** DETAIL_POWER (8) by repeated squaring: several times faster than ``**``."""
-    out = weight * weight
-    out *= out
-    out *= out
-    return out
+    """weight ** DETAIL_POWER (2) by a product: several times faster than ``**``."""
+    return weight * weight
 
 
 class Blender:
@@ -148,10 +149,10 @@ class Blender:
         self.total = np.zeros((size, size), np.float32)
         self.mean = np.zeros((size, size, 3), np.float32)  # sum of w * a
         self.sharp_total = np.full((size, size), 1e-30, np.float32)
-        self.sharp = np.zeros((size, size, 3), np.float32)  # sum of w^8 * a
+        self.sharp = np.zeros((size, size, 3), np.float32)  # sum of w^p * a (p = DETAIL_POWER)
         small = size // self.factor
         self.low_total = np.full((small, small), 1e-30, np.float32)
-        self.low = np.zeros((small, small, 3), np.float32)  # sum of w^8 * low-pass(a), small
+        self.low = np.zeros((small, small, 3), np.float32)  # sum of w^p * low-pass(a), small
 
     def add(self, albedo: np.ndarray, weight: np.ndarray) -> None:
         weighted = cv2.multiply(albedo, _channels(weight))

@@ -22,6 +22,10 @@ ANGLE_POWER = 2.0  # view-angle weight cos^p between the texel's normal and the 
 MIN_SHADING = 0.05  # de-lighting divides by the shading clamped to at least this
 VISIBILITY_TOLERANCE = 4e-3  # model units: a texel this far behind the z-buffer still counts as seen
 MIN_CONFIDENCE_SIGMA = 1e-3
+DENOISE_STRENGTH = 2.0  # the edge-preserving filter's colour sigma, in the photo's estimated noise (see
+# denoise).  On the tuning collections 10-19, 0 / 1 / 2 / 3 gave texture PSNR 26.54 / 26.63 / 26.70 /
+# 26.77 dB, held-out SSIM 0.798 / 0.805 / 0.808 / 0.810: 2, as more smooths real detail for little
+WINDOW_MARGIN = 4  # pixels kept around the sampled part of a photo (the filter's reach and bilinear's)
 
 
 @dataclass(frozen=True)
@@ -53,7 +57,8 @@ class PhotoGeometry:
     """One photo's view of the surface on the geometry grid G: where each point lands in the image to
     sample, its weight and 1 / its predicted shading."""
 
-    image: np.ndarray  # (H, W, 3) float32: the original photo (or a downscale of it, or the crop)
+    image: np.ndarray  # (H, W, 3) float32: the part of the original photo (or of a downscale of it, or of
+    # the crop) that the surface reaches, denoised
     xy: np.ndarray  # (G, G, 2) float32 pixel coordinates in ``image``
     weight: np.ndarray  # (G, G) float32 >= 0, zero where the point falls outside the image
     inverse_shading: np.ndarray  # (G, G) float32, 1 / max(shading, MIN_SHADING)
@@ -152,7 +157,7 @@ def _photo_source(photo, uv: np.ndarray, resolution: int, texel_per_crop_px: flo
     the crop.  A much finer original is first area-downscaled to about one pixel per texel."""
     image = getattr(photo, "image", None)
     if image is None:
-        return photo.crop, uv
+        return denoise(np.ascontiguousarray(photo.crop, dtype=np.float32)), uv
     m = np.asarray(photo.info.crop_to_original, dtype=np.float32)
     xy = uv * m[0, 0] + m[:2, 2]
     footprint = m[0, 0] / max(texel_per_crop_px, 1e-6)  # original pixels per texel
@@ -161,7 +166,56 @@ def _photo_source(photo, uv: np.ndarray, resolution: int, texel_per_crop_px: flo
         h, w = image.shape[:2]
         image = cv2.resize(image, (max(1, w // factor), max(1, h // factor)), interpolation=cv2.INTER_AREA)
         xy = (xy + 0.5) * np.float32(image.shape[1] / w) - 0.5
-    return np.ascontiguousarray(image, dtype=np.float32), xy.astype(np.float32, copy=False)
+    image = np.ascontiguousarray(image, dtype=np.float32)
+    image, xy = sampled_window(image, xy.astype(np.float32, copy=False))
+    return denoise(image), xy
+
+
+def sampled_window(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the part of ``image`` the (N, N, 2) pixel coordinates ``xy`` reach, ``xy`` in it): only that part
+    is denoised and sampled.  The window is clipped to the image, so a coordinate past the image's edge
+    still samples the edge (``BORDER_REPLICATE``), as in the whole image."""
+    h, w = image.shape[:2]
+    reached = xy[np.isfinite(xy).all(-1)]
+    if reached.size == 0:
+        return image, xy
+    low = np.floor(reached.min(0)).astype(np.int64) - WINDOW_MARGIN
+    high = np.ceil(reached.max(0)).astype(np.int64) + WINDOW_MARGIN + 1
+    x0, y0 = int(np.clip(low[0], 0, w - 1)), int(np.clip(low[1], 0, h - 1))
+    x1, y1 = int(np.clip(high[0], x0 + 1, w)), int(np.clip(high[1], y0 + 1, h))
+    window = np.ascontiguousarray(image[y0:y1, x0:x1])
+    return window, xy - np.float32([x0, y0])
+
+
+def noise_sigma(image: np.ndarray) -> float:
+    """The standard deviation of a photo's sensor noise in each colour channel, from its (H, W, 3) float
+    image in [0, 1].
+
+    Immerkaer's estimator (1996): the 3 x 3 difference of two Laplacians cancels smooth image content and
+    responds to white noise of std s with std 6 s.  The median absolute response over the three channels
+    (/ 0.6745 for a Gaussian) is used instead of his mean, so that the minority of pixels on edges and
+    texture do not count as noise."""
+    if min(image.shape[:2]) < 3:
+        return 0.0
+    response = cv2.filter2D(image, -1, _IMMERKAER)[1:-1, 1:-1]
+    return float(np.median(np.abs(response)) / (0.6745 * 6.0))
+
+
+_IMMERKAER = np.float32([[1, -2, 1], [-2, 4, -2], [1, -2, 1]])
+
+
+def denoise(image: np.ndarray) -> np.ndarray:
+    """The (H, W, 3) photo with its sensor noise filtered out before it is projected into the texture.
+
+    A 5 x 5 bilateral filter (spatial sigma 1 px) whose colour sigma is ``DENOISE_STRENGTH`` times the
+    photo's own :func:`noise_sigma` times 3 (OpenCV's colour distance sums the three channels' absolute
+    differences): an edge stronger than the noise is kept, and a clean photo is left almost as it is.
+    Why: the texture's detail comes from the photos facing each texel best, and each photo's own noise
+    would otherwise be painted into the skin (docs/texture.md, 0.8)."""
+    sigma = noise_sigma(image)
+    if sigma <= 0.0 or DENOISE_STRENGTH <= 0.0:  # (OpenCV would take a colour sigma of 0 as 1)
+        return image
+    return cv2.bilateralFilter(image, 5, 3.0 * DENOISE_STRENGTH * sigma, 1.0)
 
 
 def _to_texels(values: np.ndarray, size: int) -> np.ndarray:

@@ -10,7 +10,7 @@ from lap_model import surface
 from lap_model.errors import ConfigError
 from lap_model.inference.face_region import canonical_face_mask
 from lap_model.mesh import face_mesh
-from lap_model.phototexture import blend, render_photo
+from lap_model.phototexture import blend, project, render_photo
 from lap_model.reconstruct import load_model, prepare_photo, reconstruct
 from lap_model.results import Light, View
 
@@ -271,3 +271,65 @@ def test_a_photos_depth_shift_moves_it_as_the_renderers_z_translation_does():
     near = photo_weight(surf, *rotation_translation(raw, cfg, 0.0), cfg, sigma)[0]
     spread = lambda uv: uv[16:48, 16:48].reshape(-1, 2).std(0).mean()  # noqa: E731
     assert spread(shifted) < 0.97 * spread(near)
+
+
+def test_the_noise_estimate_finds_sensor_noise_and_ignores_edges():
+    rng = np.random.default_rng(3)
+    v, u = np.mgrid[0:96, 0:96] / 96.0
+    smooth = np.repeat((0.3 + 0.4 * u * v)[..., None], 3, axis=2).astype(np.float32)
+    noise = rng.normal(0.0, 0.02, (96, 96, 1)).astype(np.float32)  # the same in each channel: grey std 0.02
+    assert project.noise_sigma(smooth + noise) == pytest.approx(0.02, rel=0.1)
+    squares = (((np.arange(96) // 8)[:, None] + (np.arange(96) // 8)[None, :]) % 2).astype(np.float32)
+    edges = np.repeat((0.2 + 0.6 * squares)[..., None], 3, axis=2)  # clean, with strong edges
+    assert project.noise_sigma(edges) < 1e-3
+
+
+def test_denoise_removes_the_noise_and_keeps_an_edge():
+    rng = np.random.default_rng(4)
+    step = np.where(np.arange(64) < 32, 0.3, 0.7).astype(np.float32)[None, :].repeat(64, 0)
+    clean = np.repeat(step[..., None], 3, axis=2)
+    noisy = clean + rng.normal(0.0, 0.02, clean.shape).astype(np.float32)
+    out = project.denoise(noisy)
+    flat = np.s_[8:-8, 4:26]
+    assert (out - clean)[flat].std() < 0.6 * (noisy - clean)[flat].std()
+    assert np.abs(out - clean)[8:-8, 29:35].mean() < 0.02  # the edge two pixels either side is kept
+    assert np.array_equal(project.denoise(clean), clean)  # no noise, nothing filtered
+
+
+def test_sampling_a_photos_window_is_sampling_the_photo():
+    rng = np.random.default_rng(5)
+    image = rng.uniform(0, 1, (40, 50, 3)).astype(np.float32)
+    xy = rng.uniform(-6, 30, (16, 16, 2)).astype(np.float32)  # some past the left and top edges
+    window, moved = project.sampled_window(image, xy)
+    assert window.shape[0] < 40 and window.shape[1] < 50
+    whole = cv2.remap(image, xy, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    part = cv2.remap(window, moved, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    assert np.allclose(whole, part, atol=1e-6)
+
+
+def test_the_photos_noise_stays_out_of_a_collection_texture(model, monkeypatch):
+    """Each photo is denoised before it is projected, and the detail is taken from more than one photo:
+    where the true albedo is smooth, the texture is much less rough than with neither (0.7's blend)."""
+    from lap_model.data.synthetic import SyntheticFaces
+
+    faces = SyntheticFaces()
+    coll = faces.render_collection(faces.heldout_index(5), 5, 0.3, rng_or_seed=5)
+    rng = np.random.default_rng(0)
+    photos = [np.clip(im + rng.normal(0, 0.03, im.shape), 0, 1).astype(np.float32) for im in coll.images]
+    truth = coll.canonical_albedo
+    high = lambda x: x - cv2.GaussianBlur(x, (0, 0), 1.0)  # noqa: E731
+    face = cv2.erode(coll.canonical_mask.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    smooth = face & (np.abs(high(truth)).max(-1) < 0.01)  # no fine detail in the truth here
+    assert smooth.sum() > 500
+
+    def roughness():
+        rec = reconstruct(photos, target=0, resolution=64, detect=False, model=model, texture_size=256,
+                          collection_fit=False)  # fmt: skip
+        texture = cv2.resize(rec.texture, truth.shape[:2][::-1], interpolation=cv2.INTER_AREA)
+        return float(high(texture)[smooth].std())
+
+    now = roughness()
+    monkeypatch.setattr(project, "DENOISE_STRENGTH", 0.0)
+    monkeypatch.setattr(blend, "_sharpen", lambda w: w**8)
+    before = roughness()
+    assert now < 0.75 * before, (now, before)  # measured: 0.0088 against 0.0147
