@@ -5,14 +5,16 @@ R-pixel range [i R / T, (i + 1) R / T), see :mod:`lap_model.surface`).  For ever
 
 1. **Project** each texel's point of the surface (the personalised depth, filled, destriped and
    upsampled) through the photo's predicted view into the photo, and sample the original image at its
-   own resolution (``cv2.remap``; a much larger original is area-downscaled to about a texel first).
+   own resolution (``cv2.remap``; a much larger original is area-downscaled to about a texel first),
+   after filtering out its sensor noise at the level estimated from the photo itself
+   (:func:`.project.denoise`).
 2. **De-light**: divide by the photo's predicted shading, ambient + diffuse * max(0, n . l), clamped.
 3. **Weight**: visibility (z-test against the photo's z-buffer), view angle cos^p, the photo's
    confidence map 1 / sigma; the target photo counts ``TARGET_BOOST`` times.
 4. **Blend** (:mod:`.blend`): align in UV and equalise colours (both over the face only), vote out
-   what one photo shows and the others do not, weighted-mean low frequencies + best-facing detail,
-   complete by symmetry, then by the network's albedo (colour-matched), feather, push colours past
-   the face region.
+   what one photo shows and the others do not, weighted-mean low frequencies + best-facing detail
+   (weights squared), complete by symmetry, then by the network's albedo (colour-matched), feather,
+   push colours past the face region.
 
 ``texture="model"`` keeps the network's albedo a_t, upsampled.  :func:`render_photo` renders the
 texture from any photo's predicted view (the held-out-photo check).

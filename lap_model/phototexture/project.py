@@ -176,11 +176,15 @@ def sampled_window(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.nd
     is denoised and sampled.  The window is clipped to the image, so a coordinate past the image's edge
     still samples the edge (``BORDER_REPLICATE``), as in the whole image."""
     h, w = image.shape[:2]
-    reached = xy[np.isfinite(xy).all(-1)]
-    if reached.size == 0:
-        return image, xy
-    low = np.floor(reached.min(0)).astype(np.int64) - WINDOW_MARGIN
-    high = np.ceil(reached.max(0)).astype(np.int64) + WINDOW_MARGIN + 1
+    flat = xy.reshape(-1, 2)
+    low, high = flat.min(0), flat.max(0)
+    if not (np.isfinite(low).all() and np.isfinite(high).all()):  # (only then the slower masked search)
+        reached = flat[np.isfinite(flat).all(-1)]
+        if reached.size == 0:
+            return image, xy
+        low, high = reached.min(0), reached.max(0)
+    low = np.floor(low).astype(np.int64) - WINDOW_MARGIN
+    high = np.ceil(high).astype(np.int64) + WINDOW_MARGIN + 1
     x0, y0 = int(np.clip(low[0], 0, w - 1)), int(np.clip(low[1], 0, h - 1))
     x1, y1 = int(np.clip(high[0], x0 + 1, w)), int(np.clip(high[1], y0 + 1, h))
     window = np.ascontiguousarray(image[y0:y1, x0:x1])
@@ -212,8 +216,10 @@ def denoise(image: np.ndarray) -> np.ndarray:
     differences): an edge stronger than the noise is kept, and a clean photo is left almost as it is.
     Why: the texture's detail comes from the photos facing each texel best, and each photo's own noise
     would otherwise be painted into the skin (docs/texture.md, 0.8)."""
+    if DENOISE_STRENGTH <= 0.0:
+        return image
     sigma = noise_sigma(image)
-    if sigma <= 0.0 or DENOISE_STRENGTH <= 0.0:  # (OpenCV would take a colour sigma of 0 as 1)
+    if sigma <= 0.0:  # (OpenCV would take a colour sigma of 0 as 1)
         return image
     return cv2.bilateralFilter(image, 5, 3.0 * DENOISE_STRENGTH * sigma, 1.0)
 
