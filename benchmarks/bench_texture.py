@@ -6,7 +6,7 @@ Times only the texture (projection, de-lighting, weights, blending, completion) 
 computed beforehand, the median and the minimum of ``--repeat`` runs after a warm-up.  Six distinct
 photo objects (copies), so nothing is shared between them.  Side by side, the baseline: the network's
 albedo upsampled to the same size (``texture="model"``, what the asset had before the photo texture),
-the photo texture without 0.8's denoising of each photo (``DENOISE_STRENGTH`` 0), the photo texture
+the photo texture without 0.8's denoising of each photo (``TextureOptions.denoise`` 0), the photo texture
 with 0.2's geometry grid (twice the crop's resolution, ``GEOMETRY_FACTOR`` 2), and
 the previous photo texture's z-buffer (the differentiable span rasteriser of the training renderer on
 a 64 x 64 grid of the surface), per photo.  Targets (issue 10): <= 60 ms for one photo,
@@ -41,7 +41,7 @@ def main(argv=None) -> None:
     cv2.setNumThreads(args.threads)
     from lap_model import phototexture
     from lap_model.inference.face_region import canonical_face_mask
-    from lap_model.phototexture import TextureOptions, project, texture_fields
+    from lap_model.phototexture import TextureOptions, texture_fields
     from lap_model.reconstruct import _photo_tensor, _predict, load_model, prepare_photo
 
     model = load_model()
@@ -49,7 +49,7 @@ def main(argv=None) -> None:
     photos = [prepare_photo(str(ROOT / p), 128) for p in names]
     face = canonical_face_mask(128)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    default_geometry, default_denoise = phototexture.GEOMETRY_FACTOR, project.DENOISE_STRENGTH
+    default_geometry = phototexture.GEOMETRY_FACTOR
     for count in (1, 6):
         prepared = [copy.deepcopy(photos[i % 2]) for i in range(count)]
         out = _predict(model, _photo_tensor(prepared, 64, "cpu"), 0, 128)
@@ -57,15 +57,14 @@ def main(argv=None) -> None:
         for source, geometry, denoise in (("photos", 1, True), ("photos", 1, False), ("photos", 2, True),
                                           ("model", 1, True)):  # fmt: skip
             phototexture.GEOMETRY_FACTOR = geometry  # 2: the finer geometry grid of 0.2 (the baseline)
-            project.DENOISE_STRENGTH = default_denoise if denoise else 0.0  # off: 0.7's texture
-            options = TextureOptions(source=source, size=args.size)
+            options = TextureOptions(source=source, size=args.size, denoise=None if denoise else 0.0)
             args_ = (out, prepared, 0, model.config.renderer, albedo, face, options)
             times = timed(lambda a=args_: texture_fields(*a), args.repeat)
             label = "" if source == "model" else (" denoised" if denoise else " not denoised")
             print(f"texture={source!r:9} geometry x{geometry}{label:13} {args.size} px, {count} photo(s), "
                   f"{args.threads} threads: {1000 * np.median(times):6.1f} ms median, "
                   f"{1000 * min(times):6.1f} ms min (of {args.repeat})")
-        phototexture.GEOMETRY_FACTOR, project.DENOISE_STRENGTH = default_geometry, default_denoise
+        phototexture.GEOMETRY_FACTOR = default_geometry
     old_zbuffer(model, out.target_depth[0].numpy(), args.size, args.repeat)
 
 

@@ -81,17 +81,19 @@ def reconstruct_all(
     texture: str = "photos",
     texture_size: int = 512,
     texture_exclude: Sequence[int] = (),
+    texture_denoise: float | None = None,
     timings: dict[str, float] | None = None,
     collection_fit: bool | CollectionFitConfig = True,
 ) -> list[Reconstruction]:
     """One :class:`Reconstruction` per photo (or per index of ``targets``), each the target in turn;
     photos are loaded and cropped (and the model refined) once.  ``texture``: "photos" (default,
     :mod:`lap_model.phototexture`) or "model" (the network's albedo), ``texture_size`` 16 to 2048,
-    ``texture_exclude`` photos left out of it (the held-out check).  ``device``: where the shipped
-    model loads when ``model`` is None (a given model runs where it is, never moved).  ``timings``
-    gets each stage's seconds ("load model", "load photos", "detect", "model"), as does every result.
-    ``collection_fit``: fit the personalised face to every photo once the networks have spoken
-    (:mod:`lap_model.inference.collection_fit`; from 3 photos on; a config tunes it, False turns it off)."""
+    ``texture_exclude`` photos left out of it (the held-out check), ``texture_denoise`` how hard each
+    photo's sensor noise is kept out of it (None: the default; 0 keeps the photos' grain; at most 8).
+    ``device``: where the shipped model loads when ``model`` is None (a given model runs where it is).
+    ``timings`` gets each stage's seconds ("load model", "load photos", "detect", "model"), as does
+    every result.  ``collection_fit``: fit the face to every photo once the networks have spoken
+    (:mod:`lap_model.inference.collection_fit`; from 3 photos on; a config tunes it, False: off)."""
     steps = _Steps(progress, cancel)
     steps.check()
     clock = StageClock(timings)
@@ -99,13 +101,11 @@ def reconstruct_all(
         loaded = model if model is not None else load_model(device=device)
     # a given model runs where it is (never moved behind its owner's back): its device wins
     device = next(loaded.model.parameters()).device
-    _check_resolution(loaded, resolution)
-    if refine_steps < 0:
-        raise ConfigError(f"refine_steps must be >= 0, not {refine_steps}")
+    _check_settings(loaded, resolution, refine_steps)
     sources = _as_list(photos)
-    options = TextureOptions.checked(texture, texture_size, texture_exclude, len(sources))
-    fit_config = _fit_config(collection_fit)
     count = len(sources)
+    options = TextureOptions.checked(texture, texture_size, texture_exclude, count, texture_denoise)
+    fit_config = _fit_config(collection_fit)
     targets = list(range(count)) if targets is None else [int(t) for t in _valid(targets, count)]
     prepared = _prepare_all(sources, resolution, detect, steps, span=0.2, clock=clock)
     started = time.perf_counter()  # "model": all that follows (refinement and texture included)
@@ -127,6 +127,12 @@ def reconstruct_all(
     steps.report(1.0, "done")
     clock.add("model", started)
     return [dataclasses.replace(rec, timings=dict(clock.seconds)) for rec in results]
+
+
+def _check_settings(loaded, resolution: int, refine_steps: int) -> None:
+    _check_resolution(loaded, resolution)
+    if refine_steps < 0:
+        raise ConfigError(f"refine_steps must be >= 0, not {refine_steps}")
 
 
 def _reconstruct_target(loaded, prepared, photo_tensor, target: int, resolution: int, priors, options,
@@ -152,6 +158,7 @@ def reconstruct(
     texture: str = "photos",
     texture_size: int = 512,
     texture_exclude: Sequence[int] = (),
+    texture_denoise: float | None = None,
     timings: dict[str, float] | None = None,
     collection_fit: bool | CollectionFitConfig = True,
 ) -> Reconstruction:
@@ -162,8 +169,8 @@ def reconstruct(
     """
     return reconstruct_all(
         photos, resolution, detect, refine_steps, model, device, progress, cancel, [target], refine_lr,
-        texture=texture, texture_size=texture_size, texture_exclude=texture_exclude, timings=timings,
-        collection_fit=collection_fit,
+        texture=texture, texture_size=texture_size, texture_exclude=texture_exclude,
+        texture_denoise=texture_denoise, timings=timings, collection_fit=collection_fit,
     )[0]
 
 

@@ -43,6 +43,7 @@ TARGET_BOOST = 2.0  # the target photo's weight factor: the asset should look mo
 SPLAT_FACTOR = 2  # the z-buffer is splatted from surface points on a grid this many times the depth's
 GEOMETRY_FACTOR = 1  # the geometry grid is at most this many times the depth's resolution (2, as in 0.2,
 # is slower and about as good: benchmarks/bench_texture.py and scripts/measure_texture.py --geometry-factor)
+MAX_DENOISE = 8.0  # the strongest texture_denoise accepted (the default is project.DENOISE_STRENGTH)
 REGION_MARGIN = 0.06  # the photo-textured region: the face oval grown by this fraction of the frame
 
 
@@ -58,16 +59,24 @@ class PhotoTexture:
 @dataclass(frozen=True)
 class TextureOptions:
     """``source``: "photos" or "model"; ``size``: the texture side T; ``exclude``: photo indices left out
-    of the texture (their views are still predicted: the held-out-photo check)."""
+    of the texture (their views are still predicted: the held-out-photo check); ``denoise``: how hard
+    each photo's sensor noise is filtered out (:func:`.project.denoise`; None: ``DENOISE_STRENGTH``,
+    0: the photos' grain is kept)."""
 
     source: str = "photos"
     size: int = DEFAULT_TEXTURE_SIZE
     exclude: tuple[int, ...] = ()
+    denoise: float | None = None
 
     @staticmethod
-    def checked(source: str, size: int, exclude: Sequence[int], count: int) -> TextureOptions:
+    def checked(source: str, size: int, exclude: Sequence[int], count: int,
+                denoise: float | None = None) -> TextureOptions:  # fmt: skip
         """The options, or ConfigError naming what is wrong (``count`` photos in the collection)."""
         from ..errors import ConfigError
+
+        real = isinstance(denoise, (int, float, np.integer, np.floating)) and not isinstance(denoise, bool)
+        if denoise is not None and not (real and 0.0 <= float(denoise) <= MAX_DENOISE):
+            raise ConfigError(f"texture_denoise must be None or in [0, {MAX_DENOISE}], not {denoise!r}")
 
         if source not in TEXTURE_SOURCES:
             raise ConfigError(f"texture must be one of {TEXTURE_SOURCES}, not {source!r}")
@@ -77,7 +86,8 @@ class TextureOptions:
         for i in exclude:
             if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < count:
                 raise ConfigError(f"texture_exclude: {i!r} is not a photo index; the collection has {count}")
-        return TextureOptions(source, int(size), tuple(int(i) for i in exclude))
+        strength = None if denoise is None else float(denoise)
+        return TextureOptions(source, int(size), tuple(int(i) for i in exclude), strength)
 
 
 def texture_fields(out, prepared, target: int, cfg: RendererConfig, albedo, face, options) -> dict:
@@ -86,7 +96,8 @@ def texture_fields(out, prepared, target: int, cfg: RendererConfig, albedo, face
     depth = out.target_depth[0].detach().float().cpu().numpy()
     surface = make_surface(depth, face, options.size, cfg.fov_deg)
     if options.source == "photos":
-        tex = photo_texture(out, prepared, target, albedo, face, surface, cfg, options.exclude)
+        tex = photo_texture(out, prepared, target, albedo, face, surface, cfg, options.exclude,
+                            options.denoise)  # fmt: skip
     else:
         tex = model_texture(albedo, surface)
     return {"texture": tex.albedo, "texture_source": tex.source, "texture_coverage": tex.coverage,
@@ -136,14 +147,15 @@ def model_texture(albedo_r: np.ndarray, surface: Surface) -> PhotoTexture:
 
 def photo_texture(
     out, prepared: Sequence, target: int, albedo_r: np.ndarray, face: np.ndarray | None,
-    surface: Surface, cfg: RendererConfig, exclude: Sequence[int] = (),
+    surface: Surface, cfg: RendererConfig, exclude: Sequence[int] = (), denoise: float | None = None,
 ) -> PhotoTexture:
-    """The texture from the photos of one forward pass ``out`` (batch item 0), leaving out ``exclude``."""
+    """The texture from the photos of one forward pass ``out`` (batch item 0), leaving out ``exclude``,
+    each photo denoised at ``denoise`` (:func:`.project.denoise`)."""
     keep = [i for i in range(len(prepared)) if i not in set(exclude)]
     if not keep:
         return model_texture(albedo_r, surface)
     geometries = [photo_geometry(surface, prepared[i], out.view[0, i], out.light[0, i], _sigma(out, i), cfg,
-                                 out.depth_shift(i)) for i in keep]  # fmt: skip
+                                 out.depth_shift(i), denoise) for i in keep]  # fmt: skip
     boosts = [TARGET_BOOST if i == target else 1.0 for i in keep]
     weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
     reference = keep.index(target) if target in keep else int(np.argmax([w.sum() for w in weights]))

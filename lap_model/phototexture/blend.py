@@ -132,8 +132,8 @@ def consensus(albedos: list[np.ndarray], weights: list[np.ndarray]) -> list[np.n
 
 
 def _sharpen(weight: np.ndarray) -> np.ndarray:
-    """weight ** DETAIL_POWER (2) by a product: several times faster than ``**``."""
-    return weight * weight
+    """weight ** DETAIL_POWER; the default 2 as a product, several times faster than ``**``."""
+    return weight * weight if DETAIL_POWER == 2 else np.power(weight, np.float32(DETAIL_POWER))
 
 
 class Blender:

@@ -24,7 +24,7 @@ VISIBILITY_TOLERANCE = 4e-3  # model units: a texel this far behind the z-buffer
 MIN_CONFIDENCE_SIGMA = 1e-3
 DENOISE_STRENGTH = 2.0  # the edge-preserving filter's colour sigma, in the photo's estimated noise (see
 # denoise).  On the tuning collections 10-19, 0 / 1 / 2 / 3 gave texture PSNR 26.54 / 26.63 / 26.70 /
-# 26.77 dB, held-out SSIM 0.798 / 0.805 / 0.808 / 0.810: 2, as more smooths real detail for little
+# 26.77 dB, held-out SSIM 0.798 / 0.805 / 0.808 / 0.810: 2, as more smooths real detail for little gain
 WINDOW_MARGIN = 4  # pixels kept around the sampled part of a photo (the filter's reach and bilinear's)
 
 
@@ -152,12 +152,13 @@ def confidence_weight(sigma: np.ndarray, uv: np.ndarray, resolution: int) -> np.
     return np.minimum(1.0, float(np.median(sigma)) / s)
 
 
-def _photo_source(photo, uv: np.ndarray, resolution: int, texel_per_crop_px: float):
+def _photo_source(photo, uv: np.ndarray, resolution: int, texel_per_crop_px: float, strength=None):
     """(image, coordinates in it) to sample: the original photo at its own resolution when kept, else
-    the crop.  A much finer original is first area-downscaled to about one pixel per texel."""
+    the crop, denoised (:func:`denoise` at ``strength``).  A much finer original is first
+    area-downscaled to about one pixel per texel."""
     image = getattr(photo, "image", None)
     if image is None:
-        return denoise(np.ascontiguousarray(photo.crop, dtype=np.float32)), uv
+        return denoise(np.ascontiguousarray(photo.crop, dtype=np.float32), strength), uv
     m = np.asarray(photo.info.crop_to_original, dtype=np.float32)
     xy = uv * m[0, 0] + m[:2, 2]
     footprint = m[0, 0] / max(texel_per_crop_px, 1e-6)  # original pixels per texel
@@ -168,7 +169,7 @@ def _photo_source(photo, uv: np.ndarray, resolution: int, texel_per_crop_px: flo
         xy = (xy + 0.5) * np.float32(image.shape[1] / w) - 0.5
     image = np.ascontiguousarray(image, dtype=np.float32)
     image, xy = sampled_window(image, xy.astype(np.float32, copy=False))
-    return denoise(image), xy
+    return denoise(image, strength), xy
 
 
 def sampled_window(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -208,20 +209,22 @@ def noise_sigma(image: np.ndarray) -> float:
 _IMMERKAER = np.float32([[1, -2, 1], [-2, 4, -2], [1, -2, 1]])
 
 
-def denoise(image: np.ndarray) -> np.ndarray:
+def denoise(image: np.ndarray, strength: float | None = None) -> np.ndarray:
     """The (H, W, 3) photo with its sensor noise filtered out before it is projected into the texture.
 
-    A 5 x 5 bilateral filter (spatial sigma 1 px) whose colour sigma is ``DENOISE_STRENGTH`` times the
+    A 5 x 5 bilateral filter (spatial sigma 1 px) whose colour sigma is ``strength`` (default
+    ``DENOISE_STRENGTH``; 0 keeps the photo as it is) times the
     photo's own :func:`noise_sigma` times 3 (OpenCV's colour distance sums the three channels' absolute
     differences): an edge stronger than the noise is kept, and a clean photo is left almost as it is.
     Why: the texture's detail comes from the photos facing each texel best, and each photo's own noise
     would otherwise be painted into the skin (docs/texture.md, 0.8)."""
-    if DENOISE_STRENGTH <= 0.0:
+    strength = DENOISE_STRENGTH if strength is None else float(strength)
+    if strength <= 0.0:
         return image
     sigma = noise_sigma(image)
     if sigma <= 0.0:  # (OpenCV would take a colour sigma of 0 as 1)
         return image
-    return cv2.bilateralFilter(image, 5, 3.0 * DENOISE_STRENGTH * sigma, 1.0)
+    return cv2.bilateralFilter(image, 5, 3.0 * strength * sigma, 1.0)
 
 
 def _to_texels(values: np.ndarray, size: int) -> np.ndarray:
@@ -254,11 +257,12 @@ def photo_weight(surface: Surface, rot, trans, cfg: RendererConfig, sigma) -> tu
 
 
 def photo_geometry(surface: Surface, photo, view_raw, light_raw, sigma, cfg: RendererConfig,
-                   z_shift: float = 0.0) -> PhotoGeometry:  # fmt: skip
+                   z_shift: float = 0.0, denoise_strength: float | None = None) -> PhotoGeometry:  # fmt: skip
     rot, trans = rotation_translation(view_raw, cfg, z_shift)
     uv, weight = photo_weight(surface, rot, trans, cfg, sigma)
     shading = shading_map(surface.normals, light_raw, cfg)
-    image, xy = _photo_source(photo, uv, surface.resolution, surface.size / surface.resolution)
+    image, xy = _photo_source(photo, uv, surface.resolution, surface.size / surface.resolution,
+                              denoise_strength)  # fmt: skip
     h, w = image.shape[:2]
     inside = (xy[..., 0] >= -0.5) & (xy[..., 0] <= w - 0.5) & (xy[..., 1] >= -0.5) & (xy[..., 1] <= h - 0.5)
     return PhotoGeometry(image, xy, weight * inside, 1.0 / np.maximum(shading, MIN_SHADING))

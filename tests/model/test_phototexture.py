@@ -116,6 +116,19 @@ def test_texture_options_model_size_and_exclude(model):
         reconstruct(photo, resolution=128, model=model, texture="paint")
     with pytest.raises(ConfigError, match="texture_exclude"):
         reconstruct(photo, resolution=128, model=model, texture_exclude=(3,))
+    for bad in (-1.0, 9.0, True, "strong"):
+        with pytest.raises(ConfigError, match="texture_denoise"):
+            reconstruct(photo, resolution=128, model=model, texture_denoise=bad)
+
+
+def test_texture_denoise_sets_how_hard_the_photos_grain_is_filtered(model):
+    """``texture_denoise`` reaches the texture: 0 keeps the photo as it is, the default filters the
+    astronaut scan's film grain a little, 4 more; the face itself stays (a small mean change)."""
+    photo = prepare_photo("samples/astronaut.png", 128)
+    textures = {strength: reconstruct(photo, resolution=128, model=model, texture_denoise=strength).texture
+                for strength in (0.0, None, 4.0)}  # fmt: skip
+    change = {s: float(np.abs(t - textures[0.0]).mean()) for s, t in textures.items()}
+    assert 0.0 < change[None] < change[4.0] < 0.02, change
 
 
 def test_render_photo_follows_the_view_and_light():
@@ -294,6 +307,7 @@ def test_denoise_removes_the_noise_and_keeps_an_edge():
     assert (out - clean)[flat].std() < 0.6 * (noisy - clean)[flat].std()
     assert np.abs(out - clean)[8:-8, 29:35].mean() < 0.02  # the edge two pixels either side is kept
     assert np.array_equal(project.denoise(clean), clean)  # no noise, nothing filtered
+    assert np.array_equal(project.denoise(noisy, 0.0), noisy)  # strength 0: the photo as it is
 
 
 def test_sampling_a_photos_window_is_sampling_the_photo():
@@ -322,14 +336,13 @@ def test_the_photos_noise_stays_out_of_a_collection_texture(model, monkeypatch):
     smooth = face & (np.abs(high(truth)).max(-1) < 0.01)  # no fine detail in the truth here
     assert smooth.sum() > 500
 
-    def roughness():
+    def roughness(denoise):
         rec = reconstruct(photos, target=0, resolution=64, detect=False, model=model, texture_size=256,
-                          collection_fit=False)  # fmt: skip
+                          collection_fit=False, texture_denoise=denoise)  # fmt: skip
         texture = cv2.resize(rec.texture, truth.shape[:2][::-1], interpolation=cv2.INTER_AREA)
         return float(high(texture)[smooth].std())
 
-    now = roughness()
-    monkeypatch.setattr(project, "DENOISE_STRENGTH", 0.0)
-    monkeypatch.setattr(blend, "_sharpen", lambda w: w**8)
-    before = roughness()
+    now = roughness(None)
+    monkeypatch.setattr(blend, "DETAIL_POWER", 8)
+    before = roughness(0.0)
     assert now < 0.75 * before, (now, before)  # measured: 0.0088 against 0.0147
