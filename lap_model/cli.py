@@ -85,6 +85,13 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
     parser.add_argument("--weights", metavar="PATH", help="a weights file (default: the shipped model)")
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     parser.add_argument("--face-width", type=float, default=0.2, help="mesh width of the face in metres")
+    parser.add_argument("--texture-size", type=int, default=512, metavar="T",
+                        help="albedo.png's side in pixels, 16 to 2048 (default 512)")  # fmt: skip
+    parser.add_argument(
+        "--texture-denoise", type=float, default=None, metavar="S",
+        help="how hard each photo's sensor noise is kept out of the texture, 0 to 8 (0 keeps the grain; "
+        "default 2, in units of the noise each photo shows)",
+    )  # fmt: skip
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     return parser
 
@@ -96,10 +103,7 @@ def _reconstruct_run(args) -> int:
     from .export import asset_folder_names, existing_outputs, write_asset
     from .reconstruct import load_model, prepare_photo, reconstruct_all
 
-    if args.refine_steps < 0:
-        raise LapError(f"--refine-steps must be 0 or more, not {args.refine_steps}")
-    if args.face_width <= 0:
-        raise LapError(f"--face-width must be positive, not {args.face_width}")
+    _check_options(args)
     output = Path(args.output)
     if output.exists() and not output.is_dir():
         raise LapError(f"{output}: exists and is not a folder")
@@ -135,7 +139,8 @@ def _reconstruct_run(args) -> int:
     results = reconstruct_all(
         prepared, resolution=args.resolution, detect=not args.no_detect, refine_steps=args.refine_steps,
         model=loaded, device=args.device, progress=bar, targets=targets,
-        collection_fit=not args.no_collection_fit,
+        collection_fit=not args.no_collection_fit, texture_size=args.texture_size,
+        texture_denoise=args.texture_denoise,
     )  # fmt: skip
     for rec in results:
         i = kept[rec.target_index]
@@ -150,9 +155,26 @@ def _reconstruct_run(args) -> int:
     return EXIT_OK if not failed else EXIT_SOME_FAILED
 
 
+def _check_options(args) -> None:
+    """LapError naming the first bad option (before the model and the photos are loaded)."""
+    from .errors import LapError
+    from .phototexture import MAX_DENOISE, MAX_TEXTURE_SIZE
+
+    if args.refine_steps < 0:
+        raise LapError(f"--refine-steps must be 0 or more, not {args.refine_steps}")
+    if args.face_width <= 0:
+        raise LapError(f"--face-width must be positive, not {args.face_width}")
+    if not 16 <= args.texture_size <= MAX_TEXTURE_SIZE:
+        raise LapError(f"--texture-size must be 16 to {MAX_TEXTURE_SIZE}, not {args.texture_size}")
+    denoise = args.texture_denoise
+    if denoise is not None and not 0.0 <= denoise <= MAX_DENOISE:  # (a NaN fails this too)
+        raise LapError(f"--texture-denoise must be 0 to {MAX_DENOISE:g}, not {denoise}")
+
+
 def reconstruct_main(argv: list[str] | None = None) -> int:
     """``lap-reconstruct PHOTO... --output DIR [--resolution R] [--no-detect] [--refine-steps K]
-    [--overwrite] [--weights PATH]``.  Exit status 0 only when every photo succeeded."""
+    [--overwrite] [--weights PATH] [--texture-size T] [--texture-denoise S]``.  Exit status 0 only when
+    every photo succeeded."""
     args = _reconstruct_parser().parse_args(argv)
     return _run_guarded(_reconstruct_run, args)
 

@@ -99,6 +99,16 @@ def test_normal_map_convention_is_opengl_y_up():
     assert r == 128 and g > 200 and b > 220
 
 
+def test_texture_options_reach_the_asset(weights, astronaut_file, tmp_path):
+    out = tmp_path / "out"
+    args = [str(astronaut_file), "--weights", weights, "-q", "--texture-size", "256"]
+    assert reconstruct_main([*args, "--output", str(out / "a"), "--texture-denoise", "0"]) == 0
+    assert reconstruct_main([*args, "--output", str(out / "b")]) == 0
+    grainy, default = (cv2.imread(str(out / f / "astronaut" / "albedo.png")) for f in ("a", "b"))
+    assert grainy.shape == default.shape == (256, 256, 3)
+    assert 0 < np.abs(grainy.astype(int) - default).mean() < 5  # the default filters a little grain
+
+
 def test_bad_inputs_get_one_line_each_and_the_rest_is_written(weights, corpus, tmp_path, capsys):
     out = tmp_path / "out"
     photos = [str(corpus[name]) for name in CASES]
@@ -156,6 +166,10 @@ def test_bad_weights_and_options_fail_in_one_line(astronaut_file, tmp_path, caps
     )
     assert reconstruct_main([str(astronaut_file), "--output", out, "--refine-steps", "-1", "-q"]) == 2
     assert "--refine-steps must be 0 or more" in capsys.readouterr().err
+    for flag, value in (("--texture-denoise", "9"), ("--texture-denoise", "nan"), ("--texture-size", "8")):
+        assert reconstruct_main([str(astronaut_file), "--output", out, flag, value, "-q"]) == 2
+        assert capsys.readouterr().err.strip().splitlines()[-1].startswith(f"error: {flag} must be")
+    assert not (tmp_path / "out").exists()  # nothing was written
     with pytest.raises(SystemExit):
         reconstruct_main([str(astronaut_file), "--output", out, "--resolution", "100"])
     assert main(["no-such-command"]) == 2
