@@ -74,20 +74,31 @@ class TextureOptions:
         """The options, or ConfigError naming what is wrong (``count`` photos in the collection)."""
         from ..errors import ConfigError
 
-        real = isinstance(denoise, (int, float, np.integer, np.floating)) and not isinstance(denoise, bool)
-        if denoise is not None and not (real and 0.0 <= float(denoise) <= MAX_DENOISE):
+        if not valid_denoise(denoise):
             raise ConfigError(f"texture_denoise must be None or in [0, {MAX_DENOISE}], not {denoise!r}")
-
         if source not in TEXTURE_SOURCES:
             raise ConfigError(f"texture must be one of {TEXTURE_SOURCES}, not {source!r}")
-        integer = isinstance(size, (int, np.integer)) and not isinstance(size, bool)
-        if not integer or not 16 <= size <= MAX_TEXTURE_SIZE:
+        if not valid_texture_size(size):
             raise ConfigError(f"texture_size must be an integer in [16, {MAX_TEXTURE_SIZE}], not {size!r}")
         for i in exclude:
             if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < count:
                 raise ConfigError(f"texture_exclude: {i!r} is not a photo index; the collection has {count}")
         strength = None if denoise is None else float(denoise)
         return TextureOptions(source, int(size), tuple(int(i) for i in exclude), strength)
+
+
+def valid_texture_size(size) -> bool:
+    """An integer texture side in [16, MAX_TEXTURE_SIZE] (the one rule the API and the CLI check)."""
+    integer = isinstance(size, (int, np.integer)) and not isinstance(size, bool)
+    return integer and 16 <= size <= MAX_TEXTURE_SIZE
+
+
+def valid_denoise(strength) -> bool:
+    """None (the default) or a number in [0, MAX_DENOISE]; NaN is not."""
+    if strength is None:
+        return True
+    real = isinstance(strength, (int, float, np.integer, np.floating)) and not isinstance(strength, bool)
+    return real and 0.0 <= float(strength) <= MAX_DENOISE
 
 
 def texture_fields(out, prepared, target: int, cfg: RendererConfig, albedo, face, options) -> dict:

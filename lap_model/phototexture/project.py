@@ -23,8 +23,9 @@ MIN_SHADING = 0.05  # de-lighting divides by the shading clamped to at least thi
 VISIBILITY_TOLERANCE = 4e-3  # model units: a texel this far behind the z-buffer still counts as seen
 MIN_CONFIDENCE_SIGMA = 1e-3
 DENOISE_STRENGTH = 2.0  # the edge-preserving filter's colour sigma, in the photo's estimated noise (see
-# denoise).  On the tuning collections 10-19, 0 / 1 / 2 / 3 gave texture PSNR 26.54 / 26.63 / 26.70 /
-# 26.77 dB, held-out SSIM 0.798 / 0.805 / 0.808 / 0.810: 2, as more smooths real detail for little gain
+# denoise).  On the tuning collections 10-19 (scripts/tune_texture.py), 0 / 1 / 2 / 3 gave texture PSNR
+# 26.54 / 26.63 / 26.70 / 26.77 dB, held-out SSIM 0.798 / 0.805 / 0.808 / 0.810: 2, as more smooths
+# real detail for little gain
 WINDOW_MARGIN = 4  # pixels kept around the sampled part of a photo (the filter's reach and bilinear's)
 
 
@@ -213,9 +214,9 @@ def denoise(image: np.ndarray, strength: float | None = None) -> np.ndarray:
     """The (H, W, 3) photo with its sensor noise filtered out before it is projected into the texture.
 
     A 5 x 5 bilateral filter (spatial sigma 1 px) whose colour sigma is ``strength`` (default
-    ``DENOISE_STRENGTH``; 0 keeps the photo as it is) times the
-    photo's own :func:`noise_sigma` times 3 (OpenCV's colour distance sums the three channels' absolute
-    differences): an edge stronger than the noise is kept, and a clean photo is left almost as it is.
+    ``DENOISE_STRENGTH``; 0 keeps the photo as it is) times the photo's own :func:`noise_sigma` times 3
+    (OpenCV's colour distance sums the three channels' absolute differences): an edge stronger than the
+    noise is kept, and a clean photo is left almost as it is.
     Why: the texture's detail comes from the photos facing each texel best, and each photo's own noise
     would otherwise be painted into the skin (docs/texture.md, 0.8)."""
     strength = DENOISE_STRENGTH if strength is None else float(strength)
