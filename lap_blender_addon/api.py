@@ -34,6 +34,9 @@ class Request:
     detect: bool = True
     refine_steps: int = 0
     collection_fit: bool = True  # fit the face to every photo (3 photos or more)
+    texture: str = "photos"  # the albedo from the photos ("model": the network's albedo)
+    texture_size: int = 512  # the photo texture's side in pixels (16 to 2048)
+    texture_denoise: float | None = None  # how hard each photo's grain is filtered (None: the default)
     step: int = 1  # mesh density: every step-th depth row/column
     depth_scale: float = 1.0
     device: str = "cpu"
@@ -107,7 +110,8 @@ def compute(
         list(request.photos), target=request.target, resolution=request.resolution, detect=request.detect,
         refine_steps=request.refine_steps, model=model, device=request.device,
         progress=_scaled(progress, 0.05, 0.9), cancel=cancel, timings=timings,
-        collection_fit=request.collection_fit,
+        collection_fit=request.collection_fit, texture=request.texture, texture_size=request.texture_size,
+        texture_denoise=request.texture_denoise,
     )  # fmt: skip
     _step(progress, cancel, 0.92, "Building the mesh")
     computed = assemble(rec, request, timings)

@@ -100,6 +100,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--refine-steps", type=int, default=0)
     p.add_argument("--no-collection-fit", action="store_true",
                    help="do not fit the face to every photo of a person (3 photos or more)")
+    p.add_argument("--texture", default="photos", choices=("photos", "model"),
+                   help="the albedo from the photos (default) or the network's own")
+    p.add_argument("--texture-size", type=int, default=512, help="side of the albedo texture, 16 to 2048")
+    p.add_argument("--texture-denoise", type=float, default=None,
+                   help="how hard each photo's grain is filtered, 0 (kept) to 8 (default: the model's, 2)")
     p.add_argument("--no-detect", action="store_true", help="photos are already square face crops")
     p.add_argument("--normal-map", action="store_true", help="add a tangent-space normal map")
     p.add_argument(
@@ -152,6 +157,7 @@ def _plan(args) -> tuple[tuple[str, ...], list[tuple[str, list[Path]]]]:
     formats = tuple(f.strip().upper() for f in args.formats.split(",") if f.strip())
     if not formats or any(f not in FORMATS for f in formats):
         raise _UsageError(f"--formats takes blend, glb, obj, fbx; got {args.formats!r}")
+    _check_texture_options(args)
     if not src.is_dir():
         raise _UsageError(f"{src} is not a folder of photos")
     people = find_people(src)
@@ -168,6 +174,16 @@ def _plan(args) -> tuple[tuple[str, ...], list[tuple[str, list[Path]]]]:
     return formats, people
 
 
+def _check_texture_options(args) -> None:
+    """:class:`_UsageError` naming a texture flag the model would refuse (lap_model's own rule)."""
+    from lap_model.phototexture import MAX_DENOISE, MAX_TEXTURE_SIZE, valid_denoise, valid_texture_size
+
+    if not valid_texture_size(args.texture_size):
+        raise _UsageError(f"--texture-size must be 16 to {MAX_TEXTURE_SIZE}, not {args.texture_size}")
+    if not valid_denoise(args.texture_denoise):
+        raise _UsageError(f"--texture-denoise must be 0 to {MAX_DENOISE:g}, not {args.texture_denoise}")
+
+
 def _settings(args, formats: tuple[str, ...]) -> BatchSettings:
     from . import api
     from .properties import DENSITY_STEPS
@@ -177,6 +193,7 @@ def _settings(args, formats: tuple[str, ...]) -> BatchSettings:
         photos=(), resolution=args.resolution, detect=not args.no_detect, refine_steps=args.refine_steps,
         step=DENSITY_STEPS[args.density], depth_scale=args.depth_scale, device=args.device,
         weights_path=args.weights, normal_map=args.normal_map, collection_fit=not args.no_collection_fit,
+        texture=args.texture, texture_size=args.texture_size, texture_denoise=args.texture_denoise,
     )  # fmt: skip
     return BatchSettings(Path(args.output), formats, bool(args.overwrite), request)
 

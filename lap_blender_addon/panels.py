@@ -67,6 +67,11 @@ class LAP_PT_reconstruct(_SidebarPanel, bpy.types.Panel):
         col.prop(s, "depth_scale")
         col.prop(s, "collection_fit")
         col.prop(s, "refine_steps")
+        col.prop(s, "texture_source")
+        col.prop(s, "texture_size")
+        sub = col.column()
+        sub.enabled = s.texture_source == "PHOTOS"  # the network's albedo carries no photo's grain
+        sub.prop(s, "texture_denoise")
         col.prop(s, "device")
         col.prop(s, "detect")
         col.prop(s, "normal_map")

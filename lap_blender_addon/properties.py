@@ -1,7 +1,8 @@
 """Settings of LAP Face, stored on each scene as ``scene.lap`` (saved with the .blend).
 
 Inputs: the photo list and its target, the output resolution, mesh density, depth scale, refinement
-steps and device.  Outputs of the last finished reconstruction (aggregation weight, crop and warnings
+steps, device, and the texture (from the photos or the network, its size, how hard the photos' grain
+is filtered).  Outputs of the last finished reconstruction (aggregation weight, crop and warnings
 of each photo) are stored here too and shown read-only by the panel; only a finished job writes them.
 """
 
@@ -47,6 +48,20 @@ DENSITY_ITEMS = (
     ("HALF", "Half", "One vertex per 2 x 2 depth pixels"),
     ("QUARTER", "Quarter", "One vertex per 4 x 4 depth pixels"),
 )
+
+TEXTURE_SOURCE_ITEMS = (
+    ("PHOTOS", "Photos", "The albedo taken from the photos themselves, de-lit and blended (sharp, like the "
+     "person)"),
+    ("MODEL", "Model", "The network's own albedo, upsampled (smooth)"),
+)
+TEXTURE_SIZE_ITEMS = tuple(
+    (str(size), f"{size} px", f"{size} x {size} albedo texture" + (": the default" if size == 512 else ""))
+    for size in (256, 512, 1024, 2048)
+)
+# The model's defaults (lap_model.phototexture.project.DENOISE_STRENGTH and phototexture.MAX_DENOISE),
+# repeated here so that enabling the add-on does not import PyTorch; a test keeps them equal.
+DEFAULT_TEXTURE_DENOISE = 2.0
+MAX_TEXTURE_DENOISE = 8.0
 
 SCENE_DEVICE_ITEMS = (
     ("DEFAULT", "Preferences Default", "Use the device chosen in the add-on preferences"),
@@ -139,6 +154,17 @@ class LAP_PG_settings(bpy.types.PropertyGroup):
         description="With 3 photos or more, fit the face's shape, and each photo's view and light, to "
         "every photo after the model has run (a few seconds; more accurate depth, docs/model.md)",
         default=True,
+    )
+    texture_source: _choice("Texture", "Where the face's albedo comes from", TEXTURE_SOURCE_ITEMS, "PHOTOS")
+    texture_size: _choice("Texture Size", "Side of the photo texture", TEXTURE_SIZE_ITEMS, "512")
+    texture_denoise: FloatProperty(
+        name="Denoise Photos",
+        description="How hard each photo's sensor grain is filtered out before it is projected into the "
+        "texture, in multiples of the noise measured in that photo (0 keeps the grain)",
+        default=DEFAULT_TEXTURE_DENOISE,
+        min=0.0,
+        max=MAX_TEXTURE_DENOISE,
+        soft_max=4.0,
     )
     detect: BoolProperty(
         name="Detect Face",

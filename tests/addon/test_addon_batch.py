@@ -38,7 +38,8 @@ def photo_folder(tmp_path):
 
 def test_batch_goes_on_past_bad_photos(photo_folder, tmp_path, weights_path):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "lap_blender_addon.batch", str(photo_folder), str(out), "--resolution", "64"]
+    cmd = [sys.executable, "-m", "lap_blender_addon.batch", str(photo_folder), str(out), "--resolution", "64",
+           "--texture-size", "256"]
     if weights_path:
         cmd += ["--weights", weights_path]
     run = subprocess.run(cmd, cwd=ROOT, env=_env(tmp_path), capture_output=True, text=True, timeout=300)
@@ -57,6 +58,8 @@ def test_batch_goes_on_past_bad_photos(photo_folder, tmp_path, weights_path):
         assert files == sorted(
             f"{person}{s}" for s in (".blend", ".glb", ".obj", ".mtl", ".fbx", "_albedo.png")
         )
+        albedo = cv2.imread(str(out / person / f"{person}_albedo.png"))
+        assert albedo.shape == (256, 256, 3), person  # --texture-size reached the material and the export
         t = rows[person]["timings"]
         for stage in ("load photos", "detect", "model", "mesh", "scene build", "export GLB"):
             assert t[stage] > 0, (person, stage)

@@ -216,3 +216,61 @@ def test_the_collection_fit_setting_reaches_the_request_and_the_batch(prefs, ast
     args = batch._parser().parse_args(["in", "out", "--no-collection-fit"])
     assert batch._settings(args, ("blend",)).request.collection_fit is False
     assert batch._settings(batch._parser().parse_args(["in", "out"]), ("blend",)).request.collection_fit
+
+
+def test_the_texture_settings_reach_the_request_and_the_batch(prefs, astronaut_png, tmp_path):
+    from lap_blender_addon import batch, properties
+    from lap_blender_addon.operators._common import request_from_settings
+    from lap_model import phototexture
+    from lap_model.phototexture import project
+
+    # the add-on repeats the model's defaults so that enabling it does not import PyTorch
+    assert properties.DEFAULT_TEXTURE_DENOISE == project.DENOISE_STRENGTH
+    assert properties.MAX_TEXTURE_DENOISE == phototexture.MAX_DENOISE
+    add_photo(astronaut_png)
+    request = request_from_settings(bpy.context)
+    assert (request.texture, request.texture_size, request.texture_denoise) == ("photos", 512, 2.0)
+    s = bpy.context.scene.lap
+    s.texture_source, s.texture_size, s.texture_denoise = "MODEL", "2048", 0.0
+    request = request_from_settings(bpy.context)
+    assert (request.texture, request.texture_size, request.texture_denoise) == ("model", 2048, 0.0)
+
+    parse = batch._parser().parse_args
+    default = batch._settings(parse(["in", "out"]), ("blend",)).request
+    assert (default.texture, default.texture_size, default.texture_denoise) == ("photos", 512, None)
+    args = parse(["in", "out", "--texture", "model", "--texture-size", "1024", "--texture-denoise", "0"])
+    chosen = batch._settings(args, ("blend",)).request
+    assert (chosen.texture, chosen.texture_size, chosen.texture_denoise) == ("model", 1024, 0.0)
+
+    # bad values are usage errors found before anything is written
+    (tmp_path / "in").mkdir()
+    shutil.copy(astronaut_png, tmp_path / "in" / "a.png")
+    for flags in (["--texture-size", "4096"], ["--texture-size", "8"], ["--texture-denoise", "-1"],
+                  ["--texture-denoise", "nan"], ["--texture", "paint"]):  # fmt: skip
+        out = tmp_path / "out"
+        assert batch.run([str(tmp_path / "in"), str(out), *flags]) == batch.EXIT_USAGE, flags
+        assert not out.exists(), flags
+
+
+def test_the_texture_settings_reach_the_material(prefs, astronaut_png):
+    """A 256 px texture without denoising: the operator's material carries it, the API gives the same."""
+    add_photo(astronaut_png)
+    s = bpy.context.scene.lap
+    s.texture_size, s.texture_denoise, s.resolution = "256", 0.0, "64"
+    assert bpy.ops.lap.reconstruct() == {"FINISHED"}
+    coll = bpy.data.collections[s.last_collection]
+    img = coll["lap_face_object"].active_material.node_tree.nodes["LAP Albedo"].image
+    assert tuple(img.size) == (256, 256)
+    px = np.array(img.pixels[:]).reshape(256, 256, 4)[::-1, :, :3]
+
+    _, computed = api.reconstruct_photos([astronaut_png], scene=bpy.context.scene, resolution=64,
+                                         texture_size=256, texture_denoise=0.0,
+                                         weights_path=prefs.weights_path or None, name="api")  # fmt: skip
+    rec = computed.reconstruction
+    assert rec.texture.shape == (256, 256, 3) and rec.texture_source == "photos"
+    np.testing.assert_allclose(px, rec.texture, atol=1 / 255 + 1e-6)
+    _, grainless = api.reconstruct_photos([astronaut_png], scene=bpy.context.scene, resolution=64,
+                                          texture_size=256, weights_path=prefs.weights_path or None,
+                                          name="api denoised")  # fmt: skip
+    # the default denoising changes the texture: the setting really reached the model
+    assert np.abs(grainless.reconstruction.texture - rec.texture).max() > 0.01
