@@ -40,6 +40,7 @@ def main(argv=None) -> None:
 
     cv2.setNumThreads(args.threads)
     from lap_model import phototexture
+    from lap_model.inference.conversion import photo_views
     from lap_model.inference.face_region import canonical_face_mask
     from lap_model.phototexture import TextureOptions, texture_fields
     from lap_model.reconstruct import _photo_tensor, _predict, load_model, prepare_photo
@@ -58,7 +59,8 @@ def main(argv=None) -> None:
                                           ("model", 1, True)):  # fmt: skip
             phototexture.GEOMETRY_FACTOR = geometry  # 2: the finer geometry grid of 0.2 (the baseline)
             options = TextureOptions(source=source, size=args.size, denoise=None if denoise else 0.0)
-            args_ = (out, prepared, 0, model.config.renderer, albedo, face, options)
+            seen_as = photo_views(out, model.config)
+            args_ = (out, prepared, 0, model.config.renderer, albedo, face, options, *seen_as)
             times = timed(lambda a=args_: texture_fields(*a), args.repeat)
             label = "" if source == "model" else (" denoised" if denoise else " not denoised")
             print(f"texture={source!r:9} geometry x{geometry}{label:13} {args.size} px, {count} photo(s), "

@@ -63,3 +63,32 @@ def test_registered_psnr_forgives_a_small_shift_and_gain_psnr_a_gain():
     moved = np.roll(truth, 1, axis=0)  # one texel down
     plain, registered = measure.gain_psnr(moved, truth, mask), measure.registered_psnr(moved, truth, mask)
     assert registered > plain + 10 and registered > 45, (plain, registered)
+
+
+def test_pool_heldout_pools_disjoint_sets_with_a_bootstrap_interval(tmp_path, capsys):
+    import json
+
+    import pytest
+
+    pool = _script("pool_heldout")
+    assert pool.bootstrap_interval([0.7] * 8) == pytest.approx((0.7, 0.7))
+    rng = np.random.default_rng(1)
+    values = rng.normal(0.76, 0.05, 200)
+    low, high = pool.bootstrap_interval(values)
+    half = 1.96 * values.std() / np.sqrt(len(values))  # the normal interval, for comparison
+    assert low < values.mean() < high and abs((high - low) / 2 - half) < 0.2 * half
+
+    def run(path, collections, ssim):
+        scores = {"albedo_psnr": [26.0] * len(collections), "heldout_ssim": ssim}
+        path.write_text(json.dumps({"model": "m", "collections": collections, "ours": scores,
+                                    "reference": scores}))  # fmt: skip
+        return str(path)
+
+    a = run(tmp_path / "a.json", [0, 1], [0.70, 0.74])
+    b = run(tmp_path / "b.json", [5, 6, 7, 8], [0.80, 0.78, 0.76, 0.82])
+    rows = pool.summary_rows(pool.load_sets([a, b]), 500)
+    assert [(r["name"], r["n"]) for r in rows] == [("0-1", 2), ("5-8", 4), ("pooled", 6)]
+    assert rows[-1]["heldout_ssim"][0] == pytest.approx(np.mean([0.70, 0.74, 0.80, 0.78, 0.76, 0.82]))
+    clash = run(tmp_path / "c.json", [1, 2], [0.7, 0.7])
+    assert pool.main([a, clash]) == 2 and "collection 1" in capsys.readouterr().err
+    assert pool.main([a, b]) == 0 and "pooled" in capsys.readouterr().out

@@ -49,6 +49,15 @@ def _view(raw: torch.Tensor, config: ModelConfig, z_shift: float = 0.0) -> View:
     return View(rotation, translation)
 
 
+def photo_views(out, config: ModelConfig) -> tuple[tuple[View, ...], tuple[Light, ...]]:
+    """Every photo's View (with the fit's depth shift: the one place it is added) and Light, batch
+    item 0 of a forward pass: the Reconstruction's ``views`` and ``lights``, and what the photo texture
+    projects the photos with."""
+    count = out.view.shape[1]
+    views = tuple(_view(out.view[0, i], config, out.depth_shift(i)) for i in range(count))
+    return views, tuple(_light(out.light[0, i], config) for i in range(count))
+
+
 def _face_masks(out, resolution: int, config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
     """The canonical face prior at R, and the same region seen from the target's predicted view."""
     from ..renderer import view_to_rt
@@ -76,7 +85,9 @@ def _to_reconstruction(
     crops = tuple(p.info for p in prepared)
     warnings = tuple(w for c in crops for w in c.warnings)
     albedo = _image(out.target_albedo[0])
-    textured = texture_fields(out, prepared, target, loaded.config.renderer, albedo, face_mask, texture)
+    views, lights = photo_views(out, loaded.config)
+    textured = texture_fields(out, prepared, target, loaded.config.renderer, albedo, face_mask, texture,
+                              views, lights)  # fmt: skip
     return Reconstruction(
         resolution=resolution,
         canonical_depth=_numpy(out.canon_depth[0]),
@@ -103,8 +114,8 @@ def _to_reconstruction(
         face_mask=face_mask,
         face_mask_view=face_view,
         **textured,
-        views=tuple(_view(out.view[0, i], loaded.config, out.depth_shift(i)) for i in range(len(prepared))),
-        lights=tuple(_light(out.light[0, i], loaded.config) for i in range(len(prepared))),
+        views=views,
+        lights=lights,
     )
 
 

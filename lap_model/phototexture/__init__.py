@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from ..config import RendererConfig
+from ..results import Light, View
 from ..surface import face_oval, point_normals, relaxed_grid, surface_depth, texel_points
 from . import blend
 from .project import Surface, coarse_albedo, photo_geometry, sample_geometry, shift_geometry
@@ -101,13 +102,15 @@ def valid_denoise(strength) -> bool:
     return real and 0.0 <= float(strength) <= MAX_DENOISE
 
 
-def texture_fields(out, prepared, target: int, cfg: RendererConfig, albedo, face, options) -> dict:
-    """The texture fields of a Reconstruction from one forward pass (batch item 0)."""
+def texture_fields(out, prepared, target: int, cfg: RendererConfig, albedo, face, options,
+                   views: Sequence[View], lights: Sequence[Light]) -> dict:  # fmt: skip
+    """The texture fields of a Reconstruction from one forward pass (batch item 0), every photo seen
+    from its ``views[i]`` under ``lights[i]`` (the Reconstruction's own: ``conversion.photo_views``)."""
     options = options or TextureOptions()
     depth = out.target_depth[0].detach().float().cpu().numpy()
     surface = make_surface(depth, face, options.size, cfg.fov_deg)
     if options.source == "photos":
-        tex = photo_texture(out, prepared, target, albedo, face, surface, cfg, options.exclude,
+        tex = photo_texture(out, prepared, target, albedo, face, surface, cfg, views, lights, options.exclude,
                             options.denoise)  # fmt: skip
     else:
         tex = model_texture(albedo, surface)
@@ -157,16 +160,18 @@ def model_texture(albedo_r: np.ndarray, surface: Surface) -> PhotoTexture:
 
 
 def photo_texture(
-    out, prepared: Sequence, target: int, albedo_r: np.ndarray, face: np.ndarray | None,
-    surface: Surface, cfg: RendererConfig, exclude: Sequence[int] = (), denoise: float | None = None,
+    out, prepared: Sequence, target: int, albedo_r: np.ndarray, face: np.ndarray | None, surface: Surface,
+    cfg: RendererConfig, views: Sequence[View], lights: Sequence[Light], exclude: Sequence[int] = (),
+    denoise: float | None = None,
 ) -> PhotoTexture:
-    """The texture from the photos of one forward pass ``out`` (batch item 0), leaving out ``exclude``,
-    each photo denoised at ``denoise`` (:func:`.project.denoise`)."""
+    """The texture from the photos of one forward pass ``out`` (batch item 0; its confidence maps), each
+    seen from ``views[i]`` under ``lights[i]``, leaving out ``exclude``, each photo denoised at
+    ``denoise`` (:func:`.project.denoise`)."""
     keep = [i for i in range(len(prepared)) if i not in set(exclude)]
     if not keep:
         return model_texture(albedo_r, surface)
-    geometries = [photo_geometry(surface, prepared[i], out.view[0, i], out.light[0, i], _sigma(out, i), cfg,
-                                 out.depth_shift(i), denoise) for i in keep]  # fmt: skip
+    geometries = [photo_geometry(surface, prepared[i], views[i], lights[i], _sigma(out, i), cfg, denoise)
+                  for i in keep]  # fmt: skip
     boosts = [TARGET_BOOST if i == target else 1.0 for i in keep]
     weights = [g.weight * b for g, b in zip(geometries, boosts, strict=True)]
     reference = keep.index(target) if target in keep else int(np.argmax([w.sum() for w in weights]))

@@ -16,7 +16,8 @@ import torch
 
 from ..camera import focal_length, principal_point
 from ..config import RendererConfig
-from ..renderer import light_from_raw, view_to_rt
+from ..renderer import view_to_rt
+from ..results import Light, View
 
 ANGLE_POWER = 2.0  # view-angle weight cos^p between the texel's normal and the ray to the camera
 MIN_SHADING = 0.05  # de-lighting divides by the shading clamped to at least this
@@ -65,11 +66,15 @@ class PhotoGeometry:
     inverse_shading: np.ndarray  # (G, G) float32, 1 / max(shading, MIN_SHADING)
 
 
-def rotation_translation(view_raw: torch.Tensor, cfg: RendererConfig,
-                         z_shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """(R (3, 3), T (3,)) of a raw view, ``z_shift`` model units added to T's z (a fit's depth shift)."""
-    rot, trans = view_to_rt(view_raw.detach().double().reshape(1, 6).cpu(), cfg)
-    return rot[0].numpy(), trans[0].numpy() + np.array([0.0, 0.0, z_shift])
+def rotation_translation(view: View) -> tuple[np.ndarray, np.ndarray]:
+    """(R (3, 3), T (3,)) of a :class:`View`, the Reconstruction's own (degrees and model units; its z
+    carries a fit's depth shift), through the renderer's ``view_to_rt``."""
+    raw = torch.tensor([[*view.rotation_deg, *view.translation]], dtype=torch.float64)
+    rot, trans = view_to_rt(raw, _VIEW_UNITS)
+    return rot[0].numpy(), trans[0].numpy()
+
+
+_VIEW_UNITS = RendererConfig().in_view_units()  # only its ranges (all 1) are read by view_to_rt
 
 
 def to_view(points: np.ndarray, rot: np.ndarray, trans: np.ndarray, rot_center: float) -> np.ndarray:
@@ -95,12 +100,11 @@ def project(points_view: np.ndarray, resolution: int, fov_deg: float) -> tuple[n
     return points_view[..., :2] * (f / z)[..., None] + np.float32(c), z
 
 
-def shading_map(normals: np.ndarray, light_raw: torch.Tensor, cfg: RendererConfig) -> np.ndarray:
+def shading_map(normals: np.ndarray, light: Light) -> np.ndarray:
     """ambient + diffuse * max(0, n . l) of the (T, T, 3) normals under one photo's predicted light."""
-    ambient, diffuse, direction = light_from_raw(light_raw.detach().double().reshape(1, 4).cpu(), cfg)
     # ambient + diffuse * (n . l) as one cv2.transform (a BLAS matvec spins on a busy machine)
-    a, d = float(ambient[0, 0]), float(diffuse[0, 0])
-    row = np.append(d * direction[0].numpy(), a)[None]
+    a, d = float(light.ambient), float(light.diffuse)
+    row = np.append(d * np.asarray(light.direction, dtype=np.float64), a)[None]
     flat = np.ascontiguousarray(normals, dtype=np.float32).reshape(-1, 1, 3)
     lit = cv2.transform(flat, row.astype(np.float32))
     return np.maximum(lit.reshape(normals.shape[:-1]), np.float32(a))
@@ -257,11 +261,13 @@ def photo_weight(surface: Surface, rot, trans, cfg: RendererConfig, sigma) -> tu
     return uv, weight
 
 
-def photo_geometry(surface: Surface, photo, view_raw, light_raw, sigma, cfg: RendererConfig,
-                   z_shift: float = 0.0, denoise_strength: float | None = None) -> PhotoGeometry:  # fmt: skip
-    rot, trans = rotation_translation(view_raw, cfg, z_shift)
+def photo_geometry(surface: Surface, photo, view: View, light: Light, sigma, cfg: RendererConfig,
+                   denoise_strength: float | None = None) -> PhotoGeometry:  # fmt: skip
+    """One photo (a PreparedPhoto) seen from its :class:`View` under its :class:`Light` (the
+    Reconstruction's ``views[i]`` and ``lights[i]``), ``sigma`` its (S, S) confidence map."""
+    rot, trans = rotation_translation(view)
     uv, weight = photo_weight(surface, rot, trans, cfg, sigma)
-    shading = shading_map(surface.normals, light_raw, cfg)
+    shading = shading_map(surface.normals, light)
     image, xy = _photo_source(photo, uv, surface.resolution, surface.size / surface.resolution,
                               denoise_strength)  # fmt: skip
     h, w = image.shape[:2]
@@ -291,9 +297,10 @@ def sample_geometry(geometry: PhotoGeometry, size: int, gain=(1.0, 1.0, 1.0)) ->
     return PhotoSample(_delit(geometry.image, xy, factor), weight)
 
 
-def sample_photo(surface: Surface, photo, view_raw, light_raw, sigma, cfg: RendererConfig) -> PhotoSample:
+def sample_photo(surface: Surface, photo, view: View, light: Light, sigma,
+                 cfg: RendererConfig) -> PhotoSample:  # fmt: skip
     """Project one photo into the texture (see the module docstring)."""
-    return sample_geometry(photo_geometry(surface, photo, view_raw, light_raw, sigma, cfg), surface.size)
+    return sample_geometry(photo_geometry(surface, photo, view, light, sigma, cfg), surface.size)
 
 
 def shift_geometry(geometry: PhotoGeometry, dx: float, dy: float) -> PhotoGeometry:
