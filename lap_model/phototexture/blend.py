@@ -14,8 +14,6 @@
 
 from __future__ import annotations
 
-import warnings
-
 import cv2
 import numpy as np
 
@@ -114,10 +112,7 @@ def consensus(albedos: list[np.ndarray], weights: list[np.ndarray]) -> list[np.n
     albedos = [_shrink(np.ascontiguousarray(a, dtype=np.float32), factor) for a in albedos]
     seen = np.stack([_shrink(np.ascontiguousarray(w, dtype=np.float32), factor) >= CONSENSUS_SEEN
                      for w in weights])
-    colours = np.where(seen[..., None], np.stack(albedos), np.nan)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN texel: nobody votes there
-        median = np.nan_to_num(np.nanmedian(colours, axis=0))
+    median = seen_median(np.stack(albedos), seen)
     scale = np.maximum(median.mean(-1), 0.05) * np.float32(CONSENSUS_SCALE)
     agreement = []
     for albedo in albedos:
@@ -129,6 +124,19 @@ def consensus(albedos: list[np.ndarray], weights: list[np.ndarray]) -> list[np.n
     stacked[:, seen.sum(0) < CONSENSUS_MIN_PHOTOS] = 1.0
     return [cv2.resize(f.astype(np.float32), size[::-1], interpolation=cv2.INTER_LINEAR) * (w > 0)
             for f, w in zip(stacked, weights, strict=True)]
+
+
+def seen_median(colours: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """(H, W, 3) per-channel median over the photos that see each texel, of (N, H, W, 3) ``colours`` and
+    (N, H, W) ``seen``; 0 where none does.  ``np.nanmedian``'s result (tested) by one sort along the
+    photos: numpy's nanmedian goes through masked arrays and took three times as long."""
+    ranked = np.sort(np.where(seen[..., None], colours, np.inf), axis=0)  # the unseen sort last
+    count = np.broadcast_to(seen.sum(0)[..., None], colours.shape[1:])
+    low = np.take_along_axis(ranked, np.maximum((count - 1) // 2, 0)[None], 0)[0]
+    high = np.take_along_axis(ranked, np.maximum(count // 2, 0)[None], 0)[0]
+    with np.errstate(invalid="ignore"):  # inf - inf where nobody sees the texel; replaced below
+        median = 0.5 * (low + high)
+    return np.where(count > 0, median, 0.0).astype(colours.dtype)
 
 
 def _sharpen(weight: np.ndarray) -> np.ndarray:

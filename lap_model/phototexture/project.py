@@ -94,10 +94,16 @@ def _transform(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
 
 
 def project(points_view: np.ndarray, resolution: int, fov_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """(.., 3) view points -> pixel coordinates (.., 2) in the crop at ``resolution``, and depth."""
+    """(.., 3) view points -> pixel coordinates (.., 2) in the crop at ``resolution``, and depth.
+
+    One ``cv2.perspectiveTransform`` (u = (f x + c z) / z): several times faster than numpy's strided
+    products on the z-buffer's tens of thousands of points.  A point at z = 0 gets (0, 0); every caller
+    drops the points with z <= 0."""
     f, c = focal_length(resolution, fov_deg), principal_point(resolution)
-    z = points_view[..., 2]
-    return points_view[..., :2] * (f / z)[..., None] + np.float32(c), z
+    points = np.ascontiguousarray(points_view, dtype=np.float32)
+    homogeneous = np.array([[f, 0, c, 0], [0, f, c, 0], [0, 0, 0, 1], [0, 0, 1, 0]], dtype=np.float64)
+    projected = cv2.perspectiveTransform(points.reshape(-1, 1, 3), homogeneous).reshape(points.shape)
+    return np.ascontiguousarray(projected[..., :2]), points[..., 2]
 
 
 def shading_map(normals: np.ndarray, light: Light) -> np.ndarray:
@@ -183,7 +189,7 @@ def sampled_window(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.nd
     still samples the edge (``BORDER_REPLICATE``), as in the whole image."""
     h, w = image.shape[:2]
     flat = xy.reshape(-1, 2)
-    low, high = flat.min(0), flat.max(0)
+    low, high = _extent(xy)
     if not (np.isfinite(low).all() and np.isfinite(high).all()):  # (only then the slower masked search)
         reached = flat[np.isfinite(flat).all(-1)]
         if reached.size == 0:
@@ -197,6 +203,15 @@ def sampled_window(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.nd
     return window, xy - np.float32([x0, y0])
 
 
+def _extent(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(min, max) of (N, N, 2) coordinates per axis; cv2.minMaxLoc is 20 times numpy's axis-0 reduction.
+    A NaN anywhere makes both NaN, as numpy's would."""
+    if not np.isfinite(xy).all():
+        return np.full(2, np.nan), np.full(2, np.nan)
+    bounds = [cv2.minMaxLoc(np.ascontiguousarray(xy[..., i]))[:2] for i in range(2)]
+    return np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+
+
 def noise_sigma(image: np.ndarray) -> float:
     """The standard deviation of a photo's sensor noise in each colour channel, from its (H, W, 3) float
     image in [0, 1].
@@ -204,13 +219,16 @@ def noise_sigma(image: np.ndarray) -> float:
     Immerkaer's estimator (1996): the 3 x 3 difference of two Laplacians cancels smooth image content and
     responds to white noise of std s with std 6 s.  The median absolute response over the three channels
     (/ 0.6745 for a Gaussian) is used instead of his mean, so that the minority of pixels on edges and
-    texture do not count as noise."""
+    texture do not count as noise.  The median is taken over every other row and column of the
+    response (``NOISE_STRIDE``): tens of thousands of samples still pin it to about 1 %, at a quarter of
+    the cost of the full median, which was the single largest step of a six-photo texture."""
     if min(image.shape[:2]) < 3:
         return 0.0
-    response = cv2.filter2D(image, -1, _IMMERKAER)[1:-1, 1:-1]
+    response = cv2.filter2D(image, -1, _IMMERKAER)[1:-1:NOISE_STRIDE, 1:-1:NOISE_STRIDE]
     return float(np.median(np.abs(response)) / (0.6745 * 6.0))
 
 
+NOISE_STRIDE = 2
 _IMMERKAER = np.float32([[1, -2, 1], [-2, 4, -2], [1, -2, 1]])
 
 

@@ -352,3 +352,29 @@ def test_the_photos_noise_stays_out_of_a_collection_texture(model, monkeypatch):
     monkeypatch.setattr(blend, "DETAIL_POWER", 8)
     before = roughness(0.0)
     assert now < 0.75 * before, (now, before)  # measured: 0.0088 against 0.0147
+
+
+def test_the_fast_median_projection_and_extent_give_numpys_results():
+    """The six-photo speed-ups of 0.8.1 (consensus median, projection, sampled window's extent) change
+    nothing: each is checked against the numpy expression it replaced."""
+    import warnings
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 3, 6):
+        colours = rng.uniform(0, 1, (n, 24, 24, 3)).astype(np.float32)
+        seen = rng.uniform(size=(n, 24, 24)) < 0.6
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            expected = np.nan_to_num(np.nanmedian(np.where(seen[..., None], colours, np.nan), axis=0))
+        np.testing.assert_array_equal(blend.seen_median(colours, seen), expected.astype(np.float32))
+    points = rng.uniform(-0.3, 0.3, (50, 40, 3)).astype(np.float32)
+    points[..., 2] += 1.5
+    uv, z = project.project(points, 128, 10.0)
+    f, c = project.focal_length(128, 10.0), project.principal_point(128)
+    np.testing.assert_allclose(uv, points[..., :2] * (f / points[..., 2:]) + c, atol=1e-4)
+    assert uv.shape == (50, 40, 2) and np.array_equal(z, points[..., 2])
+    xy = rng.uniform(-5, 300, (32, 32, 2)).astype(np.float32)
+    low, high = project._extent(xy)
+    assert np.array_equal(low, xy.reshape(-1, 2).min(0)) and np.array_equal(high, xy.reshape(-1, 2).max(0))
+    xy[3, 4, 1] = np.inf
+    assert np.isnan(project._extent(xy)[0]).all()
