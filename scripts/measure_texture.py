@@ -4,7 +4,9 @@
     python scripts/measure_texture.py --skip-blender  # only the held-out synthetic numbers (no bpy)
 
 Re-runnable: it loads whatever model is shipped (or ``--weights``), so the numbers can be refreshed
-when the model changes.  Sections:
+when the model changes.  The reported held-out sets are collections 0-9, 20-39 and 40-59 (10-19 tuned
+the blend): ``--first 20 --synthetic 20`` and so on, each with ``--json``; ``scripts/pool_heldout.py``
+pools the files with bootstrap intervals.  Sections:
 
 * **real photos** (samples/ and the copies inside scikit-image and matplotlib): the add-on builds the
   scene, Cycles renders it from the placed camera (the re-render check's Lambertian set-up) and the
@@ -306,7 +308,7 @@ def main(argv=None) -> None:
     parser.add_argument("--weights", default=None)
     parser.add_argument("--synthetic", type=int, default=10, help="held-out synthetic collections")
     parser.add_argument("--first", type=int, default=0,
-                        help="the first held-out collection (0: the reported ones; 10-19 tuned 0.4's blend)")
+                        help="first held-out collection (0-9, 20-39, 40-59 reported; 10-19 tuned)")
     parser.add_argument("--samples", type=int, default=64, help="Cycles samples per pixel")
     parser.add_argument("--skip-blender", action="store_true")
     parser.add_argument("--json", default=None, help="also write every per-collection score to this file")
