@@ -35,7 +35,7 @@ class FakeLayout:
 
     def prop(self, data, name, **kw):
         assert name in data.bl_rna.properties, f"{type(data).__name__} has no property {name!r}"
-        self.calls.append(("prop", (data, name), kw))
+        self.calls.append(("prop", (data, name), {**kw, "enabled": getattr(self, "enabled", True)}))
 
     def operator(self, idname, **kw):
         module, op = idname.split(".")
@@ -75,11 +75,23 @@ def test_empty_panel(addon):
         layout.operators()
     )
     drawn = {c[1][1] for c in layout.of("prop")}
-    assert {"resolution", "mesh_density", "depth_scale", "collection_fit", "refine_steps", "device"} <= drawn
+    assert {"resolution", "mesh_density", "depth_scale", "collection_fit", "refine_steps", "device",
+            "texture_source", "texture_size", "texture_denoise"} <= drawn  # fmt: skip
     assert not layout.of("progress")
     # with no photo the Reconstruct row is disabled
     result = draw(panels.LAP_PT_result)
     assert "No reconstruction yet" in result.labels()
+
+
+def test_denoise_photos_is_greyed_out_for_the_model_texture(addon):
+    def enabled(layout):
+        return {c[1][1]: c[2]["enabled"] for c in layout.of("prop")}
+
+    s = bpy.context.scene.lap
+    assert enabled(draw(panels.LAP_PT_reconstruct))["texture_denoise"]
+    s.texture_source = "MODEL"
+    state = enabled(draw(panels.LAP_PT_reconstruct))
+    assert not state["texture_denoise"] and state["texture_size"]  # the network albedo is resized too
 
 
 def test_panel_after_a_reconstruction(prefs, astronaut_png):
