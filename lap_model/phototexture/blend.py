@@ -133,10 +133,8 @@ def seen_median(colours: np.ndarray, seen: np.ndarray) -> np.ndarray:
     ranked = np.sort(np.where(seen[..., None], colours, np.inf), axis=0)  # the unseen sort last
     count = np.broadcast_to(seen.sum(0)[..., None], colours.shape[1:])
     low = np.take_along_axis(ranked, np.maximum((count - 1) // 2, 0)[None], 0)[0]
-    high = np.take_along_axis(ranked, np.maximum(count // 2, 0)[None], 0)[0]
-    with np.errstate(invalid="ignore"):  # inf - inf where nobody sees the texel; replaced below
-        median = 0.5 * (low + high)
-    return np.where(count > 0, median, 0.0).astype(colours.dtype)
+    high = np.take_along_axis(ranked, (count // 2)[None], 0)[0]  # where nobody sees: inf, replaced below
+    return np.where(count > 0, 0.5 * (low + high), 0.0).astype(colours.dtype)
 
 
 def _sharpen(weight: np.ndarray) -> np.ndarray:
