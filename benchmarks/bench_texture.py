@@ -55,11 +55,11 @@ def main(argv=None) -> None:
         prepared = [copy.deepcopy(photos[i % 2]) for i in range(count)]
         out = _predict(model, _photo_tensor(prepared, 64, "cpu"), 0, 128)
         albedo = out.target_albedo[0].permute(1, 2, 0).numpy() / 2 + 0.5
+        seen_as = photo_views(out, model.config)
         for source, geometry, denoise in (("photos", 1, True), ("photos", 1, False), ("photos", 2, True),
                                           ("model", 1, True)):  # fmt: skip
             phototexture.GEOMETRY_FACTOR = geometry  # 2: the finer geometry grid of 0.2 (the baseline)
             options = TextureOptions(source=source, size=args.size, denoise=None if denoise else 0.0)
-            seen_as = photo_views(out, model.config)
             args_ = (out, prepared, 0, model.config.renderer, albedo, face, options, *seen_as)
             times = timed(lambda a=args_: texture_fields(*a), args.repeat)
             label = "" if source == "model" else (" denoised" if denoise else " not denoised")

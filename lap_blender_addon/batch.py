@@ -176,12 +176,11 @@ def _plan(args) -> tuple[tuple[str, ...], list[tuple[str, list[Path]]]]:
 
 def _check_texture_options(args) -> None:
     """:class:`_UsageError` naming a texture flag the model would refuse (lap_model's own rule)."""
-    from lap_model.phototexture import MAX_DENOISE, MAX_TEXTURE_SIZE, valid_denoise, valid_texture_size
+    from lap_model.phototexture import texture_flag_error
 
-    if not valid_texture_size(args.texture_size):
-        raise _UsageError(f"--texture-size must be 16 to {MAX_TEXTURE_SIZE}, not {args.texture_size}")
-    if not valid_denoise(args.texture_denoise):
-        raise _UsageError(f"--texture-denoise must be 0 to {MAX_DENOISE:g}, not {args.texture_denoise}")
+    message = texture_flag_error(args.texture_size, args.texture_denoise)
+    if message:
+        raise _UsageError(message)
 
 
 def _settings(args, formats: tuple[str, ...]) -> BatchSettings:

@@ -158,16 +158,15 @@ def _reconstruct_run(args) -> int:
 def _check_options(args) -> None:
     """LapError naming the first bad option (before the model and the photos are loaded)."""
     from .errors import LapError
-    from .phototexture import MAX_DENOISE, MAX_TEXTURE_SIZE, valid_denoise, valid_texture_size
+    from .phototexture import texture_flag_error
 
     if args.refine_steps < 0:
         raise LapError(f"--refine-steps must be 0 or more, not {args.refine_steps}")
     if args.face_width <= 0:
         raise LapError(f"--face-width must be positive, not {args.face_width}")
-    if not valid_texture_size(args.texture_size):
-        raise LapError(f"--texture-size must be 16 to {MAX_TEXTURE_SIZE}, not {args.texture_size}")
-    if not valid_denoise(args.texture_denoise):
-        raise LapError(f"--texture-denoise must be 0 to {MAX_DENOISE:g}, not {args.texture_denoise}")
+    message = texture_flag_error(args.texture_size, args.texture_denoise)
+    if message:
+        raise LapError(message)
 
 
 def reconstruct_main(argv: list[str] | None = None) -> int:

@@ -89,7 +89,8 @@ class TextureOptions:
 
 
 def valid_texture_size(size) -> bool:
-    """An integer texture side in [16, MAX_TEXTURE_SIZE] (the one rule the API and the CLI check)."""
+    """An integer texture side in [16, MAX_TEXTURE_SIZE] (the one rule the API, the CLI and the Blender
+    batch check)."""
     integer = isinstance(size, (int, np.integer)) and not isinstance(size, bool)
     return integer and 16 <= size <= MAX_TEXTURE_SIZE
 
@@ -100,6 +101,16 @@ def valid_denoise(strength) -> bool:
         return True
     real = isinstance(strength, (int, float, np.integer, np.floating)) and not isinstance(strength, bool)
     return real and 0.0 <= float(strength) <= MAX_DENOISE
+
+
+def texture_flag_error(size, denoise) -> str | None:
+    """The message for a bad ``--texture-size`` or ``--texture-denoise`` (lap-reconstruct and the Blender
+    batch word their flags alike), or None when both are valid."""
+    if not valid_texture_size(size):
+        return f"--texture-size must be 16 to {MAX_TEXTURE_SIZE}, not {size}"
+    if not valid_denoise(denoise):
+        return f"--texture-denoise must be 0 to {MAX_DENOISE:g}, not {denoise}"
+    return None
 
 
 def texture_fields(out, prepared, target: int, cfg: RendererConfig, albedo, face, options,

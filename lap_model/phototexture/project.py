@@ -220,8 +220,8 @@ def noise_sigma(image: np.ndarray) -> float:
     responds to white noise of std s with std 6 s.  The median absolute response over the three channels
     (/ 0.6745 for a Gaussian) is used instead of his mean, so that the minority of pixels on edges and
     texture do not count as noise.  The median is taken over every other row and column of the
-    response (``NOISE_STRIDE``): tens of thousands of samples still pin it to about 1 %, at a quarter of
-    the cost of the full median, which was the single largest step of a six-photo texture."""
+    response (``NOISE_STRIDE``): a quarter of the samples, still tens of thousands on a face window,
+    at a quarter of the full median's cost (about 2 ms a photo before, in a profile of six photos)."""
     if min(image.shape[:2]) < 3:
         return 0.0
     response = cv2.filter2D(image, -1, _IMMERKAER)[1:-1:NOISE_STRIDE, 1:-1:NOISE_STRIDE]
