@@ -40,7 +40,7 @@ import torch.nn.functional as F
 
 from ..config import CollectionFitConfig, RendererConfig
 from ..renderer import depth_to_normals, light_from_raw
-from ..renderer.photometric import face_region, rebuild_error, tint_gains
+from ..renderer.photometric import descend, face_region, rebuild_error, tint_gains
 
 # One Adam unit of each raw parameter: 1 degree of the view's angles, 0.01 model units of its x, y
 # translation, 0.1 of ambient and diffuse, 0.3 of the light's slopes, 10 % (log) of a tint, 0.01
@@ -97,21 +97,15 @@ def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: Render
     problem = _problem(out, photos[:, order], face, renderer, order, len(keep), int(out.target_index[0]))
     n, size = problem.photos.shape[0], problem.photos.shape[-1]
     albedo = F.interpolate(out.target_albedo[:1].detach().float().clone() / 2 + 0.5, size=(size, size),
-                           mode="area").clamp(0, 1).requires_grad_(True)  # fmt: skip
+                           mode="area").clamp(0, 1)  # fmt: skip
     # the residual grid, then each photo's view (angles, x, y, z), light and tint
     shapes = [(1, 1, cfg.coarse, cfg.coarse), (n, 6), (n, 4), (n, 3)]
     deltas = [torch.zeros(shape, requires_grad=True) for shape in shapes]
-    optimiser = torch.optim.Adam([albedo, *deltas], lr=cfg.lr)
     with torch.no_grad():
         before = float(_photo_error(problem, albedo, *deltas)[0])
-    for _ in range(cfg.steps):
-        errors = _photo_error(problem, albedo, *deltas, robust=cfg.robust)
-        loss = sum(errors) + cfg.smooth * _bending(deltas[0])
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
-        with torch.no_grad():
-            albedo.clamp_(0.0, 1.0)
+    for stage_size, steps in _stages(cfg, size):
+        stage = problem if stage_size == size else _downsized(problem, stage_size)
+        albedo = _descend(stage, _resized(albedo, stage_size), deltas, cfg, steps)
     with torch.no_grad():
         after = float(_photo_error(problem, albedo, *deltas)[0])
         view, light = _views(problem, deltas[1]), _lights(problem, deltas[2])
@@ -120,6 +114,47 @@ def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: Render
     all_views[order, :5], all_lights[order] = view[:, :5], light
     all_z[order] = view[:, 5] - problem.view[:, 5]
     return CollectionFit(deltas[0].detach(), all_views, all_z, all_lights, before, after)
+
+
+def _stages(cfg: CollectionFitConfig, size: int) -> list[tuple[int, int]]:
+    """[(side, steps)]: coarse to fine, the coarse stage at ``cfg.coarse_size`` (skipped when it is not
+    below ``size``), then ``cfg.steps`` at the canonical ``size``."""
+    coarse = [(cfg.coarse_size, cfg.coarse_steps)] if 0 < cfg.coarse_size < size else []
+    return [stage for stage in [*coarse, (size, cfg.steps)] if stage[1] > 0]
+
+
+def _descend(problem: _Problem, albedo: torch.Tensor, deltas: list[torch.Tensor], cfg: CollectionFitConfig,
+             steps: int) -> torch.Tensor:  # fmt: skip
+    """The fit at the problem's side s: the free ``albedo`` (1, 3, s, s) and the shared ``deltas`` (moved
+    in place) for at most ``steps`` steps (:func:`~lap_model.renderer.photometric.descend`).  Returns
+    the albedo found."""
+    albedo = albedo.detach().clone().requires_grad_(True)
+
+    def loss() -> torch.Tensor:
+        errors = _photo_error(problem, albedo, *deltas, robust=cfg.robust)
+        return sum(errors) + cfg.smooth * _bending(deltas[0])
+
+    clamp = lambda: albedo.clamp_(0.0, 1.0)  # noqa: E731
+    descend(loss, [albedo, *deltas], steps, cfg.lr, cfg.tolerance, cfg.patience, clamp)
+    return albedo.detach()
+
+
+def _resized(image: torch.Tensor, size: int) -> torch.Tensor:
+    """(B, C, size, size): area when shrinking, bilinear when growing (a coarse albedo onto the fine grid)."""
+    if image.shape[-1] == size:
+        return image
+    if image.shape[-1] > size:
+        return F.interpolate(image, size=(size, size), mode="area")
+    return F.interpolate(image, size=(size, size), mode="bilinear", align_corners=False)
+
+
+def _downsized(problem: _Problem, size: int) -> _Problem:
+    """The same problem at a coarser side ``size``: photos and depth by area, the region where at least
+    half of it was (the views, lights and camera are resolution-free)."""
+    depth = F.interpolate(problem.depth[:, None], size=(size, size), mode="area")[:, 0]
+    region = (F.interpolate(problem.region, size=(size, size), mode="area") >= 0.5).float()
+    photos = F.interpolate(problem.photos, size=(size, size), mode="area")
+    return dataclasses.replace(problem, photos=photos, region=region, depth=depth)
 
 
 def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConfig,

@@ -15,19 +15,25 @@ view moves, so the fit cannot shrink its own region.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from ..config import RendererConfig
 from ..errors import ConfigError
-from ..renderer.photometric import face_region, rebuild_error, tint_gains
+from ..renderer.photometric import descend, face_region, rebuild_error, tint_gains
 from ..results import Light, View
 from ..surface import surface_depth
 
 REGISTER_STEPS = 100  # 60 leave about 1 degree of a 3-degree offset at 64 px (tests)
+# Coarse to fine: all but the last REGISTER_FINE_STEPS run at half the reconstruction's side (four
+# times fewer pixels; the 13 numbers are resolution-free), then the fine steps polish at full size.
+REGISTER_FINE_STEPS = 100
+REGISTER_COARSE_MIN = 32  # no coarse stage below this side
 REGISTER_LR = 0.1
 # One Adam unit of each parameter: degrees for the angles, 0.01 model units for the translations (the
 # face spans about 0.2), 0.1 for ambient and diffuse, 0.3 for the light's slopes, 10 % (log) for a gain.
@@ -71,14 +77,10 @@ def register_photo(rec, crop: np.ndarray, view: View | None = None, light: Light
     params = [torch.zeros(6, requires_grad=True), torch.zeros(4, requires_grad=True),
               torch.zeros(3, requires_grad=True)]  # fmt: skip
     start = _start(view, light)
-    optimiser = torch.optim.Adam(params, lr=REGISTER_LR)
     with torch.no_grad():
         before = float(_error(scene, *_unpack(start, params)))
-    for _ in range(steps):
-        loss = _error(scene, *_unpack(start, params))
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
+    for stage, stage_steps in _stages(scene, steps):
+        descend(lambda stage=stage: _error(stage, *_unpack(start, params)), params, stage_steps, REGISTER_LR)
     with torch.no_grad():
         raw_view, light_params, gain = _unpack(start, params)
         after = float(_error(scene, raw_view, light_params, gain))
@@ -113,6 +115,27 @@ def _scene(rec, crop: np.ndarray, view: View) -> _Scene:
     photo = _chw(np.clip(crop, 0.0, 1.0))
     sign = -1.0 if rec.light.direction[2] <= 0 else 1.0
     return _Scene(_chw(texture), torch.from_numpy(normals)[None], depth, photo, region, cfg, sign)
+
+
+def _stages(scene: _Scene, steps: int) -> list[tuple[_Scene, int]]:
+    """[(scene, steps)]: coarse (half the side) for all but ``REGISTER_FINE_STEPS``, then full size."""
+    coarse, fine = max(steps - REGISTER_FINE_STEPS, 0), min(steps, REGISTER_FINE_STEPS)
+    side = scene.photo.shape[-1] // 2
+    if coarse == 0 or side < REGISTER_COARSE_MIN:
+        return [(scene, steps)]
+    return [(_downsized(scene, side), coarse), (scene, fine)]
+
+
+def _downsized(scene: _Scene, side: int) -> _Scene:
+    """The scene at ``side``: images and depth by area, normals by area then renormalised, the region
+    where at least half of it was."""
+    shrink = lambda x: F.interpolate(x, size=(side, side), mode="area")  # noqa: E731
+    normals = shrink(scene.normals.permute(0, 3, 1, 2)).permute(0, 2, 3, 1)
+    normals = normals / normals.norm(dim=-1, keepdim=True).clamp(min=1e-6)
+    region = (shrink(scene.region) >= 0.5).float()
+    return dataclasses.replace(scene, texture=shrink(scene.texture), normals=normals.contiguous(),
+                               depth=shrink(scene.depth[:, None])[:, 0], photo=shrink(scene.photo),
+                               region=region)  # fmt: skip
 
 
 def _chw(image: np.ndarray) -> torch.Tensor:

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import torch
 from torch import Tensor
 
@@ -63,3 +65,35 @@ def cauchy_weights(error: Tensor, region: Tensor, scale: float) -> Tensor:
         median = torch.nanmedian(inside, dim=1).values.nan_to_num(1.0).clamp(min=1e-3)
         ratio = error / (scale * median[:, None, None, None])
         return 1.0 / (1.0 + ratio * ratio)
+
+
+def descend(loss: Callable[[], Tensor], params: Sequence[Tensor], steps: int, lr: float,
+            tolerance: float = 0.0, patience: int = 10,
+            project: Callable[[], None] | None = None) -> int:  # fmt: skip
+    """Adam on ``params`` (leaf tensors, moved in place) minimising ``loss()`` for at most ``steps`` steps:
+    the one optimiser loop of both test-time fits.  ``project`` runs after each step, without grad (a
+    box constraint).  Stops early once the loss has fallen by less than ``tolerance`` (relative) over
+    the last ``patience`` steps (0: never).  Returns the steps taken."""
+    optimiser = torch.optim.Adam(list(params), lr=lr)
+    history: list[float] = []
+    for _ in range(steps):
+        value = loss()
+        optimiser.zero_grad()
+        value.backward()
+        optimiser.step()
+        if project is not None:
+            with torch.no_grad():
+                project()
+        history.append(float(value))
+        if converged(history, patience, tolerance):
+            break
+    return len(history)
+
+
+def converged(history: Sequence[float], patience: int, tolerance: float) -> bool:
+    """Whether the loss fell by less than ``tolerance`` of itself over the last ``patience`` steps.  Adam's
+    loss is noisy step to step, so the best of that window is compared with the best before it."""
+    if tolerance <= 0 or len(history) <= 2 * patience:
+        return False
+    earlier, recent = min(history[:-patience]), min(history[-patience:])
+    return earlier - recent < tolerance * earlier
