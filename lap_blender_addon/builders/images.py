@@ -1,25 +1,64 @@
-"""Arrays <-> packed Blender images."""
+"""Arrays <-> packed Blender images.
+
+An image is packed as an uncompressed 24-bit BMP made here in numpy.  Blender packs a generated image
+by encoding a PNG, most of the scene build's time for a 512 px texture (``benchmarks/bench_blender.py
+--baseline``), while the BMP costs a copy.  The pixels are the bytes Blender itself stores for
+``pixels.foreach_set`` on an 8-bit image (``unit_float_to_uchar_clamp``: round(255 v), clamped), so
+nothing the image holds changes.  The packed file is larger; a .blend saved with compression, as the
+export saves it, gives most of that back.
+"""
 
 from __future__ import annotations
+
+import struct
 
 import bpy
 import numpy as np
 
+BMP_HEADER = struct.Struct("<2sIHHIIiiHHIIiiII")  # BITMAPFILEHEADER + BITMAPINFOHEADER, 54 bytes
+BMP_PIXELS_PER_METRE = 2835  # 72 dpi, what Blender writes
+
+
+def bmp_pixels(array: np.ndarray) -> np.ndarray:
+    """(H, W, 3) or (H, W) float in [0, 1], row 0 at the top -> (H, W, 3) uint8 in BMP order (rows
+    bottom-up, BGR), quantised exactly as Blender quantises a float written to an 8-bit image: 255 v + 0.5
+    truncated in float32, NaN and below 0 -> 0, above 1 -> 255 (clamping after the scale gives the same
+    bytes: only out-of-range values reach the bounds)."""
+    array = np.asarray(array, dtype=np.float32)
+    if array.ndim == 2:
+        array = array[..., None]
+    scaled = np.multiply(array[::-1, :, ::-1], np.float32(255.0))  # one contiguous copy, already in order
+    scaled += np.float32(0.5)
+    np.fmax(scaled, np.float32(0.5), out=scaled)  # fmax / fmin send NaN to the bound
+    np.fmin(scaled, np.float32(255.5), out=scaled)
+    out = scaled.astype(np.uint8)
+    return np.repeat(out, 3, axis=-1) if out.shape[-1] == 1 else out
+
+
+def bmp_file(pixels: np.ndarray) -> bytes:
+    """(H, W, 3) uint8 in BMP order (:func:`bmp_pixels`) -> the bytes of a 24-bit BMP (4-byte rows)."""
+    h, w = pixels.shape[:2]
+    row = 3 * w
+    pad = (-row) % 4
+    body = pixels.tobytes() if pad == 0 else np.pad(pixels.reshape(h, row), ((0, 0), (0, pad))).tobytes()
+    header = BMP_HEADER.pack(
+        b"BM", BMP_HEADER.size + len(body), 0, 0, BMP_HEADER.size, 40, w, h, 1, 24, 0, len(body),
+        BMP_PIXELS_PER_METRE, BMP_PIXELS_PER_METRE, 0, 0,
+    )  # fmt: skip
+    return header + body
+
 
 def image_from_array(name: str, array: np.ndarray, non_color: bool, created: list) -> bpy.types.Image:
     """A packed Blender image from an (H, W, 3) or (H, W) float array in [0, 1], row 0 at the top."""
-    array = np.asarray(array, dtype=np.float32)
-    if array.ndim == 2:
-        array = np.repeat(array[..., None], 3, axis=-1)
-    h, w = array.shape[:2]
-    rgba = np.ones((h, w, 4), dtype=np.float32)
-    rgba[..., :3] = np.clip(np.nan_to_num(array, nan=0.0), 0.0, 1.0)
+    pixels = bmp_pixels(array)
+    h, w = pixels.shape[:2]
+    data = bmp_file(pixels)
     img = bpy.data.images.new(name, width=w, height=h, alpha=False)
     created.append(img)
+    img.pack(data=data, data_len=len(data))
+    img.source = "FILE"  # read from the packed file (decoded on first use)
     if non_color:
         img.colorspace_settings.name = "Non-Color"
-    img.pixels.foreach_set(rgba[::-1].ravel())  # Blender stores rows bottom-up
-    img.pack()
     return img
 
 
