@@ -37,7 +37,10 @@ from .builders.mesh import face_mesh, face_object
 from .builders.world import ambient_world
 from .properties import join_warnings
 
-__all__ = ["build_reconstruction", "image_to_array", "lap_collections", "remove_datablock", "unique_name"]
+__all__ = [
+    "build_reconstruction", "image_to_array", "lap_collections", "remove_datablock", "remove_reconstruction",
+    "unique_name",
+]  # fmt: skip
 
 
 def unique_name(base: str) -> str:
@@ -96,6 +99,49 @@ def remove_datablock(datablock) -> None:
             except (ReferenceError, RuntimeError):
                 pass
             return
+
+
+def remove_reconstruction(coll: bpy.types.Collection) -> None:
+    """Delete a collection :func:`build_reconstruction` made and every datablock it made: its objects
+    (face, sun, camera) and their data, the face's material, its images and its world (a scene lit by
+    that world is left without one, as a scene whose camera is removed).  A mesh, material or image the
+    artist also uses elsewhere is kept; nothing is left behind as an orphan for the file to carry."""
+    objects = [coll.get(k) for k in (keys.FACE_OBJECT, keys.SUN, keys.CAMERA)]
+    objects = [o for o in objects if o is not None]
+    materials = [m for o in objects if o.type == "MESH" for m in o.data.materials if m is not None]
+    images = [coll.get(k) for k in (keys.ALBEDO, keys.RERENDER, keys.PHOTO_CROP, keys.MASK_VIEW)]
+    images += [coll.get(keys.NORMAL_OBJECT)] + _material_images(materials)
+    world, name = coll.get(keys.WORLD), coll.name
+    remove_datablock(coll)  # first: its custom properties count as users of the images and objects
+    for obj in objects:
+        data = obj.data
+        remove_datablock(obj)
+        _remove_unused(data)
+    for datablock in (*materials, *images):  # materials first: their image nodes are users of the images
+        _remove_unused(datablock)
+    if world is not None:
+        remove_datablock(world)
+    for scene in bpy.data.scenes:
+        settings = getattr(scene, "lap", None)
+        if settings is not None and settings.last_collection == name:
+            settings.last_collection = ""
+
+
+def _material_images(materials) -> list:
+    return [
+        n.image for m in materials if m.node_tree is not None for n in m.node_tree.nodes
+        if n.type == "TEX_IMAGE" and n.image is not None
+    ]  # fmt: skip
+
+
+def _remove_unused(datablock) -> None:
+    """Remove ``datablock`` when nothing uses it any more (a fake user aside: the artist kept it)."""
+    try:
+        unused = datablock is not None and datablock.users == 0
+    except ReferenceError:  # already removed (an image listed twice)
+        return
+    if unused:
+        remove_datablock(datablock)
 
 
 def _build(scene, computed, created: list) -> bpy.types.Collection:
