@@ -266,7 +266,7 @@ def face_mesh(
     grid_uv, r, quads = _oval_grid(resolution, density, oval)
     if len(quads) == 0:
         raise LapError("the face oval holds no mesh quad")
-    used = np.unique(quads)
+    used = np.flatnonzero(np.bincount(quads.ravel(), minlength=len(grid_uv)))  # np.unique's, without a sort
     remap = np.full(len(grid_uv), -1, np.int64)
     remap[used] = np.arange(len(used))
     uv = _snap_to_rim(grid_uv[used], r[used], oval)

@@ -25,14 +25,17 @@ def bmp_pixels(array: np.ndarray) -> np.ndarray:
     truncated in float32, NaN and below 0 -> 0, above 1 -> 255 (clamping after the scale gives the same
     bytes: only out-of-range values reach the bounds)."""
     array = np.asarray(array, dtype=np.float32)
-    if array.ndim == 2:
-        array = array[..., None]
-    scaled = np.multiply(array[::-1, :, ::-1], np.float32(255.0))  # one contiguous copy, already in order
+    scaled = np.multiply(array, np.float32(255.0))
     scaled += np.float32(0.5)
     np.fmax(scaled, np.float32(0.5), out=scaled)  # fmax / fmin send NaN to the bound
     np.fmin(scaled, np.float32(255.5), out=scaled)
-    out = scaled.astype(np.uint8)
-    return np.repeat(out, 3, axis=-1) if out.shape[-1] == 1 else out
+    values = scaled.astype(np.uint8)
+    if values.ndim == 2:
+        values = values[..., None]
+    out = np.empty(values.shape[:2] + (3,), np.uint8)
+    for channel in range(3):  # one strided copy per channel: a reversed 3-long last axis copies slowly
+        out[..., channel] = values[::-1, :, min(2 - channel, values.shape[-1] - 1)]
+    return out
 
 
 def bmp_file(pixels: np.ndarray) -> bytes:
