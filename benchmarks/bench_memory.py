@@ -197,7 +197,8 @@ def growth(samples: list[dict], key: str) -> float:
 
 def _report(result: dict) -> bool:
     samples = result["samples"]
-    print(f"\nmode {result['mode']}: {result['iterations']} iterations")
+    role = " (the baseline: orphans left behind)" if result["mode"] == "objects" else ""
+    print(f"\nmode {result['mode']}{role}: {result['iterations']} iterations")
     print(
         f"  {'after':>6} {'VmRSS MB':>9} {'VmHWM MB':>9} {'datablocks':>10} {'py objects':>10} {'ms/iter':>8}"
     )
