@@ -116,6 +116,7 @@ class LAP_PT_result(_SidebarPanel, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("lap.render_check", icon="RENDER_STILL").collection = coll.name
         row.operator("lap.export_asset", icon="EXPORT").collection = coll.name
+        row.operator("lap.remove_reconstruction", icon="TRASH").collection = coll.name
 
 
 classes = (LAP_UL_photos, LAP_PT_reconstruct, LAP_PT_result)

@@ -1,6 +1,15 @@
 """One operator per module; ``classes`` collects them for registration."""
 
-from . import add_photos, cancel, clear_photos, export_asset, reconstruct, remove_photo, render_check
+from . import (
+    add_photos,
+    cancel,
+    clear_photos,
+    export_asset,
+    reconstruct,
+    remove_photo,
+    remove_reconstruction,
+    render_check,
+)
 
 classes = (
     *add_photos.classes,
@@ -10,4 +19,5 @@ classes = (
     *cancel.classes,
     *render_check.classes,
     *export_asset.classes,
+    *remove_reconstruction.classes,
 )

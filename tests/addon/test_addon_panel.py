@@ -106,6 +106,7 @@ def test_panel_after_a_reconstruction(prefs, astronaut_png):
     ops = {c[1][0]: c[2]["props"] for c in result.of("operator")}
     assert ops["lap.render_check"].collection == "LAP Face astronaut"
     assert ops["lap.export_asset"].collection == "LAP Face astronaut"
+    assert ops["lap.remove_reconstruction"].collection == "LAP Face astronaut"
 
 
 def test_panel_while_running_shows_progress_and_cancel(addon):

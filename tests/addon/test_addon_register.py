@@ -15,6 +15,7 @@ OPERATORS = (
     "cancel",
     "render_check",
     "export_asset",
+    "remove_reconstruction",
 )
 
 

@@ -66,3 +66,11 @@ def test_what_the_artist_also_uses_stays(addon):
     assert "LAP Face" not in bpy.data.collections and face_name not in bpy.data.objects
     assert material.name in bpy.data.materials and albedo.name in bpy.data.images
     assert material.node_tree.nodes["LAP Albedo"].image == albedo
+
+
+def test_the_remove_operator_leaves_no_datablock_behind(addon):
+    before = datablock_counts()
+    coll = _build(make_reconstruction(32), name="Face")
+    assert bpy.ops.lap.remove_reconstruction(collection=coll.name) == {"FINISHED"}
+    assert datablock_counts() == before
+    assert not bpy.ops.lap.remove_reconstruction.poll()  # nothing left to remove
