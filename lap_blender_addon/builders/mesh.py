@@ -21,8 +21,8 @@ def face_mesh(name: str, arrays, vertices: np.ndarray, created: list) -> bpy.typ
     me.attributes["position"].data.foreach_set("vector", vertices.astype(np.float32).ravel())
     me.attributes[".corner_vert"].data.foreach_set("value", quads.astype(np.int32).ravel())
     me.polygons.foreach_set("loop_start", np.arange(0, n_faces * 4, 4, dtype=np.int32))
-    uv = me.uv_layers.new(name=keys.UV_MAP)
-    uv.data.foreach_set("uv", uvs[quads.ravel()].astype(np.float32).ravel())
+    me.uv_layers.new(name=keys.UV_MAP)  # a 2D corner attribute: set through the attribute API, a plain copy
+    me.attributes[keys.UV_MAP].data.foreach_set("vector", uvs[quads.ravel()].astype(np.float32).ravel())
     me.update(calc_edges=True)
     me.shade_smooth()
     if getattr(arrays, "feather", None) is not None:  # 1 inside the face, 0 on the oval rim (for masking)
