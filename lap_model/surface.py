@@ -83,7 +83,10 @@ def fill_outside(depth: np.ndarray, face: np.ndarray) -> np.ndarray:
     keep = dilate(face, margin)
     weight = cv2.GaussianBlur(keep.astype(np.float32), (0, 0), margin / 2.0) * keep
     weight = np.clip(weight * 2.0, 0.0, 1.0)
-    safe = np.where(np.isfinite(depth), depth, np.nanmedian(depth[face]) if face.any() else 1.0)
+    finite = np.isfinite(depth)
+    if finite.all():  # the usual case: no stand-in needed (its median is the costly part)
+        return push_pull_fill(depth.astype(np.float32), weight)
+    safe = np.where(finite, depth, np.nanmedian(depth[face]) if face.any() else 1.0)
     return push_pull_fill(safe.astype(np.float32), weight)
 
 
