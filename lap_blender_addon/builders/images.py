@@ -53,10 +53,8 @@ def bmp_file(pixels: np.ndarray) -> bytes:
 
 def image_from_array(name: str, array: np.ndarray, non_color: bool, created: list) -> bpy.types.Image:
     """A packed Blender image from an (H, W, 3) or (H, W) float array in [0, 1], row 0 at the top."""
-    pixels = bmp_pixels(array)
-    h, w = pixels.shape[:2]
-    data = bmp_file(pixels)
-    img = bpy.data.images.new(name, width=w, height=h, alpha=False)
+    data = bmp_file(bmp_pixels(array))
+    img = bpy.data.images.new(name, width=1, height=1, alpha=False)  # its size comes from the packed file
     created.append(img)
     img.pack(data=data, data_len=len(data))
     img.source = "FILE"  # read from the packed file (decoded on first use)
