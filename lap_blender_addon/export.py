@@ -21,6 +21,8 @@ from pathlib import Path
 import bpy
 
 from . import keys
+from .builders.images import compress
+from .scene import reconstruction_images
 
 
 class ExportError(Exception):
@@ -195,6 +197,8 @@ def export_collection(
             f"not overwriting {', '.join(existing)}; choose another folder or allow overwriting"
         )
     folder.mkdir(parents=True, exist_ok=True)
+    for img in reconstruction_images(coll):  # PNG inside every format, as the exporters expect
+        compress(img)
     if any(WRITERS[fmt].textures for fmt in formats):
         for key, path in job.texture_paths.items():
             _save_texture(job.images[key], path)

@@ -35,6 +35,9 @@ CHECK_PSNR = "lap_check_psnr"
 CHECK_PHOTO_SSIM = "lap_check_photo_ssim"  # written by the re-render check itself: against the photo
 CHECK_PHOTO_PSNR = "lap_check_photo_psnr"
 
+# -- on an image ------------------------------------------------------------------------------------
+PACKED_BMP = "lap_packed_bmp"  # packed as BMP by the build; repacked as PNG before a save or an export
+
 # Datablocks a .blend export carries beside the collection (they are not linked into it).
 BLEND_EXTRAS = (WORLD, RERENDER, PHOTO_CROP, MASK_VIEW)
 

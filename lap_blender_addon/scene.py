@@ -38,8 +38,8 @@ from .builders.world import ambient_world
 from .properties import join_warnings
 
 __all__ = [
-    "build_reconstruction", "image_to_array", "lap_collections", "remove_datablock", "remove_reconstruction",
-    "unique_name",
+    "build_reconstruction", "image_to_array", "lap_collections", "reconstruction_images", "remove_datablock",
+    "remove_reconstruction", "unique_name",
 ]  # fmt: skip
 
 
@@ -109,8 +109,7 @@ def remove_reconstruction(coll: bpy.types.Collection) -> None:
     objects = [coll.get(k) for k in (keys.FACE_OBJECT, keys.SUN, keys.CAMERA)]
     objects = [o for o in objects if o is not None]
     materials = [m for o in objects if o.type == "MESH" for m in o.data.materials if m is not None]
-    images = [coll.get(k) for k in (keys.ALBEDO, keys.RERENDER, keys.PHOTO_CROP, keys.MASK_VIEW)]
-    images += [coll.get(keys.NORMAL_OBJECT)] + _material_images(materials)
+    images = reconstruction_images(coll)
     world, name = coll.get(keys.WORLD), coll.name
     remove_datablock(coll)  # first: its custom properties count as users of the images and objects
     for obj in objects:
@@ -127,11 +126,17 @@ def remove_reconstruction(coll: bpy.types.Collection) -> None:
             settings.last_collection = ""
 
 
-def _material_images(materials) -> list:
-    return [
+def reconstruction_images(coll: bpy.types.Collection) -> list[bpy.types.Image]:
+    """Every image a reconstruction refers to: its custom properties' and its face material's, once each."""
+    kinds = (keys.ALBEDO, keys.RERENDER, keys.PHOTO_CROP, keys.MASK_VIEW, keys.NORMAL_OBJECT)
+    images = [coll.get(k) for k in kinds]
+    face = coll.get(keys.FACE_OBJECT)
+    materials = [m for m in face.data.materials if m is not None] if face is not None and face.data else []
+    images += [
         n.image for m in materials if m.node_tree is not None for n in m.node_tree.nodes
         if n.type == "TEX_IMAGE" and n.image is not None
     ]  # fmt: skip
+    return list({img.name: img for img in images if isinstance(img, bpy.types.Image)}.values())
 
 
 def _remove_unused(datablock) -> None:

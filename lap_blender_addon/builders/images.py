@@ -4,8 +4,9 @@ An image is packed as an uncompressed 24-bit BMP made here in numpy.  Blender pa
 by encoding a PNG, most of the scene build's time for a 512 px texture (``benchmarks/bench_blender.py
 --baseline``), while the BMP costs a copy.  The pixels are the bytes Blender itself stores for
 ``pixels.foreach_set`` on an 8-bit image (``unit_float_to_uchar_clamp``: round(255 v), clamped), so
-nothing the image holds changes.  The packed file is larger; a .blend saved with compression, as the
-export saves it, gives most of that back.
+nothing the image holds changes.  The BMP is repacked as a PNG of the same pixels (:func:`compress`)
+only when it is about to be written: before the file is saved (:func:`compress_before_save`, a
+``save_pre`` handler) and before an export.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import struct
 
 import bpy
 import numpy as np
+
+from .. import keys
 
 BMP_HEADER = struct.Struct("<2sIHHIIiiHHIIiiII")  # BITMAPFILEHEADER + BITMAPINFOHEADER, 54 bytes
 BMP_PIXELS_PER_METRE = 2835  # 72 dpi, what Blender writes
@@ -58,9 +61,43 @@ def image_from_array(name: str, array: np.ndarray, non_color: bool, created: lis
     created.append(img)
     img.pack(data=data, data_len=len(data))
     img.source = "FILE"  # read from the packed file (decoded on first use)
+    img[keys.PACKED_BMP] = True
     if non_color:
         img.colorspace_settings.name = "Non-Color"
     return img
+
+
+def bmp_to_bgr(data: bytes) -> np.ndarray:
+    """The (H, W, 3) BGR uint8 pixels, row 0 at the top, of a BMP made by :func:`bmp_file`."""
+    w, h = BMP_HEADER.unpack_from(data)[6:8]
+    row = 3 * w + (-3 * w) % 4
+    rows = np.frombuffer(data, np.uint8, count=h * row, offset=BMP_HEADER.size).reshape(h, row)
+    return rows[::-1, : 3 * w].reshape(h, w, 3)
+
+
+def compress(img: bpy.types.Image) -> bool:
+    """Repack an image :func:`image_from_array` packed as BMP as a PNG of the same pixels (what Blender's
+    own packing writes: zlib level 1).  Returns whether it was repacked."""
+    if not img.get(keys.PACKED_BMP) or img.packed_file is None:
+        return False
+    import cv2  # lazily: the add-on registers without the model's packages
+
+    ok, png = cv2.imencode(".png", bmp_to_bgr(img.packed_file.data), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        return False
+    data = png.tobytes()
+    img.pack(data=data, data_len=len(data))
+    img.file_format = "PNG"
+    del img[keys.PACKED_BMP]
+    return True
+
+
+@bpy.app.handlers.persistent
+def compress_before_save(*_args) -> None:
+    """``save_pre`` handler: every image still packed as BMP is repacked as PNG before the file is written."""
+    for img in bpy.data.images:
+        if img.get(keys.PACKED_BMP):
+            compress(img)
 
 
 def image_to_array(img: bpy.types.Image) -> np.ndarray:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from lap_blender_addon import api, export
+from lap_blender_addon.scene import image_to_array
 
 
 @pytest.fixture
@@ -78,6 +79,8 @@ def test_export_all_formats_and_reimport(coll, computed, tmp_path):
     mtl = (tmp_path / "face.mtl").read_text()
     assert "map_Kd face_albedo.png" in mtl
     assert cv2.imread(str(tmp_path / "face_albedo.png")).shape == (512, 512, 3)
+    assert (tmp_path / "face_albedo.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"  # not the packed BMP
+    albedo_pixels = image_to_array(coll["lap_albedo"])
 
     # re-import each format into an empty file
     for fmt, load in (
@@ -101,6 +104,9 @@ def test_export_all_formats_and_reimport(coll, computed, tmp_path):
     (c,) = dst.collections
     assert c["lap_face_object"] is not None and len(c["lap_face_object"].data.vertices) == n_verts
     assert c["lap_albedo"].packed_file is not None
+    for key in ("lap_albedo", "lap_rerender", "lap_photo_crop", "lap_mask_view"):
+        assert c[key].packed_file.data[:4] == b"\x89PNG", key
+    np.testing.assert_array_equal(image_to_array(c["lap_albedo"]), albedo_pixels)  # the same pixels
 
 
 def test_export_never_overwrites(coll, tmp_path):

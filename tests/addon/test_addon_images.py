@@ -59,3 +59,35 @@ def test_packed_images_survive_save_and_reload(addon, tmp_path):
     np.testing.assert_array_equal(image_to_array(bpy.data.images["mask"]), _blender_stored(mask))
     assert bpy.data.images["albedo"].colorspace_settings.name == "sRGB"
     assert bpy.data.images["mask"].colorspace_settings.name == "Non-Color"
+
+
+def test_saving_repacks_the_bmps_as_pngs_of_the_same_pixels(addon, tmp_path):
+    from lap_blender_addon import keys
+
+    assert [getattr(h, "__name__", "") for h in bpy.app.handlers.save_pre].count("compress_before_save") == 1
+    albedo = _array(40, 40)
+    img = image_from_array("albedo", albedo, non_color=False, created=[])
+    img.use_fake_user = True
+    assert img.file_format == "BMP" and img.get(keys.PACKED_BMP)
+    path = tmp_path / "saved.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), check_existing=False)
+    assert img.file_format == "PNG" and img.packed_file.data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not img.get(keys.PACKED_BMP)
+    np.testing.assert_array_equal(image_to_array(img), _blender_stored(albedo))
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    reopened = bpy.data.images["albedo"]
+    assert reopened.file_format == "PNG" and reopened.packed_file.data[:4] == b"\x89PNG"
+    np.testing.assert_array_equal(image_to_array(reopened), _blender_stored(albedo))
+
+
+def test_the_handler_goes_with_the_addon(addon):
+    import addon_utils
+
+    def ours():
+        return [h for h in bpy.app.handlers.save_pre if getattr(h, "__name__", "") == "compress_before_save"]
+
+    assert len(ours()) == 1
+    addon_utils.disable("lap_blender_addon", default_set=True)
+    assert ours() == []
+    addon_utils.enable("lap_blender_addon", default_set=True, handle_error=None)
+    assert len(ours()) == 1
