@@ -1,13 +1,16 @@
 """Photos -> finished Blender scene: seconds per stage and peak memory, in the Blender (bpy) process.
 
     OMP_NUM_THREADS=2 python benchmarks/bench_blender.py [--photo PATH] [--resolution 128] [--runs 5]
-        [--weights FILE] [--json OUT] [--baseline REV [--rounds 2]]
+        [--weights FILE] [--json OUT] [--repeats N] [--baseline REV [--rounds 2]]
 
 One photo (default: scikit-image's astronaut) at 128 px through the add-on's own path (api.compute +
 api.build, what ``lap.reconstruct`` runs): load, detect, model, mesh, scene build, each the median of
 ``--runs`` runs after one warm-up, with the model already loaded (its load is reported apart).  Peak
 memory is the process's ru_maxrss (bpy + torch + model + scene).  Targets: <= 1 s per photo once the
 model is loaded, <= 1.5 GB peak.
+
+``--repeats N`` then repeats the mesh and scene stages alone N times on the last model result (many
+samples of the two short stages, steadier on a busy machine).
 
 ``--baseline REV`` times the code of git revision REV (its ``lap_model`` and ``lap_blender_addon``,
 taken with ``git archive``) beside this checkout's in the same run: ``--rounds`` rounds, each one
@@ -145,8 +148,25 @@ def scene_digest(coll) -> dict[str, str]:
     return out
 
 
-def measure(photo: str, resolution: int, runs: int, weights: str | None) -> dict:
-    """This process: the model loaded once, then ``runs`` + 1 reconstructions into a fresh file each."""
+def repeat_mesh_and_scene(computed, repeats: int) -> list[dict]:
+    """The mesh and scene stages alone, ``repeats`` times on one model result (each into a fresh file):
+    many samples of the two short stages, which a busy machine's noise swamps in a handful of runs."""
+    import bpy
+
+    from lap_blender_addon import api
+
+    rows = []
+    for _ in range(repeats):
+        bpy.ops.wm.read_homefile(use_empty=True)
+        again = api.assemble(computed.reconstruction, computed.request)
+        api.build(again, bpy.context.scene)
+        rows.append({"mesh": again.timings["mesh"], "scene build": again.timings["scene build"]})
+    return rows
+
+
+def measure(photo: str, resolution: int, runs: int, weights: str | None, repeats: int = 0) -> dict:
+    """This process: the model loaded once, then ``runs`` + 1 reconstructions into a fresh file each,
+    then ``repeats`` more mesh and scene stages on the last model result."""
     t0 = time.perf_counter()
     import bpy
 
@@ -182,7 +202,14 @@ def measure(photo: str, resolution: int, runs: int, weights: str | None) -> dict
         "vertices": int(len(computed.mesh.vertices)),
         "digest": scene_digest(coll),
         "blender": bpy.app.version_string,
+        "repeated": repeat_mesh_and_scene(computed, repeats),
     }
+
+
+def _repeated(results: list[dict]) -> dict[str, float]:
+    """Medians of the repeated mesh and scene stages over every process of one side."""
+    rows = [row for res in results for row in res["repeated"]]
+    return {k: statistics.median(r[k] for r in rows) for k in ("mesh", "scene build")}
 
 
 def medians(rows: list[dict]) -> dict[str, float]:
@@ -201,6 +228,11 @@ def _print_single(result: dict, args) -> None:
     )
     for k in (*STAGES, "total"):
         print(f"  {k:<12} {median[k] * 1000:8.1f} ms  (median of {len(result['rows'])})")
+    if result["repeated"]:
+        rep = _repeated([result])
+        for k in ("mesh", "scene build"):
+            alone = f"the stage alone, median of {len(result['repeated'])}"
+            print(f"  {k:<12} {rep[k] * 1000:8.1f} ms  ({alone})")
     print(f"  peak memory {result['peak_rss_gb']:.2f} GB (ru_maxrss); mesh {result['vertices']} vertices")
     met = median["total"] <= TARGET_SECONDS and result["peak_rss_gb"] <= TARGET_PEAK_GB
     print(f"  targets: <= {TARGET_SECONDS} s, <= {TARGET_PEAK_GB} GB: {'met' if met else 'MISSED'}")
@@ -233,6 +265,8 @@ def _child_run(root: Path, args, photo: str, out: Path) -> dict:
         str(args.resolution),
         "--runs",
         str(args.runs),
+        "--repeats",
+        str(args.repeats),
     ]
     if args.weights:
         cmd += ["--weights", args.weights]
@@ -261,6 +295,15 @@ def _side_by_side(args, photo: str) -> dict:
     print(f"  {'stage':<12} {args.baseline[:14]:>14} {'this checkout':>14}   (ms, medians of every run)")
     for k in (*STAGES, "total"):
         print(f"  {k:<12} {table[args.baseline][k] * 1000:14.1f} {table['this checkout'][k] * 1000:14.1f}")
+    if args.repeats:
+        rep = {label: _repeated(results) for label, results in sides.items()}
+        n = args.repeats * args.rounds
+        for k in ("mesh", "scene build"):
+            label = f"{k} x{n}"
+            print(
+                f"  {label:<12} {rep[args.baseline][k] * 1000:14.1f} {rep['this checkout'][k] * 1000:14.1f}"
+                "   (the stage alone, repeated on one model result)"
+            )
     digests = [res["digest"] for results in sides.values() for res in results]
     differ = sorted({k for d in digests for k in d if d.get(k) != digests[0].get(k)})
     print(
@@ -283,6 +326,7 @@ def main(argv=None) -> int:
     p.add_argument("--json", help="also write the numbers here")
     p.add_argument("--baseline", help="a git revision to time beside this checkout, in the same run")
     p.add_argument("--rounds", type=int, default=2, help="with --baseline: alternating processes per side")
+    p.add_argument("--repeats", type=int, default=0, help="then the mesh and scene stages alone, this often")
     p.add_argument("--child-root", help=argparse.SUPPRESS)
     p.add_argument("--child-out", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -291,7 +335,7 @@ def main(argv=None) -> int:
     if args.baseline:
         result = _side_by_side(args, photo)
     else:
-        result = measure(photo, args.resolution, args.runs, args.weights)
+        result = measure(photo, args.resolution, args.runs, args.weights, args.repeats)
         if args.child_out:
             Path(args.child_out).write_text(json.dumps(result))
             return 0
