@@ -292,16 +292,16 @@ def _side_by_side(args, photo: str) -> dict:
     table = {
         label: medians([row for res in results for row in res["rows"]]) for label, results in sides.items()
     }
-    print(f"  {'stage':<12} {args.baseline[:14]:>14} {'this checkout':>14}   (ms, medians of every run)")
+    print(f"  {'stage':<16} {args.baseline[:14]:>14} {'this checkout':>14}   (ms, medians of every run)")
     for k in (*STAGES, "total"):
-        print(f"  {k:<12} {table[args.baseline][k] * 1000:14.1f} {table['this checkout'][k] * 1000:14.1f}")
+        print(f"  {k:<16} {table[args.baseline][k] * 1000:14.1f} {table['this checkout'][k] * 1000:14.1f}")
     if args.repeats:
         rep = {label: _repeated(results) for label, results in sides.items()}
         n = args.repeats * args.rounds
         for k in ("mesh", "scene build"):
             label = f"{k} x{n}"
             print(
-                f"  {label:<12} {rep[args.baseline][k] * 1000:14.1f} {rep['this checkout'][k] * 1000:14.1f}"
+                f"  {label:<16} {rep[args.baseline][k] * 1000:14.1f} {rep['this checkout'][k] * 1000:14.1f}"
                 "   (the stage alone, repeated on one model result)"
             )
     digests = [res["digest"] for results in sides.values() for res in results]
