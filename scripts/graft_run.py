@@ -16,13 +16,11 @@ left out.  Writes ``<out>/checkpoint.safetensors`` at step 0 of the new config's
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import torch
 
-import torch  # noqa: E402
-
-from lap_model.config import load_config  # noqa: E402
-from lap_model.model import LAPModel  # noqa: E402
-from lap_model.train import CHECKPOINT_NAME, CheckpointIO, Progress  # noqa: E402
+from lap_model.config import load_config
+from lap_model.model import LAPModel
+from lap_model.train import CHECKPOINT_NAME, CheckpointIO, Progress
 
 
 def graft(source: dict, model: torch.nn.Module) -> list[str]:

@@ -6,13 +6,10 @@ python scripts/make_contact_sheet.py [--out PATH] [--size 64] [--identities 0 10
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from lap_model.config import SyntheticConfig  # noqa: E402
-from lap_model.data import SyntheticFaces, contact_sheet  # noqa: E402
+from lap_model.config import SyntheticConfig
+from lap_model.data import SyntheticFaces, contact_sheet
 
 
 def main(argv=None) -> None:

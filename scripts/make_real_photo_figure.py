@@ -19,11 +19,10 @@ import numpy as np
 import torch
 from PIL import Image, ImageDraw
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from lap_model.reconstruct import load_model, reconstruct
+from lap_model.renderer import depth_to_normals, warp_canonical
 
-from lap_model.reconstruct import load_model, reconstruct  # noqa: E402
-from lap_model.renderer import depth_to_normals, warp_canonical  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def shaded(depth: np.ndarray, fov: float, yaw_deg: float = 0.0, rcfg=None) -> np.ndarray:

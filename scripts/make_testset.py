@@ -7,13 +7,9 @@ Identities come from the held-out index range, which training never draws (docs/
 """
 
 import argparse
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from lap_model.data.evalset import write_synthetic_evalset  # noqa: E402
-from lap_model.data.synthetic import SyntheticFaces  # noqa: E402
+from lap_model.data.evalset import write_synthetic_evalset
+from lap_model.data.synthetic import SyntheticFaces
 
 p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
 p.add_argument("root")

@@ -9,7 +9,7 @@ target being the photo whose face the generator's occluders cover most.  Columns
 (the target framed in red); the texture without the vote (``blend.CONSENSUS_MIN_PHOTOS`` set past the
 set size: a weighted mean); with it (the default); the generator's true albedo.  Textures are shown
 in the canonical frame, inside the face oval, with the per-channel gain that best matches the truth
-(as ``scripts/measure_texture.py`` scores them), and that PSNR in the title.
+(as ``lap_model.texture_check`` scores them), and that PSNR in the title.
 """
 
 from __future__ import annotations
@@ -21,8 +21,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "scripts"))  # measure_texture's scoring
 
 
 def most_occluded(coll) -> int:
@@ -53,9 +51,9 @@ def textures(coll, target: int, model) -> tuple[np.ndarray, np.ndarray]:
 
 
 def gain_matched(texture: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, float]:
-    """(the texture times its best per-channel gain, inside ``mask``; its PSNR), as measure_texture.py
+    """(the texture times its best per-channel gain, inside ``mask``; its PSNR), as lap_model.texture_check
     scores it."""
-    from measure_texture import best_gain, gain_psnr
+    from lap_model.texture_check import best_gain, gain_psnr
 
     gain = best_gain(texture, truth, mask)
     return np.clip(texture * gain, 0, 1) * mask[..., None], gain_psnr(texture, truth, mask)

@@ -19,9 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
 TERMS = ("view_si", "view_normal", "view_pose", "depth_sup", "total", "difficulty")
 
 

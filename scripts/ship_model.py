@@ -21,11 +21,8 @@ from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from lap_model.train import CHECKPOINT_NAME, CheckpointIO  # noqa: E402
-from lap_model.weights import (  # noqa: E402
+from lap_model.train import CHECKPOINT_NAME, CheckpointIO
+from lap_model.weights import (
     DEFAULT_MODEL_ID,
     DEFAULT_WEIGHTS_PATH,
     register_model,

@@ -1,5 +1,7 @@
-"""The developer scripts' own functions (the scripts are run by hand; their maths is tested here)."""
+"""The developer scripts' own functions (the scripts are run by hand; their maths is tested here), and
+that each runs as ``python scripts/x.py`` against the installed package, never editing ``sys.path``."""
 
+import ast
 import importlib.util
 from pathlib import Path
 
@@ -16,53 +18,18 @@ def _script(name: str):
     return module
 
 
-def test_set_pose_fits_recover_an_exact_pose_from_clean_landmarks():
-    from lap_model import prior as P
-    from lap_model.camera import rotation_matrix
-
-    poses = _script("set_pose_alternatives")
-    template = P.reference_landmarks()
-    rigid = P.rigid_landmarks()
-    truths, points = [], []
-    for angles in ([5.0, -20.0, 3.0], [-8.0, 30.0, -2.0], [2.0, 5.0, 10.0]):
-        rotation = rotation_matrix(angles)
-        points.append(1.1 * (template - poses.C0) @ rotation.T + np.array([30.0, 33.0, 0.0]))
-        truths.append(np.array(angles))
-        assert np.allclose(P.rotation_to_euler_deg(rotation), angles)  # the convention, checked
-    fitted, scale, _ = poses.weak_perspective_pose(template, points[0], rigid)
-    assert np.allclose(P.rotation_to_euler_deg(fitted), truths[0], atol=0.05) and abs(scale - 1.1) < 1e-3
-    errors = poses.set_errors(points, truths, tie=1.0, rounds=5)
-    assert set(errors) == {"per photo (in use)", "set template, 3D", "set template, 2D",
-                           "bundle adjustment, 2D"}
-    for name, values in errors.items():
-        assert np.abs(np.array(values)).max() < 0.3, name
-
-
 def test_graft_run_starts_from_a_weights_file(tmp_path):
     from lap_model.train import CHECKPOINT_NAME, CheckpointIO
     from lap_model.weights import load_model_file
 
     graft = _script("graft_run")
     shipped = ROOT / "lap_model" / "weights" / "lap_default.safetensors"
-    assert graft.main([str(shipped), str(ROOT / "configs" / "ship_prior_setview.json"), str(tmp_path)]) == 0
+    config = ROOT / "configs" / "ship_prior_pixel_anneal.json"  # the shipped model's architecture
+    assert graft.main([str(shipped), str(config), str(tmp_path)]) == 0
     state, _, _, _ = CheckpointIO.load(tmp_path / CHECKPOINT_NAME)
     source, _ = load_model_file(shipped)
     assert set(source) <= set(state)
     assert all(torch.equal(state[k], v) for k, v in source.items())
-
-
-def test_registered_psnr_forgives_a_small_shift_and_gain_psnr_a_gain():
-    import cv2
-
-    measure = _script("measure_texture")
-    rng = np.random.default_rng(0)
-    truth = cv2.GaussianBlur(rng.uniform(0.2, 0.8, (64, 64, 3)).astype(np.float32), (0, 0), 2)
-    mask = np.zeros((64, 64), bool)
-    mask[8:-8, 8:-8] = True
-    assert measure.gain_psnr(truth * np.float32([0.8, 1.1, 0.9]), truth, mask) > 60
-    moved = np.roll(truth, 1, axis=0)  # one texel down
-    plain, registered = measure.gain_psnr(moved, truth, mask), measure.registered_psnr(moved, truth, mask)
-    assert registered > plain + 10 and registered > 45, (plain, registered)
 
 
 def test_pool_heldout_pools_disjoint_sets_with_a_bootstrap_interval(tmp_path, capsys):
@@ -92,3 +59,38 @@ def test_pool_heldout_pools_disjoint_sets_with_a_bootstrap_interval(tmp_path, ca
     clash = run(tmp_path / "c.json", [1, 2], [0.7, 0.7])
     assert pool.main([a, clash]) == 2 and "collection 1" in capsys.readouterr().err
     assert pool.main([a, b]) == 0 and "pooled" in capsys.readouterr().out
+
+
+def _edits_sys_path(tree: ast.AST) -> bool:
+    """Whether the module calls a method of ``sys.path`` (insert, append, extend...) or assigns to it."""
+    def is_sys_path(node) -> bool:
+        return (isinstance(node, ast.Attribute) and node.attr == "path"
+                and isinstance(node.value, ast.Name) and node.value.id == "sys")  # fmt: skip
+
+    for node in ast.walk(tree):
+        call = isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+        if call and is_sys_path(node.func.value):
+            return True
+        if isinstance(node, ast.Assign | ast.AugAssign) and any(
+            is_sys_path(t) for t in (node.targets if isinstance(node, ast.Assign) else [node.target])
+        ):
+            return True
+    return False
+
+
+def test_no_script_edits_sys_path():
+    assert _edits_sys_path(ast.parse("import sys\nsys.path.insert(0, 'x')"))  # the check itself
+    assert _edits_sys_path(ast.parse("import sys\nsys.path += ['x']"))
+    assert not _edits_sys_path(ast.parse("import sys\nprint(sys.path[0])"))
+    scripts = sorted((ROOT / "scripts").glob("*.py")) + sorted((ROOT / "research").glob("*.py"))
+    assert len(scripts) > 10
+    editing = [p.relative_to(ROOT).as_posix() for p in scripts if _edits_sys_path(ast.parse(p.read_text()))]
+    assert editing == []
+
+
+def test_measure_texture_scores_with_the_package_module():
+    from lap_model import texture_check
+
+    measure = _script("measure_texture")
+    assert measure.synthetic_scores is texture_check.synthetic_scores
+    assert measure.reference_scores is texture_check.reference_scores

@@ -19,9 +19,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
 
 def pose_errors(model, root: Path, max_identities: int | None) -> tuple[np.ndarray, np.ndarray]:
     """(landmark pose errors, model view errors), each (photos, 3) degrees."""

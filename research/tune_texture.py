@@ -1,6 +1,6 @@
 """The tuning table of 0.8's photo texture (docs/texture.md, "0.8"): the blend's detail power and the
 photos' denoise strength, scored on held-out synthetic collections with the two numbers of
-scripts/measure_texture.py (texture PSNR against the true albedo, the left-out photo's SSIM from its
+lap_model.texture_check (texture PSNR against the true albedo, the left-out photo's SSIM from its
 predicted view).
 
     python scripts/tune_texture.py [--first 10] [--count 10] [--settings 8:0 2:2 ...]
@@ -14,14 +14,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
-from pathlib import Path
 
 import numpy as np
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "scripts"))
 
 TABLE = ("8:0", "8:1", "8:2", "4:0", "4:2", "2:0", "2:1", "2:2", "2:3", "1:0", "1:1", "1:2", "1:3")
 
@@ -29,8 +23,8 @@ TABLE = ("8:0", "8:1", "8:2", "4:0", "4:2", "2:0", "2:1", "2:2", "2:3", "1:0", "
 def score(model, coll, power: int, strength: float) -> tuple[float, float]:
     """(texture PSNR, left-out SSIM) of one collection with the detail power and denoise strength."""
     import cv2
-    import measure_texture as mt
 
+    from lap_model import texture_check as mt
     from lap_model.phototexture import blend
     from lap_model.reconstruct import reconstruct
 
@@ -46,7 +40,7 @@ def score(model, coll, power: int, strength: float) -> tuple[float, float]:
     psnr = mt.gain_psnr(texture, coll.canonical_albedo, coll.canonical_mask)
     truth = np.clip(cv2.resize(coll.images[0], (128, 128), interpolation=cv2.INTER_CUBIC), 0, 1)
     image, covered = mt.render_from(rec, rec.views[0], rec.lights[0])
-    return psnr, mt.masked_ssim(image, truth, mt._at(coll.mask[0], 128) & covered)
+    return psnr, mt.masked_ssim(image, truth, mt.mask_at(coll.mask[0], 128) & covered)
 
 
 def main(argv=None) -> None:

@@ -16,12 +16,10 @@ import shutil
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from lap_model.config import Config, from_dict, to_dict  # noqa: E402
-from lap_model.evaluate import evaluate  # noqa: E402
-from lap_model.model import LAPModel  # noqa: E402
-from lap_model.train import CHECKPOINT_NAME, CheckpointIO, train  # noqa: E402
+from lap_model.config import Config, from_dict, to_dict
+from lap_model.evaluate import evaluate
+from lap_model.model import LAPModel
+from lap_model.train import CHECKPOINT_NAME, CheckpointIO, train
 
 
 def recipe(stage1: int, stage2: int, stage3: int, batch: int, ds_start: float, ds_end: float) -> dict:

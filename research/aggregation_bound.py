@@ -59,11 +59,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from lap_model import metrics  # noqa: E402
-from lap_model.compare import (  # noqa: E402
+from lap_model import metrics
+from lap_model.compare import (
     ModelRow,
     Target,
     compare,
@@ -71,12 +68,12 @@ from lap_model.compare import (  # noqa: E402
     target_face_depth,
     targets_from_evalset,
 )
-from lap_model.config import RendererConfig, SyntheticConfig  # noqa: E402
-from lap_model.inference.face_region import canonical_face_mask  # noqa: E402
-from lap_model.model import apply_border  # noqa: E402
-from lap_model.prior import extend_prior, inputs_for, rotation_to_euler_deg  # noqa: E402
-from lap_model.renderer import view_to_rt, warp_canonical  # noqa: E402
-from lap_model.renderer.warp import sample_canonical  # noqa: E402
+from lap_model.config import RendererConfig, SyntheticConfig
+from lap_model.inference.face_region import canonical_face_mask
+from lap_model.model import apply_border
+from lap_model.prior import extend_prior, inputs_for, rotation_to_euler_deg
+from lap_model.renderer import view_to_rt, warp_canonical
+from lap_model.renderer.warp import sample_canonical
 
 PHOTOS = 6
 

@@ -27,10 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from lap_model import prior as P  # noqa: E402
+from lap_model import prior as P
 
 C0 = np.array([(P.PRIOR_SIZE - 1) / 2] * 2 + [0.0])
 

@@ -18,23 +18,21 @@ import shutil
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "scripts"))
+from run_comparisons import merge, slug  # beside this file, so on sys.path when it runs
 
-from run_comparisons import merge, slug  # noqa: E402
-
-from lap_model.compare import (  # noqa: E402
+from lap_model.compare import (
     MediaPipeRow,
     ModelRow,
     PriorRow,
     compare,
     format_table,
-    targets_from_evalset,  # noqa: E402
+    targets_from_evalset,
 )
-from lap_model.config import from_dict, to_dict  # noqa: E402
-from lap_model.model import LAPModel  # noqa: E402
-from lap_model.train import CHECKPOINT_NAME, CheckpointIO, train  # noqa: E402
+from lap_model.config import from_dict, to_dict
+from lap_model.model import LAPModel
+from lap_model.train import CHECKPOINT_NAME, CheckpointIO, train
+
+ROOT = Path(__file__).resolve().parents[1]
 
 # name -> (overrides, branch from the full row's stage-1 checkpoint?)
 ROWS = {
