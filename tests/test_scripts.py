@@ -3,6 +3,7 @@ that each runs as ``python scripts/x.py`` against the installed package, never e
 
 import ast
 import importlib.util
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def _script(name: str):
     spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # a dataclass looks its module up there
     spec.loader.exec_module(module)
     return module
 
@@ -94,3 +96,45 @@ def test_measure_texture_scores_with_the_package_module():
     measure = _script("measure_texture")
     assert measure.synthetic_scores is texture_check.synthetic_scores
     assert measure.reference_scores is texture_check.reference_scores
+
+
+def _shipped_lineage() -> list[dict]:
+    """The runs that built lap-default, as its weights file records them (oldest first, the last
+    one being the shipped run itself)."""
+    import json
+
+    from safetensors import safe_open
+
+    with safe_open(str(ROOT / "lap_model" / "weights" / "lap_default.safetensors"), "pt") as f:
+        recipe = json.loads(f.metadata()["recipe"])
+    last = {"run": "shipped", "run_config": recipe["run_config"], "progress": recipe["progress"]}
+    return [*recipe["lineage"], last]
+
+
+def test_build_default_model_follows_the_recipe_stored_in_the_shipped_weights(tmp_path):
+    from lap_model.config import load_config, to_dict
+
+    build = _script("build_default_model")
+    lineage = _shipped_lineage()
+    assert len(build.RECIPE) == len(lineage)
+    for run, stored in zip(build.RECIPE, lineage, strict=True):
+        resolved = to_dict(load_config(ROOT / run.config))
+        for key, value in stored["run_config"].items():  # keys added to TrainConfig later keep defaults
+            assert resolved["train"][key] == value, (run.config, key)
+        if "loss" in stored:
+            assert {k: resolved["model"]["loss"][k] for k in stored["loss"]} == stored["loss"], run.config
+        planned = sum(stage["steps"] for stage in stored["run_config"]["stages"])
+        trained = stored["progress"]["global_step"]
+        assert run.stop_at_step == (trained if trained < planned else None), run.config
+
+    steps = build.commands(tmp_path, ship=True)
+    grafts = [c for c in steps if c[1].endswith("graft_run.py")]
+    trains = [c for c in steps if c[1:3] == ["-m", "lap_model.train"]]
+    assert len(grafts) == 4 and len(trains) == 5 and steps[-1][1].endswith("ship_model.py")
+    assert [c[-1] for c in grafts] == [str(tmp_path / r.name) for r in build.RECIPE[1:]]
+    assert steps[-1].count("--after") == 4 and "--stop-at-step" in trains[2]
+    (tmp_path / "prior_v5").mkdir()
+    (tmp_path / "prior_v5" / "checkpoint.safetensors").write_bytes(b"")  # a run already under way
+    resumed = build.commands(tmp_path, ship=False)
+    assert len([c for c in resumed if c[1].endswith("graft_run.py")]) == 3
+    assert not any(c[1].endswith("ship_model.py") for c in resumed)
