@@ -258,7 +258,7 @@ def set_view_depth_supervision(out, gt_view_depth: torch.Tensor, set_mask: torch
     """Documented deviation (docs/training.md): the *aggregated* canonical depth d_c seen through every
     photo's predicted view against that photo's ground truth (:func:`view_depth_errors`).  One shared
     depth has to explain every photo of the set, so the aggregation is rewarded for what each extra
-    photo tells it about the face (the bound in scripts/aggregation_bound.py, row f).
+    photo tells it about the face (the bound in research/aggregation_bound.py, row f).
 
     gt_view_depth (B, N, S, S) NaN off the face, set_mask (B, N) bool, ``cfg`` the RendererConfig.
     Returns (scale-invariant L1 in 1e-2 units, 1 - cos of the normals), means over the valid photos.

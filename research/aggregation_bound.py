@@ -1,8 +1,8 @@
 """How much could any multi-photo aggregation improve the target's depth?  An oracle bound.
 
-    python scripts/aggregation_bound.py runs/testset/synthetic_heldout
-    python scripts/aggregation_bound.py runs/testset/synthetic_heldout --max-identities 10
-    python scripts/aggregation_bound.py runs/testset/synthetic_heldout --issue-rows  # + lap-eval's rows
+    python research/aggregation_bound.py runs/testset/synthetic_heldout
+    python research/aggregation_bound.py runs/testset/synthetic_heldout --max-identities 10
+    python research/aggregation_bound.py runs/testset/synthetic_heldout --issue-rows  # + lap-eval's rows
 
 The set must be a synthetic held-out set written by ``scripts/make_testset.py``: its manifest names
 the generator's seed, size and difficulty, and identity folder ``id<index>`` is ``SyntheticFaces``

@@ -2,7 +2,7 @@
 poses they start from (both in the same run).
 
     python scripts/make_testset.py runs/testset
-    python scripts/pose_errors.py runs/testset/synthetic_heldout [--checkpoint C | --weights W]
+    python research/pose_errors.py runs/testset/synthetic_heldout [--checkpoint C | --weights W]
 
 Each photo is reconstructed alone (a set of one, its own MediaPipe landmarks as its prior).  Prints
 the mean and rms error in degrees of pitch, yaw and roll for the landmark pose (``prior.view``) and

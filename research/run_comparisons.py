@@ -1,6 +1,6 @@
 """The paper's Table 2 comparisons, measured here with one short recipe for every row.
 
-    python scripts/run_comparisons.py --out runs/compare --testset runs/testset [--stage1-steps 400]
+    python research/run_comparisons.py --out runs/compare --testset runs/testset [--stage1-steps 400]
 
 Every row trains with the same data stream, the same seed and the same number of steps; rows that
 differ only after stage 1 (filtered connection, attribute injection) branch from the full model's

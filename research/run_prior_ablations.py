@@ -1,7 +1,7 @@
 """Issue 9's ablations: LAP on the landmark prior, each part taken away, one short recipe for every row.
 
     python scripts/make_testset.py runs/testset
-    python scripts/run_prior_ablations.py --out runs/prior_ablations --testset runs/testset/synthetic_heldout
+    python research/run_prior_ablations.py --out runs/prior_ablations --testset runs/testset/synthetic_heldout
 
 Every row trains with the same data stream, seed and number of steps (``--stage1-steps`` of
 aggregation, then ``--stage2-steps`` joint); the rows that differ only after stage 1 branch from the

@@ -2,7 +2,7 @@
 generator's poses of a held-out synthetic set, for the per-photo pose in use and three set-based ones.
 
     python scripts/make_testset.py runs/testset
-    python scripts/set_pose_alternatives.py runs/testset/synthetic_heldout
+    python research/set_pose_alternatives.py runs/testset/synthetic_heldout
 
 Rows (pitch, yaw, roll in degrees; mean and rms over every photo with landmarks):
 

@@ -3,7 +3,7 @@ photos' denoise strength, scored on held-out synthetic collections with the two 
 lap_model.texture_check (texture PSNR against the true albedo, the left-out photo's SSIM from its
 predicted view).
 
-    python scripts/tune_texture.py [--first 10] [--count 10] [--settings 8:0 2:2 ...]
+    python research/tune_texture.py [--first 10] [--count 10] [--settings 8:0 2:2 ...]
 
 Each setting is POWER:STRENGTH (``blend.DETAIL_POWER``, ``reconstruct(texture_denoise=)``).  The
 defaults are the table's cells; collections 10-19 are the tuning set (0-9 and 20-39 are reported).

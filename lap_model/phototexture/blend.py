@@ -21,7 +21,7 @@ from ..surface import push_pull_fill
 
 DETAIL_POWER = 2  # see _sharpen.  8 until 0.7 (nearly one photo's detail); with the photos denoised
 # and the views fitted to each other, squared weights average more photos' detail and less of one photo's
-# noise.  On the tuning collections 10-19 (photos denoised; scripts/tune_texture.py), 8 / 4 / 2 / 1
+# noise.  On the tuning collections 10-19 (photos denoised; research/tune_texture.py), 8 / 4 / 2 / 1
 # gave texture PSNR 26.62 / 26.66 / 26.70 / 26.73 dB and held-out SSIM 0.804 / 0.806 / 0.808 / 0.809;
 # 2 keeps a best-facing detail against ghosting at almost the mean's gain (docs/texture.md, 0.8)
 GAIN_RANGE = (0.5, 2.0)

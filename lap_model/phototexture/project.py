@@ -24,7 +24,7 @@ MIN_SHADING = 0.05  # de-lighting divides by the shading clamped to at least thi
 VISIBILITY_TOLERANCE = 4e-3  # model units: a texel this far behind the z-buffer still counts as seen
 MIN_CONFIDENCE_SIGMA = 1e-3
 DENOISE_STRENGTH = 2.0  # the edge-preserving filter's colour sigma, in the photo's estimated noise (see
-# denoise).  On the tuning collections 10-19 (scripts/tune_texture.py), 0 / 1 / 2 / 3 gave texture PSNR
+# denoise).  On the tuning collections 10-19 (research/tune_texture.py), 0 / 1 / 2 / 3 gave texture PSNR
 # 26.54 / 26.63 / 26.70 / 26.77 dB, held-out SSIM 0.798 / 0.805 / 0.808 / 0.810: 2, as more smooths
 # real detail for little gain
 WINDOW_MARGIN = 4  # pixels kept around the sampled part of a photo (the filter's reach and bilinear's)
