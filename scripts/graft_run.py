@@ -1,7 +1,7 @@
 """Start a run from another run's weights under a changed architecture (new inputs start at zero).
 
-    python scripts/graft_run.py runs/prior_v3 configs/ship_prior_guide.json runs/prior_v4
-    lap-train --config configs/ship_prior_guide.json --out runs/prior_v4
+    python scripts/graft_run.py runs/prior_v5 configs/ship_prior_pixel_start.json runs/prior_v6
+    lap-train --config configs/ship_prior_pixel_start.json --out runs/prior_v6 --stop-at-step 325
 
 The source is a run folder (its checkpoint) or a weights file (``.safetensors``, checked on load), such
 as the shipped ``lap_model/weights/lap_default.safetensors``.
