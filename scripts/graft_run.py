@@ -1,7 +1,7 @@
 """Start a run from another run's weights under a changed architecture (new inputs start at zero).
 
-    python scripts/graft_run.py runs/prior_v3 configs/ship_prior_guide.json runs/prior_v4
-    lap-train --config configs/ship_prior_guide.json --out runs/prior_v4
+    python scripts/graft_run.py runs/prior_v5 configs/ship_prior_pixel_start.json runs/prior_v6
+    lap-train --config configs/ship_prior_pixel_start.json --out runs/prior_v6 --stop-at-step 325
 
 The source is a run folder (its checkpoint) or a weights file (``.safetensors``, checked on load), such
 as the shipped ``lap_model/weights/lap_default.safetensors``.
@@ -16,13 +16,11 @@ left out.  Writes ``<out>/checkpoint.safetensors`` at step 0 of the new config's
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import torch
 
-import torch  # noqa: E402
-
-from lap_model.config import load_config  # noqa: E402
-from lap_model.model import LAPModel  # noqa: E402
-from lap_model.train import CHECKPOINT_NAME, CheckpointIO, Progress  # noqa: E402
+from lap_model.config import load_config
+from lap_model.model import LAPModel
+from lap_model.train import CHECKPOINT_NAME, CheckpointIO, Progress
 
 
 def graft(source: dict, model: torch.nn.Module) -> list[str]:

@@ -2,7 +2,7 @@
 generator's poses of a held-out synthetic set, for the per-photo pose in use and three set-based ones.
 
     python scripts/make_testset.py runs/testset
-    python scripts/set_pose_alternatives.py runs/testset/synthetic_heldout
+    python research/set_pose_alternatives.py runs/testset/synthetic_heldout
 
 Rows (pitch, yaw, roll in degrees; mean and rms over every photo with landmarks):
 
@@ -27,10 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from lap_model import prior as P  # noqa: E402
+from lap_model import prior as P
 
 C0 = np.array([(P.PRIOR_SIZE - 1) / 2] * 2 + [0.0])
 
