@@ -2,7 +2,7 @@
 on its surface, looks most like the photo (analysis by synthesis).
 
 The model predicts each photo's view and light from that photo alone, a few degrees off in its own way
-(``scripts/pose_errors.py``).  Once the asset exists, a photo can be fitted to it instead: 13 numbers
+(``research/pose_errors.py``).  Once the asset exists, a photo can be fitted to it instead: 13 numbers
 (3 angles, 3 translations, ambient, diffuse, the light's two slopes, 3 colour gains) by a few Adam
 steps on the mean absolute error in the photo's face region, through the model's own differentiable
 renderer.  The texture and the depth stay fixed, so a registration cannot repaint the face: it can only
