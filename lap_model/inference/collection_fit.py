@@ -40,7 +40,7 @@ import torch.nn.functional as F
 
 from ..config import CollectionFitConfig, RendererConfig
 from ..renderer import depth_to_normals, light_from_raw
-from ..renderer.photometric import descend, face_region, rebuild_error, tint_gains
+from ..renderer.photometric import descend, face_region, rebuild_error, shrink, tint_gains
 
 # One Adam unit of each raw parameter: 1 degree of the view's angles, 0.01 model units of its x, y
 # translation, 0.1 of ambient and diffuse, 0.3 of the light's slopes, 10 % (log) of a tint, 0.01
@@ -140,21 +140,19 @@ def _descend(problem: _Problem, albedo: torch.Tensor, deltas: list[torch.Tensor]
 
 
 def _resized(image: torch.Tensor, size: int) -> torch.Tensor:
-    """(B, C, size, size): area when shrinking, bilinear when growing (a coarse albedo onto the fine grid)."""
-    if image.shape[-1] == size:
-        return image
-    if image.shape[-1] > size:
-        return F.interpolate(image, size=(size, size), mode="area")
-    return F.interpolate(image, size=(size, size), mode="bilinear", align_corners=False)
+    """(B, C, size, size) in the camera's pixel convention: shrunk (:func:`shrink`) or, a coarse albedo
+    onto the fine grid, grown bilinearly with the corners aligned."""
+    if image.shape[-1] >= size:
+        return shrink(image, size)
+    return F.interpolate(image, size=(size, size), mode="bilinear", align_corners=True)
 
 
 def _downsized(problem: _Problem, size: int) -> _Problem:
-    """The same problem at a coarser side ``size``: photos and depth by area, the region where at least
-    half of it was (the views, lights and camera are resolution-free)."""
-    depth = F.interpolate(problem.depth[:, None], size=(size, size), mode="area")[:, 0]
-    region = (F.interpolate(problem.region, size=(size, size), mode="area") >= 0.5).float()
-    photos = F.interpolate(problem.photos, size=(size, size), mode="area")
-    return dataclasses.replace(problem, photos=photos, region=region, depth=depth)
+    """The same problem at a coarser side ``size`` (:func:`shrink`): photos and depth, the region where
+    at least half of it was (the views, lights and camera are resolution-free)."""
+    region = (shrink(problem.region, size) >= 0.5).float()
+    return dataclasses.replace(problem, photos=shrink(problem.photos, size), region=region,
+                               depth=shrink(problem.depth[:, None], size)[:, 0])  # fmt: skip
 
 
 def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConfig,

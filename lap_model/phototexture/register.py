@@ -21,19 +21,18 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from ..config import RendererConfig
 from ..errors import ConfigError
-from ..renderer.photometric import descend, face_region, rebuild_error, tint_gains
+from ..renderer.photometric import descend, face_region, rebuild_error, shrink, tint_gains
 from ..results import Light, View
 from ..surface import surface_depth
 
-REGISTER_STEPS = 100  # 60 leave about 1 degree of a 3-degree offset at 64 px (tests)
-# Coarse to fine: all but the last REGISTER_FINE_STEPS run at half the reconstruction's side (four
-# times fewer pixels; the 13 numbers are resolution-free), then the fine steps polish at full size.
-REGISTER_FINE_STEPS = 100
-REGISTER_COARSE_MIN = 32  # no coarse stage below this side
+# Coarse to fine: (divisor of the reconstruction's side, Adam steps).  The 13 numbers are resolution-
+# free, and a step at a quarter of the side costs about a fifth of one at full size, so most of the
+# descent runs coarse and a few steps polish at full size (benchmarks/bench_collection_fit.py times it).
+REGISTER_STAGES = ((4, 60), (2, 20), (1, 10))
+REGISTER_MIN_SIDE = 32  # a stage below this side is skipped
 REGISTER_LR = 0.1
 # One Adam unit of each parameter: degrees for the angles, 0.01 model units for the translations (the
 # face spans about 0.2), 0.1 for ambient and diffuse, 0.3 for the light's slopes, 10 % (log) for a gain.
@@ -67,11 +66,12 @@ class _Scene:
 
 
 def register_photo(rec, crop: np.ndarray, view: View | None = None, light: Light | None = None,
-                   steps: int = REGISTER_STEPS) -> Registration:
+                   steps: int | None = None) -> Registration:
     """Fit ``crop`` (R, R, 3) float in [0, 1], a photo cropped at the reconstruction's resolution
     (``prepare_photo(path, rec.resolution, ...).crop``), to the asset ``rec`` (a Reconstruction with a
-    texture), starting from ``view`` and ``light`` (default: the target's).  ConfigError if the crop
-    does not fit the reconstruction."""
+    texture), starting from ``view`` and ``light`` (default: the target's), by ``REGISTER_STAGES``
+    (``steps``: that many steps at full size instead).  ConfigError if the crop does not fit the
+    reconstruction."""
     view, light = view or rec.view, light or rec.light
     scene = _scene(rec, crop, view)
     params = [torch.zeros(6, requires_grad=True), torch.zeros(4, requires_grad=True),
@@ -79,13 +79,15 @@ def register_photo(rec, crop: np.ndarray, view: View | None = None, light: Light
     start = _start(view, light)
     with torch.no_grad():
         before = float(_error(scene, *_unpack(start, params)))
-    for stage, stage_steps in _stages(scene, steps):
+    stages = _stages(scene) if steps is None else [(scene, steps)]
+    for stage, stage_steps in stages:
         descend(lambda stage=stage: _error(stage, *_unpack(start, params)), params, stage_steps, REGISTER_LR)
     with torch.no_grad():
         raw_view, light_params, gain = _unpack(start, params)
         after = float(_error(scene, raw_view, light_params, gain))
     return Registration(_as_view(raw_view), _as_light(light_params, scene.light_sign),
-                        tuple(float(g) for g in gain), before, after, int(steps))  # fmt: skip
+                        tuple(float(g) for g in gain), before, after,
+                        sum(n for _, n in stages))  # fmt: skip
 
 
 def render_registered(rec, registration: Registration) -> tuple[np.ndarray, np.ndarray]:
@@ -117,25 +119,22 @@ def _scene(rec, crop: np.ndarray, view: View) -> _Scene:
     return _Scene(_chw(texture), torch.from_numpy(normals)[None], depth, photo, region, cfg, sign)
 
 
-def _stages(scene: _Scene, steps: int) -> list[tuple[_Scene, int]]:
-    """[(scene, steps)]: coarse (half the side) for all but ``REGISTER_FINE_STEPS``, then full size."""
-    coarse, fine = max(steps - REGISTER_FINE_STEPS, 0), min(steps, REGISTER_FINE_STEPS)
-    side = scene.photo.shape[-1] // 2
-    if coarse == 0 or side < REGISTER_COARSE_MIN:
-        return [(scene, steps)]
-    return [(_downsized(scene, side), coarse), (scene, fine)]
+def _stages(scene: _Scene) -> list[tuple[_Scene, int]]:
+    """[(scene, steps)] of ``REGISTER_STAGES`` at the scene's side (those below the minimum side skipped)."""
+    full = scene.photo.shape[-1]
+    stages = [(full // k, n) for k, n in REGISTER_STAGES if full // k >= REGISTER_MIN_SIDE or k == 1]
+    return [(scene if side == full else _downsized(scene, side), n) for side, n in stages]
 
 
 def _downsized(scene: _Scene, side: int) -> _Scene:
-    """The scene at ``side``: images and depth by area, normals by area then renormalised, the region
-    where at least half of it was."""
-    shrink = lambda x: F.interpolate(x, size=(side, side), mode="area")  # noqa: E731
-    normals = shrink(scene.normals.permute(0, 3, 1, 2)).permute(0, 2, 3, 1)
+    """The scene at ``side`` (:func:`~lap_model.renderer.photometric.shrink`): images and depth, normals
+    renormalised, the region where at least half of it was."""
+    normals = shrink(scene.normals.permute(0, 3, 1, 2), side).permute(0, 2, 3, 1)
     normals = normals / normals.norm(dim=-1, keepdim=True).clamp(min=1e-6)
-    region = (shrink(scene.region) >= 0.5).float()
-    return dataclasses.replace(scene, texture=shrink(scene.texture), normals=normals.contiguous(),
-                               depth=shrink(scene.depth[:, None])[:, 0], photo=shrink(scene.photo),
-                               region=region)  # fmt: skip
+    region = (shrink(scene.region, side) >= 0.5).float()
+    depth = shrink(scene.depth[:, None], side)[:, 0]
+    return dataclasses.replace(scene, texture=shrink(scene.texture, side), normals=normals.contiguous(),
+                               depth=depth, photo=shrink(scene.photo, side), region=region)  # fmt: skip
 
 
 def _chw(image: np.ndarray) -> torch.Tensor:

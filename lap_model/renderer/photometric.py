@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor
 
 from ..config import RendererConfig
@@ -84,7 +85,7 @@ def descend(loss: Callable[[], Tensor], params: Sequence[Tensor], steps: int, lr
         if project is not None:
             with torch.no_grad():
                 project()
-        history.append(float(value))
+        history.append(float(value.detach()))
         if converged(history, patience, tolerance):
             break
     return len(history)
@@ -97,3 +98,24 @@ def converged(history: Sequence[float], patience: int, tolerance: float) -> bool
         return False
     earlier, recent = min(history[:-patience]), min(history[-patience:])
     return earlier - recent < tolerance * earlier
+
+
+def shrink(image: Tensor, side: int) -> Tensor:
+    """(B, C, side, side): ``image`` (B, C, S, S) seen by the same camera at a smaller side.  The camera
+    puts the corner pixels' centres on the field's edges at every size (align_corners=True), so the
+    image is low-passed (a Gaussian of sigma = half the shrink factor, reflected at the borders) and then
+    sampled bilinearly with align_corners=True.  Area averaging would instead shrink the content towards
+    the centre by (S - S / side) / (S - 1) pixels, which biases a fit's views and depth."""
+    size = image.shape[-1]
+    if side >= size:
+        return image
+    sigma = 0.5 * size / side
+    radius = max(1, int(round(1.5 * sigma)))
+    taps = torch.arange(-radius, radius + 1, dtype=image.dtype, device=image.device)
+    kernel = torch.exp(-0.5 * (taps / sigma) ** 2)
+    kernel = kernel / kernel.sum()
+    b, c = image.shape[:2]
+    flat = F.pad(image.reshape(b * c, 1, size, size), (radius,) * 4, mode="reflect")
+    flat = F.conv2d(F.conv2d(flat, kernel.view(1, 1, 1, -1)), kernel.view(1, 1, -1, 1))
+    smooth = flat.view(b, c, size, size)
+    return F.interpolate(smooth, size=(side, side), mode="bilinear", align_corners=True)
