@@ -11,7 +11,10 @@ One entry, the same in both hosts:
 PHOTOS holds one sub-folder per person (all its photos are one collection, the first in name order is
 the target) and/or loose photos, each a person of its own.  OUT gets ``OUT/<person>/<person>.*`` and
 ``OUT/report.json`` + ``OUT/report.csv`` (per person: status, photos, errors, warnings, seconds per
-stage).  A bad photo is reported and left out; a person with no usable photo fails; the run goes on.
+stage; report.json also lists every file that was skipped, with why).  Photos are the files lap_model
+reads (``lap_model.photo_files``); anything else (another format, a hidden file, a named pipe or a
+device, which are never opened) is skipped and listed.  A bad photo is reported and left out; a person
+with no usable photo fails; the run goes on.
 Nothing is overwritten without ``--overwrite``: every output is checked before the first is written.
 Exit status: 0 when every photo of every person succeeded, 1 when something failed, 2 for bad usage.
 """
@@ -19,8 +22,6 @@ Exit status: 0 when every photo of every person succeeded, 1 when something fail
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import os
 import sys
 import time
@@ -28,7 +29,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .paths import IMAGE_EXTENSIONS
+from .batch_report import summary_of, write_reports
+from .paths import photo_extensions, photo_problem
 
 if TYPE_CHECKING:
     from . import api
@@ -63,19 +65,36 @@ class BatchSettings:
     request: api.Request  # every field but the person's photos and name
 
 
-def _is_photo(path: Path) -> bool:
-    return path.is_file() and path.suffix.lower() in IMAGE_EXTENSIONS and not path.name.startswith(".")
+def _skip_reason(path: Path) -> str | None:
+    """Why ``path`` is not a photo of this batch (by ``stat`` and name only); None for a photo."""
+    return "a hidden file" if path.name.startswith(".") else photo_problem(path)
 
 
-def find_people(folder: Path) -> list[tuple[str, list[Path]]]:
-    """[(person, photos)] in name order: each sub-folder with photos, then each loose photo."""
+def _photos_in(paths, skipped: list[tuple[Path, str]]) -> list[Path]:
+    """The photos among ``paths``, in name order; every other one goes into ``skipped`` with why."""
+    photos = []
+    for path in sorted(paths):
+        reason = _skip_reason(path)
+        if reason:
+            skipped.append((path, reason))
+        else:
+            photos.append(path)
+    return photos
+
+
+def find_people(folder: Path, skipped: list[tuple[Path, str]] | None = None) -> list[tuple[str, list[Path]]]:
+    """[(person, photos)] in name order: each sub-folder with photos, then each loose photo.  Every file
+    that is not taken is appended to ``skipped`` as (path, reason)."""
+    skipped = [] if skipped is None else skipped
+    subs = sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith("."))
     people = []
-    for sub in sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        photos = sorted(p for p in sub.iterdir() if _is_photo(p))
+    for sub in subs:
+        photos = _photos_in(sub.iterdir(), skipped)
         if photos:
             people.append((sub.name, photos))
     taken = {name for name, _ in people}
-    for photo in sorted(p for p in folder.iterdir() if _is_photo(p)):
+    loose = [p for p in folder.iterdir() if p not in subs and not (p.name.startswith(".") and p.is_dir())]
+    for photo in _photos_in(loose, skipped):
         name = photo.stem
         while name in taken:
             name += "_"
@@ -126,13 +145,16 @@ def run(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(argv)
     except SystemExit as e:  # argparse exits on bad usage / --help
         return EXIT_OK if e.code in (0, None) else EXIT_USAGE
+    skipped: list[tuple[Path, str]] = []
     try:
-        formats, people = _plan(args)
+        formats, people = _plan(args, skipped)
     except _UsageError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
     settings = _settings(args, formats)
     settings.out.mkdir(parents=True, exist_ok=True)
+    for path, reason in skipped:
+        print(f"[lap batch] skipped {path}: {reason}", flush=True)
     t_run = time.perf_counter()
     rows = []
     for person, photos in people:
@@ -141,18 +163,19 @@ def run(argv: list[str] | None = None) -> int:
         rows.append(row)
         errors = f" ({'; '.join(row['errors'])})" if row["errors"] else ""
         print(f"[lap batch] {person}: {row['status']}{errors}", flush=True)
-    summary = _summary(args, rows, time.perf_counter() - t_run)
-    _write_reports(settings.out, summary, rows)
+    summary = summary_of(args, rows, skipped, time.perf_counter() - t_run)
+    write_reports(settings.out, summary, rows, STAGES)
     print(
-        f"[lap batch] {summary['succeeded']} ok, {summary['partial']} partial, {summary['failed']} failed; "
-        f"report: {settings.out / 'report.json'}",
+        f"[lap batch] {summary['succeeded']} ok, {summary['partial']} partial, {summary['failed']} failed, "
+        f"{len(skipped)} file(s) skipped; report: {settings.out / 'report.json'}",
         flush=True,
     )
     return EXIT_OK if summary["succeeded"] == len(rows) else EXIT_FAILED
 
 
-def _plan(args) -> tuple[tuple[str, ...], list[tuple[str, list[Path]]]]:
-    """(formats, people) of a valid call; :class:`_UsageError` before anything is written otherwise."""
+def _plan(args, skipped: list) -> tuple[tuple[str, ...], list[tuple[str, list[Path]]]]:
+    """(formats, people) of a valid call, the files not taken into ``skipped``; :class:`_UsageError`
+    before anything is written otherwise."""
     src, out = Path(args.photos), Path(args.output)
     formats = tuple(f.strip().upper() for f in args.formats.split(",") if f.strip())
     if not formats or any(f not in FORMATS for f in formats):
@@ -160,9 +183,10 @@ def _plan(args) -> tuple[tuple[str, ...], list[tuple[str, list[Path]]]]:
     _check_texture_options(args)
     if not src.is_dir():
         raise _UsageError(f"{src} is not a folder of photos")
-    people = find_people(src)
+    people = find_people(src, skipped)
     if not people:
-        raise _UsageError(f"no photos ({', '.join(IMAGE_EXTENSIONS)}) in {src} or its sub-folders")
+        other = f" ({len(skipped)} other file(s), e.g. {skipped[0][0]}: {skipped[0][1]})" if skipped else ""
+        raise _UsageError(f"no photos ({', '.join(photo_extensions())}) in {src} or its sub-folders{other}")
     reports = [out / "report.json", out / "report.csv"]
     planned = [p for person, _ in people for p in _outputs(out, person, formats, args.normal_map)] + reports
     existing = [str(p) for p in planned if p.exists()]
@@ -195,20 +219,6 @@ def _settings(args, formats: tuple[str, ...]) -> BatchSettings:
         texture=args.texture, texture_size=args.texture_size, texture_denoise=args.texture_denoise,
     )  # fmt: skip
     return BatchSettings(Path(args.output), formats, bool(args.overwrite), request)
-
-
-def _summary(args, rows: list[dict], seconds: float) -> dict:
-    return {
-        "input": str(Path(args.photos)),
-        "output": str(Path(args.output)),
-        "people": len(rows),
-        "succeeded": sum(r["status"] == "ok" for r in rows),
-        "partial": sum(r["status"] == "partial" for r in rows),
-        "failed": sum(r["status"] == "failed" for r in rows),
-        "seconds": seconds,
-        "settings": {k: v for k, v in vars(args).items() if k not in ("photos", "output")},
-        "results": rows,
-    }
 
 
 def _person(person: str, photos: list[Path], settings: BatchSettings) -> dict:
@@ -319,46 +329,6 @@ def _render_check(coll) -> dict:
         "passed": bool(result.passed),
         "seconds": round(result.seconds, 3),
     }
-
-
-def _write_reports(out: Path, summary: dict, rows: list[dict]) -> None:
-    tmp = out / ".report.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2))
-    os.replace(tmp, out / "report.json")
-    tmp = out / ".report.csv.tmp"
-    with open(tmp, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(
-            [
-                "person",
-                "status",
-                "photos",
-                "used_photos",
-                "errors",
-                "warnings",
-                *[f"{s} (s)" for s in STAGES],
-                "total (s)",
-                "check SSIM vs photo",
-                "check PSNR vs photo (dB)",
-            ]
-        )
-        for r in rows:
-            t = r["timings"]
-            w.writerow(
-                [
-                    r["person"],
-                    r["status"],
-                    len(r["photos"]),
-                    len(r["used_photos"]),
-                    " | ".join(r["errors"]),
-                    " | ".join(r["warnings"]),
-                    *[t.get(s, "") for s in STAGES],
-                    round(sum(t.values()), 4),
-                    r.get("check", {}).get("ssim_photo", ""),
-                    r.get("check", {}).get("psnr_photo", ""),
-                ]
-            )
-    os.replace(tmp, out / "report.csv")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -1,6 +1,7 @@
 """Where the add-on may write: never into its own folder (extensions are replaced on upgrade and may be
 read-only), but into Blender's per-extension user directory, or a temporary folder when LAP Face runs
-from a checkout rather than as an installed extension.  Also which files count as photos."""
+from a checkout rather than as an installed extension.  Also which files count as photos: lap_model's
+one list, asked for when needed (the add-on registers before lap_model is imported)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,21 @@ import tempfile
 import bpy
 
 PACKAGE = __package__
-IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")  # what counts as a photo
+
+
+def photo_extensions() -> tuple[str, ...]:
+    """Every photo extension lap_model reads (``.jpg`` ... ``.heic``), lower case with the dot."""
+    from lap_model.photo_files import PHOTO_EXTENSIONS
+
+    return PHOTO_EXTENSIONS
+
+
+def photo_problem(path) -> str | None:
+    """Why ``path`` is not a photo lap_model reads (judged by ``stat`` and its name, never opened: a
+    named pipe would block); None when it may be one."""
+    from lap_model.photo_files import file_problem
+
+    return file_problem(path)
 
 
 def user_dir(sub: str) -> str:

@@ -100,41 +100,26 @@ def _reconstruct_run(args) -> int:
     from pathlib import Path
 
     from .errors import LapError
-    from .export import asset_folder_names, existing_outputs, write_asset
-    from .reconstruct import load_model, prepare_photo, reconstruct_all
+    from .export import asset_folder_names, write_asset
+    from .reconstruct import load_model, reconstruct_all
 
     _check_options(args)
     output = Path(args.output)
     if output.exists() and not output.is_dir():
         raise LapError(f"{output}: exists and is not a folder")
     folders = [output / name for name in asset_folder_names(args.photos)]
-
-    failed: set[int] = set()
-    writable = []
-    for i, folder in enumerate(folders):
-        clashes = existing_outputs(folder)
-        if clashes and not args.overwrite:
-            _error(f"{clashes[0]}: already exists (use --overwrite to replace); skipping {args.photos[i]}")
-            failed.add(i)
-        else:
-            writable.append(i)
+    skipped: dict[int, str] = {}  # argument index -> why, each printed as it is found
+    unopened = _refuse_files(args, folders, skipped)
+    if len(skipped) == len(args.photos):
+        return _finish(args.photos, skipped)
 
     bar = ProgressBar(enabled=not args.quiet)
     bar(0.0, "loading the model")
     loaded = load_model(args.weights, device=args.device)
-
-    prepared, kept = [], []  # kept[j] = the argument index of prepared[j]
-    for i, photo in enumerate(args.photos):
-        try:
-            prepared.append(prepare_photo(photo, args.resolution, detect=not args.no_detect, index=i))
-            kept.append(i)
-        except LapError as exc:
-            _error(str(exc))
-            failed.add(i)
-    targets = [j for j, i in enumerate(kept) if i in writable]
+    prepared, kept = _prepare_photos(args, unopened, skipped)  # kept[j]: prepared[j]'s argument index
+    targets = [j for j, i in enumerate(kept) if i not in skipped]
     if not targets:
-        _error("no photo could be reconstructed")
-        return EXIT_SOME_FAILED
+        return _finish(args.photos, skipped)
 
     results = reconstruct_all(
         prepared, resolution=args.resolution, detect=not args.no_detect, refine_steps=args.refine_steps,
@@ -150,9 +135,62 @@ def _reconstruct_run(args) -> int:
             write_asset(rec, folders[i], overwrite=args.overwrite, face_width=args.face_width)
             print(f"{args.photos[i]} -> {folders[i]}/")
         except (LapError, OSError) as exc:
-            _error(str(exc))
-            failed.add(i)
-    return EXIT_OK if not failed else EXIT_SOME_FAILED
+            _skip(skipped, i, str(exc))
+    return _finish(args.photos, skipped)
+
+
+def _skip(skipped: dict[int, str], index: int, message: str) -> None:
+    skipped[index] = message
+    _error(message)
+
+
+def _refuse_files(args, folders, skipped: dict[int, str]) -> set[int]:
+    """Before the model is loaded, skip the photos whose outputs are in the way, and those that are not
+    a photo file (judged by ``stat`` and the name: a pipe is never opened).  Returns the latter."""
+    from .export import existing_outputs
+    from .photo_files import file_problem
+
+    unopened = set()
+    for i, (photo, folder) in enumerate(zip(args.photos, folders, strict=True)):
+        problem = file_problem(photo)
+        clashes = existing_outputs(folder)
+        if problem:
+            _skip(skipped, i, f"{photo}: {problem}")
+            unopened.add(i)
+        elif clashes and not args.overwrite:
+            _skip(skipped, i, f"{clashes[0]}: already exists (use --overwrite to replace); skipping {photo}")
+    return unopened
+
+
+def _prepare_photos(args, unopened: set[int], skipped: dict[int, str]):
+    """(prepared photos, their argument indices): every photo that loads and shows a face; those whose
+    outputs are in the way too (they still join the collection, as sources)."""
+    from .errors import LapError
+    from .reconstruct import prepare_photo
+
+    prepared, kept = [], []
+    for i, photo in enumerate(args.photos):
+        if i in unopened:
+            continue
+        try:
+            prepared.append(prepare_photo(photo, args.resolution, detect=not args.no_detect, index=i))
+            kept.append(i)
+        except LapError as exc:
+            if i not in skipped:  # one line per photo
+                _skip(skipped, i, str(exc))
+    return prepared, kept
+
+
+def _finish(photos: list[str], skipped: dict[int, str]) -> int:
+    """The closing summary: every skipped photo again, with its reason; the exit status."""
+    if not skipped:
+        return EXIT_OK
+    if len(skipped) == len(photos):
+        _error("no photo could be reconstructed")
+    print(f"skipped {len(skipped)} of {len(photos)} photo(s):", file=sys.stderr)
+    for i in sorted(skipped):
+        print(f"  {skipped[i]}", file=sys.stderr)
+    return EXIT_SOME_FAILED
 
 
 def _check_options(args) -> None:

@@ -188,14 +188,14 @@ def landmarks_in_crop(points: np.ndarray, crop_to_original: np.ndarray) -> np.nd
 
 def _landmark_face(image: np.ndarray, name: str, warnings: list[str]):
     """(box, landmarks in original pixels) of the largest MediaPipe face; NoFaceError when none."""
-    from .landmarker import find_landmarks
+    from .landmarker import MIN_FACE_PX, TILED_MAX_SIDE, find_landmarks
 
     faces = find_landmarks(image)
     if not faces:
         raise NoFaceError(
             name,
-            "no face found (the face should be at least ~40 pixels wide and not hidden; "
-            "or use --no-detect for an already-cropped face)",
+            f"no face found (a face must be at least {MIN_FACE_PX} px across and not hidden; a photo over "
+            f"{TILED_MAX_SIDE} px is searched at {TILED_MAX_SIDE} px; or use --no-detect for a face crop)",
         )
     if len(faces) > 1:
         warnings.append(f"{name}: {len(faces)} faces found; using the largest")

@@ -9,6 +9,13 @@ reported), and FaceMesh runs on a margin around each box.  FaceMesh's own detect
 chain, until a face is found: the photo as it is; framed by a replicated border (tight crops, which
 the detectors miss); rotated by +-30 and +-60 degrees (rolled heads; the landmarks are rotated
 back).  Big photos are processed at ``PROCESS_MAX_SIDE``.
+
+A face that is small in a big photo (a group or full-body shot: 90 px in 3000 x 2000) is too small
+once the photo is at 640 px.  When that first pass finds nothing in a photo bigger than 640 px, a
+second pass looks for faces of ``MIN_FACE_PX`` and more (in photos up to ``TILED_MAX_SIDE``): the
+detector runs on overlapping tiles of the photo at full resolution and at a few smaller levels of a
+pyramid, and FaceMesh on the full-resolution pixels around each candidate.  Ordinary photos never pay
+for it.
 """
 
 from __future__ import annotations
@@ -28,6 +35,14 @@ RETRY_ANGLES = (30.0, -30.0, 60.0, -60.0)
 DETECTION_MARGIN = 2.2  # FaceMesh runs on a square this many detector boxes wide
 MAX_FACES = 4
 NUM_LANDMARKS = 478
+MIN_FACE_PX = 60  # the second pass finds faces this wide (cheek to cheek, original pixels) and wider
+TILED_MAX_SIDE = 8000  # ... in photos up to this long side; bigger photos are searched at this size
+# The detector finds a face whose cheek-to-cheek width is 7 % of the tile it sees (54 px of 768);
+# neighbouring tiles share TILE_OVERLAP, so a face up to that size lies whole in one of them, and
+# each pyramid level is LEVEL_STEP smaller, so that the levels' face sizes meet.
+TILE, TILE_OVERLAP, LEVEL_STEP = 768, 256, 3
+LEVEL_MIN_SIDE = 900  # a level this small shows no face that the first pass's 640 px photo misses
+MAX_CANDIDATES = 3 * MAX_FACES  # FaceMesh confirms at most this many of the tiles' detections
 
 _lock = threading.Lock()  # one FaceMesh graph is not re-entrant
 
@@ -138,12 +153,22 @@ def _detections(pixels: np.ndarray) -> list[tuple[float, float, float]]:
     return sorted(out, key=lambda c: c[2], reverse=True)
 
 
+def _square_cut(pixels: np.ndarray, x0: int, y0: int, side: int) -> np.ndarray:
+    """``pixels[y0 : y0 + side, x0 : x0 + side]``, what lies outside the photo its replicated edge (only
+    the cut is copied: a big photo is never copied whole)."""
+    h, w = pixels.shape[:2]
+    xa, ya = min(max(x0, 0), w - 1), min(max(y0, 0), h - 1)
+    xb, yb = max(min(x0 + side, w), xa + 1), max(min(y0 + side, h), ya + 1)
+    inside = np.ascontiguousarray(pixels[ya:yb, xa:xb])
+    pads = (ya - y0, y0 + side - yb, xa - x0, x0 + side - xb)
+    return cv2.copyMakeBorder(inside, *pads, cv2.BORDER_REPLICATE) if any(pads) else inside
+
+
 def _mesh_in_box(pixels: np.ndarray, cx: float, cy: float, side: float) -> list[np.ndarray]:
     """FaceMesh on a square cut of ``DETECTION_MARGIN`` x the detector's box; the largest face in it."""
     half = int(side * DETECTION_MARGIN / 2)
     x0, y0 = int(cx) - half, int(cy) - half
-    grown = cv2.copyMakeBorder(pixels, 2 * half, 2 * half, 2 * half, 2 * half, cv2.BORDER_REPLICATE)
-    cut = np.ascontiguousarray(grown[y0 + 2 * half : y0 + 4 * half, x0 + 2 * half : x0 + 4 * half])
+    cut = _square_cut(pixels, x0, y0, 2 * half)
     faces = _run(cut) or _padded_run(cut)
     return _shifted(faces[:1], x0, y0)
 
@@ -156,10 +181,9 @@ def _detector_run(pixels: np.ndarray) -> list[np.ndarray]:
     return sorted(faces, key=_face_size, reverse=True)
 
 
-def find_landmarks(image: np.ndarray) -> list[np.ndarray]:
-    """Every face's (478, 3) landmarks in ``image``'s pixels ((H, W, 3) float [0, 1] or uint8), largest
-    first; [] when there is none."""
-    small, scale = _scaled(_to_uint8(image))
+def _first_pass(small: np.ndarray) -> list[np.ndarray]:
+    """The photo at ``PROCESS_MAX_SIDE``: the detector, then FaceMesh's own detector as it is, framed,
+    rotated."""
     faces = _detector_run(small)
     if not faces:
         faces = _run(small)
@@ -167,5 +191,95 @@ def find_landmarks(image: np.ndarray) -> list[np.ndarray]:
         faces = _padded_run(small)
     if not faces:
         faces = _padded_run(small, RETRY_ANGLES)
+    return faces
+
+
+def _tile_origins(length: int) -> list[int]:
+    """Where the tiles along one side of ``length`` pixels start: ``TILE`` wide, sharing ``TILE_OVERLAP``."""
+    if length <= TILE:
+        return [0]
+    count = -(-(length - TILE) // (TILE - TILE_OVERLAP)) + 1
+    return [round(v) for v in np.linspace(0, length - TILE, count)]
+
+
+def _pyramid(pixels: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """(level, its pixel size in ``pixels``' pixels): ``pixels`` itself, then each ``LEVEL_STEP`` smaller
+    while the first pass's photo does not already show the faces a level would (up to ~900 px)."""
+    levels, level, factor = [(pixels, 1.0)], pixels, 1.0
+    while True:
+        h, w = level.shape[:2]
+        size = (max(1, round(w / LEVEL_STEP)), max(1, round(h / LEVEL_STEP)))
+        if max(size) <= LEVEL_MIN_SIDE:
+            return levels
+        factor *= w / size[0]
+        level = cv2.resize(level, size, interpolation=cv2.INTER_AREA)
+        levels.append((level, factor))
+
+
+def _level_detections(level: np.ndarray, factor: float) -> list[tuple[float, float, float]]:
+    """(centre x, centre y, side), in the full photo's pixels, of what the detector finds in the tiles
+    of one pyramid level."""
+    found = []
+    h, w = level.shape[:2]
+    for y0 in _tile_origins(h):
+        for x0 in _tile_origins(w):
+            tile = np.ascontiguousarray(level[y0 : y0 + TILE, x0 : x0 + TILE])
+            for cx, cy, side in _detections(tile):
+                found.append(((x0 + cx) * factor, (y0 + cy) * factor, side * factor))
+    return found
+
+
+def _distinct(boxes: list[tuple[float, float, float]]) -> list[tuple[float, float, float]]:
+    """The largest of each group of boxes on one face (neighbouring tiles and levels see it twice)."""
+    kept: list[tuple[float, float, float]] = []
+    for box in sorted(boxes, key=lambda b: b[2], reverse=True):
+        if all(np.hypot(box[0] - k[0], box[1] - k[1]) > 0.5 * k[2] for k in kept):
+            kept.append(box)
+    return kept
+
+
+def _confirmed(pixels: np.ndarray, boxes: list[tuple[float, float, float]]) -> list[np.ndarray]:
+    """The landmarks FaceMesh finds around the largest ``MAX_CANDIDATES`` boxes, at ``pixels``'
+    resolution (up to ``MAX_FACES``, one a face), largest first."""
+    faces = []
+    for cx, cy, side in _distinct(boxes)[:MAX_CANDIDATES]:
+        centres = [f[:468, :2].mean(axis=0) for f in faces]
+        for face in _mesh_in_box(pixels, cx, cy, side):  # one candidate's face may be another's
+            if all(np.linalg.norm(face[:468, :2].mean(axis=0) - c) > side / 2 for c in centres):
+                faces.append(face)
+        if len(faces) >= MAX_FACES:
+            break
+    return sorted(faces, key=_face_size, reverse=True)
+
+
+def _tiled_run(pixels: np.ndarray) -> list[np.ndarray]:
+    """The second pass: the pyramid's levels coarsest first (the fewest tiles, the biggest faces) until
+    one holds a face that FaceMesh confirms."""
+    for level, factor in reversed(_pyramid(pixels)):
+        faces = _confirmed(pixels, _level_detections(level, factor))
+        if faces:
+            return faces
+    return []
+
+
+def _limited(pixels: np.ndarray, max_side: int) -> tuple[np.ndarray, float]:
+    """``pixels`` no longer than ``max_side`` (downscaled when it is), and the scale applied."""
+    h, w = pixels.shape[:2]
+    if max(h, w) <= max_side:
+        return pixels, 1.0
+    size = (max(1, round(w * max_side / max(h, w))), max(1, round(h * max_side / max(h, w))))
+    return cv2.resize(pixels, size, interpolation=cv2.INTER_AREA), size[0] / w
+
+
+def find_landmarks(image: np.ndarray, small_faces: bool = True) -> list[np.ndarray]:
+    """Every face's (478, 3) landmarks in ``image``'s pixels ((H, W, 3) float [0, 1] or uint8), largest
+    first; [] when there is none.  ``small_faces=False`` leaves out the second pass (the tiles), which
+    runs only when the first finds nothing in a photo bigger than ``PROCESS_MAX_SIDE``."""
+    pixels = _to_uint8(image)
+    small, scale = _scaled(pixels)
+    faces = _first_pass(small)
+    if not faces and small_faces and scale < 1:
+        big, scale = _limited(pixels, TILED_MAX_SIDE)
+        faces = _tiled_run(big)
     # back to the photo's pixels: undo the scaling (pixel centres aligned)
     return [np.concatenate([(f[:, :2] + 0.5) / scale - 0.5, f[:, 2:] / scale], axis=1) for f in faces]

@@ -3,7 +3,12 @@
 Everything a camera or an editor may hand us is brought to one form here, so the detector and the
 model never see a mode, a bit depth or an orientation flag:
 
-* EXIF orientation is applied (phones store portraits sideways and set a flag).
+* Only regular files with a photo's extension (:mod:`lap_model.photo_files`) are opened: a named pipe,
+  a socket or a device is refused by its ``stat``, before an ``open`` that could block or never end.
+* HEIC/HEIF (iPhones' format) is read through pillow-heif, AVIF by Pillow itself.
+* EXIF orientation is applied (phones store portraits sideways and set a flag).  In HEIC the
+  rotation is the container's own (``irot``/``imir``), which libheif applies; pillow-heif then resets
+  the EXIF flag, so that the turn is never made twice.
 * Greyscale, palette, CMYK, YCbCr and 16-bit images are converted to 8/16-bit RGB, then to float.
 * Transparent pixels are composited on mid-grey (``BACKGROUND``): a neutral value biases neither the
   albedo nor the light estimate, which white or black would.
@@ -11,6 +16,7 @@ model never see a mode, a bit depth or an orientation flag:
 
 from __future__ import annotations
 
+import os
 import warnings
 from pathlib import Path
 
@@ -18,6 +24,19 @@ import numpy as np
 from PIL import Image, ImageOps, UnidentifiedImageError
 
 from .errors import PhotoError
+from .photo_files import HEIF_EXTENSIONS, file_problem, mode_problem
+
+
+def _register_heif() -> bool:
+    try:
+        from pillow_heif import register_heif_opener
+    except ImportError:  # a partial install: HEIC photos get a message naming the missing package
+        return False
+    register_heif_opener()
+    return True
+
+
+HEIF_READABLE = _register_heif()
 
 MIN_SIDE = 32  # below this a face cannot be found, let alone reconstructed
 MAX_PIXELS = 100_000_000  # 100 MP: larger is a decompression bomb or a scan, not a portrait
@@ -41,13 +60,17 @@ def load_photo(source, name: str | None = None) -> np.ndarray:
 
 
 def _load_file(path: Path) -> np.ndarray:
-    _check_file_is_readable(path)
+    problem = file_problem(path)
+    if problem:
+        raise PhotoError(path, problem)
+    if path.suffix.lower() in HEIF_EXTENSIONS and not HEIF_READABLE:
+        raise PhotoError(path, "reading HEIC needs the pillow-heif package (pip install pillow-heif)")
     try:
         # PIL warns above 89 MP and raises above 179 MP; our own limit (checked on the header,
         # before any pixel is decoded) is the one that speaks to the user.
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _open_regular(path) as stream:
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
-            with Image.open(path) as img:
+            with Image.open(stream) as img:
                 _check_size(path, img.size)
                 img.load()
                 img = _apply_exif_orientation(img)
@@ -63,19 +86,18 @@ def _load_file(path: Path) -> np.ndarray:
     return rgb
 
 
-def _check_file_is_readable(path: Path) -> None:
-    if not path.exists():
-        raise PhotoError(path, "file not found")
-    if path.is_dir():
-        raise PhotoError(path, "is a folder, not a photo")
+def _open_regular(path: Path):
+    """``path`` opened for reading, without blocking, and checked again on the open file (it may have
+    been swapped for a pipe since the ``stat``); PhotoError when it cannot be read."""
     try:
-        size = path.stat().st_size
-        with open(path, "rb"):
-            pass
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except OSError as exc:
         raise PhotoError(path, f"cannot be read ({exc.strerror or exc})") from None
-    if size == 0:
-        raise PhotoError(path, "the file is empty (0 bytes)")
+    problem = mode_problem(os.fstat(fd).st_mode)
+    if problem:
+        os.close(fd)
+        raise PhotoError(path, problem)
+    return os.fdopen(fd, "rb")
 
 
 def _check_size(name, size: tuple[int, int]) -> None:

@@ -7,7 +7,7 @@ import os
 import bpy
 from bpy.props import BoolProperty, CollectionProperty, StringProperty
 
-from ..paths import IMAGE_EXTENSIONS
+from ..paths import photo_extensions, photo_problem
 
 
 class LAP_OT_add_photos(bpy.types.Operator):
@@ -20,10 +20,12 @@ class LAP_OT_add_photos(bpy.types.Operator):
     files: CollectionProperty(type=bpy.types.OperatorFileListElement, options={"HIDDEN", "SKIP_SAVE"})
     directory: StringProperty(subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"})
     filepath: StringProperty(subtype="FILE_PATH", options={"HIDDEN", "SKIP_SAVE"})
-    filter_image: BoolProperty(default=True, options={"HIDDEN", "SKIP_SAVE"})
+    # The browser shows what lap_model reads (Blender's own image filter knows no HEIC)
+    filter_glob: StringProperty(default="", options={"HIDDEN", "SKIP_SAVE"})
     filter_folder: BoolProperty(default=True, options={"HIDDEN", "SKIP_SAVE"})
 
     def invoke(self, context, event):
+        self.filter_glob = ";".join(f"*{ext}" for ext in photo_extensions())
         context.window_manager.fileselect_add(self)
         return {"RUNNING_MODAL"}
 
@@ -46,10 +48,9 @@ class LAP_OT_add_photos(bpy.types.Operator):
         for path in chosen:
             path = os.path.abspath(bpy.path.abspath(path))
             name = os.path.basename(path)
-            if not os.path.isfile(path):
-                skipped.append(f"{name} (not a file)")
-            elif not name.lower().endswith(IMAGE_EXTENSIONS):
-                skipped.append(f"{name} (not a photo: use {', '.join(IMAGE_EXTENSIONS)})")
+            problem = photo_problem(path)
+            if problem:
+                skipped.append(f"{name} ({problem})")
             elif os.path.normcase(path) in known:
                 skipped.append(f"{name} (already in the list)")
             else:

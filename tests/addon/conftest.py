@@ -20,7 +20,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
-for p in (str(ROOT), str(HERE)):
+# tests/model holds the corpus of odd photo files (bad_inputs), which the batch tests share
+for p in (str(ROOT), str(HERE), str(HERE.parent / "model")):
     if p not in sys.path:
         sys.path.insert(0, p)
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from bad_inputs.corpus import SPECIAL_FILES, exif_rotated_avif, exif_rotated_heic, make_special_files
 from skimage import data
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -92,6 +93,40 @@ def test_batch_goes_on_past_bad_photos(photo_folder, tmp_path, weights_path):
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
 
 
+def test_batch_reads_heic_and_avif_and_lists_every_skipped_file(tmp_path, weights_path):
+    """A FIFO, a socket, /dev/zero and a link loop beside a good photo, other formats, a hidden file:
+    each is listed with why (a FIFO once blocked the batch), and the photos, HEIC and AVIF, are made."""
+    src = tmp_path / "photos"
+    special = make_special_files(src / "anna")
+    cv2.imwrite(str(src / "anna" / "a1.png"), np.ascontiguousarray(data.astronaut()[..., ::-1]))
+    for name in ("anim.gif", "drawing.svg", "scan.pdf", "notes.txt", ".DS_Store"):
+        (src / "anna" / name).write_bytes(b"not a photo")
+    exif_rotated_heic(src / "iphone.heic")
+    exif_rotated_avif(src / "phone.avif")
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "lap_blender_addon.batch", str(src), str(out), "--resolution", "64",
+           "--texture-size", "64", "--formats", "glb"]  # fmt: skip
+    if weights_path:
+        cmd += ["--weights", weights_path]
+    run = subprocess.run(cmd, cwd=ROOT, env=_env(tmp_path), capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr  # skipped files are no photos: listed, not failed
+
+    report = json.loads((out / "report.json").read_text())
+    statuses = {r["person"]: r["status"] for r in report["results"]}
+    assert statuses == {"anna": "ok", "iphone": "ok", "phone": "ok"}
+    for person in ("anna", "iphone", "phone"):
+        assert (out / person / f"{person}.glb").stat().st_size > 10_000
+    reasons = {Path(s["file"]).name: s["reason"] for s in report["skipped"]}
+    formats = {name: "not a photo format" for name in ("anim.gif", "drawing.svg", "scan.pdf", "notes.txt")}
+    expected = {**SPECIAL_FILES, **formats, ".DS_Store": "hidden"}
+    assert set(reasons) == set(expected)
+    for name, phrase in expected.items():
+        assert phrase in reasons[name], (name, reasons[name])
+        assert f"[lap batch] skipped {src / 'anna' / name}: " in run.stdout
+    assert str(special["fifo.jpg"]) not in " ".join(report["results"][0]["photos"])
+    assert f"{len(expected)} file(s) skipped" in run.stdout
+
+
 def test_batch_usage_errors(tmp_path):
     from lap_blender_addon import batch
 
@@ -110,9 +145,19 @@ def test_find_people(tmp_path):
     (tmp_path / "empty").mkdir()
     (tmp_path / "carol.jpg").write_bytes(b"x")
     (tmp_path / "bob.png").write_bytes(b"x")  # a loose photo whose name clashes with a folder
-    people = find_people(tmp_path)
+    (tmp_path / "dave.heic").write_bytes(b"x")
+    (tmp_path / "erin.AVIF").write_bytes(b"x")
+    (tmp_path / "frank.gif").write_bytes(b"x")
+    skipped = []
+    people = find_people(tmp_path, skipped)
     assert [(n, [p.name for p in ps]) for n, ps in people] == [
         ("bob", ["b1.png", "b2.jpg"]),
         ("bob_", ["bob.png"]),
         ("carol", ["carol.jpg"]),
+        ("dave", ["dave.heic"]),
+        ("erin", ["erin.AVIF"]),
+    ]
+    assert [(p.name, r.split(" (")[0]) for p, r in skipped] == [
+        ("notes.txt", "not a photo format LAP Face reads"),
+        ("frank.gif", "not a photo format LAP Face reads"),
     ]

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from bad_inputs.corpus import CASES, make_corpus
+from bad_inputs.corpus import CASES, SPECIAL_FILES, make_corpus, make_special_files
 from PIL import Image
 
 from lap_model.cli import main, reconstruct_main
@@ -125,6 +125,28 @@ def test_bad_inputs_get_one_line_each_and_the_rest_is_written(weights, corpus, t
             assert any(str(corpus[name]) in e and phrase in e for e in errors), name
     assert len(errors) == sum(p is not None for p in CASES.values())
     assert "Traceback" not in captured.err
+    # the closing summary lists every skipped photo again, with its reason
+    summary = captured.err.split(f"skipped {len(errors)} of {len(CASES)} photo(s):\n")[1].splitlines()
+    assert sorted(summary) == sorted(f"  {e.removeprefix('error: ')}" for e in errors)
+
+
+def test_special_files_are_refused_before_the_model_loads(weights, astronaut_file, tmp_path):
+    """A FIFO, a socket, /dev/zero and a symbolic link loop beside a good photo: a FIFO once blocked
+    lap-reconstruct forever; each is refused by its stat before anything is loaded."""
+    special = make_special_files(tmp_path / "special")
+    env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
+    command = [sys.executable, "-m", "lap_model.cli", "reconstruct", str(astronaut_file),
+               *map(str, special.values()), "--output", str(tmp_path / "out"), "--weights", weights,
+               "--resolution", "64"]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode == 1
+    for name, phrase in SPECIAL_FILES.items():
+        line = next(x for x in done.stderr.splitlines() if x.startswith(f"error: {special[name]}: "))
+        assert phrase in line, line
+        assert done.stderr.index(line) < done.stderr.index("loading the model")
+    assert "skipped 4 of 5 photo(s):" in done.stderr and "Traceback" not in done.stderr
+    assert (tmp_path / "out" / "astronaut" / "mesh.obj").is_file()
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["astronaut"]
 
 
 def test_existing_files_are_never_overwritten_silently(weights, astronaut_file, tmp_path, capsys):

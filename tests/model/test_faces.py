@@ -75,7 +75,7 @@ def test_several_faces_take_the_largest_with_a_warning(astronaut, hopper_path):
 
 def test_no_face_names_the_file():
     ramp = np.tile(np.linspace(0, 1, 300, dtype=np.float32), (300, 1))
-    with pytest.raises(NoFaceError, match=r"^wall\.png: no face found"):
+    with pytest.raises(NoFaceError, match=r"^wall\.png: no face found \(a face must be at least 60 px"):
         detect_and_crop(np.dstack([ramp] * 3), 64, path="wall.png")
 
 

@@ -4,6 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
+from lap_model.data.pasted import paste_face
 from lap_model.data.synthetic import SyntheticFaces
 from lap_model.landmarker import find_landmarks, mediapipe_available
 from lap_model.photos import load_photo
@@ -83,3 +84,29 @@ def test_a_wall_has_no_landmarks_and_two_faces_come_largest_first(samples):
     canvas[:, :512], canvas[: small.shape[0], 512:] = astronaut, small
     faces = find_landmarks(canvas)
     assert len(faces) == 2 and faces[0][:468, 0].mean() < 512 < faces[1][:468, 0].mean()
+
+
+@pytest.fixture(scope="module")
+def astronaut_face(samples):
+    photo = (samples[SAMPLES[0]] * 255 + 0.5).astype(np.uint8)
+    return photo, find_landmarks(photo)[0]
+
+
+@pytest.mark.parametrize("size, width", [((4000, 3000), 213), ((3000, 2000), 90), ((6000, 4000), 60)])
+def test_small_faces_in_big_photos_are_found_on_the_face(astronaut_face, size, width):
+    """A real face pasted this wide (cheek to cheek) into a big photo, as in a group or full-body shot:
+    its landmarks are found where the face is."""
+    pasted = paste_face(*astronaut_face, size, width)
+    faces = find_landmarks(pasted.image)
+    assert len(faces) == 1, f"{width} px face in {size}: found {len(faces)}"
+    error = np.linalg.norm(faces[0][:468, :2] - pasted.landmarks[:468, :2], axis=1)
+    assert np.median(error) < 0.05 * width and np.percentile(error, 95) < 0.15 * width
+    found_width = np.linalg.norm(faces[0][454, :2] - faces[0][234, :2])
+    assert abs(found_width - width) < 0.1 * width
+
+
+def test_the_second_pass_is_what_finds_a_small_face(astronaut_face):
+    pasted = paste_face(*astronaut_face, (3000, 2000), 90, centre=(2400, 1500), seed=1)
+    assert find_landmarks(pasted.image, small_faces=False) == []  # the 640 px photo shows 19 px of face
+    (face,) = find_landmarks(pasted.image)
+    assert np.median(np.linalg.norm(face[:468, :2] - pasted.landmarks[:468, :2], axis=1)) < 4.5

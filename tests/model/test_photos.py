@@ -2,15 +2,28 @@
 
 import numpy as np
 import pytest
-from bad_inputs.corpus import CASES, NEEDS_DETECTION, astronaut, make_corpus
+from bad_inputs.corpus import (
+    CASES,
+    NEEDS_DETECTION,
+    SPECIAL_FILES,
+    astronaut,
+    make_corpus,
+    make_special_files,
+)
 
 from lap_model.errors import PhotoError
+from lap_model.photo_files import PHOTO_EXTENSIONS
 from lap_model.photos import BACKGROUND, load_photo
 
 
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory):
     return make_corpus(tmp_path_factory.mktemp("bad_inputs"))
+
+
+@pytest.fixture(scope="module")
+def special(tmp_path_factory):
+    return make_special_files(tmp_path_factory.mktemp("special"))
 
 
 def _assert_rgb_unit(image, shape):
@@ -47,11 +60,49 @@ def test_converted_modes_keep_the_picture(corpus):
     assert np.allclose(rgba[:64, :64], BACKGROUND) and np.allclose(rgba[100:, 100:], reference[100:, 100:])
 
 
-def test_exif_orientation_is_applied(corpus):
+@pytest.mark.parametrize("name", ["exif_rotated.jpg", "exif_rotated.heic", "exif_rotated.avif"])
+def test_exif_orientation_is_applied(corpus, name):
     upright = astronaut().astype(np.float32) / 255
-    loaded = load_photo(corpus["exif_rotated.jpg"])
+    loaded = load_photo(corpus[name])
     assert loaded.shape == upright.shape
-    assert np.abs(loaded - upright).mean() < 0.02  # only JPEG loss; a wrong turn differs by ~0.2
+    assert np.abs(loaded - upright).mean() < 0.02  # only the codec's loss; a wrong turn differs by ~0.2
+
+
+def test_the_heic_turn_is_the_containers_and_is_made_once(tmp_path):
+    """An iPhone HEIC says its turn twice (the container's irot and the EXIF flag): it is turned once,
+    as irot says (here irot and EXIF disagree on purpose, and irot wins)."""
+    import io
+
+    from bad_inputs.heif import add_rotation
+    from PIL import Image
+
+    stored = np.ascontiguousarray(astronaut()[:, :400])  # not square: a wrong turn changes the shape
+    exif = Image.Exif()
+    exif[0x0112] = 6
+    buffer = io.BytesIO()
+    Image.fromarray(stored).save(buffer, format="HEIF", quality=95, exif=exif)
+    for quarter_turns in (1, 3):
+        path = tmp_path / f"turn{quarter_turns}.heic"
+        path.write_bytes(add_rotation(buffer.getvalue(), quarter_turns))
+        expected = np.rot90(stored, quarter_turns).astype(np.float32) / 255  # anticlockwise
+        loaded = load_photo(path)
+        assert loaded.shape == expected.shape and np.abs(loaded - expected).mean() < 0.02
+
+
+@pytest.mark.parametrize("name, phrase", sorted(SPECIAL_FILES.items()))
+def test_special_files_are_refused_without_being_opened(special, name, phrase):
+    with pytest.raises(PhotoError) as info:
+        load_photo(special[name])  # a FIFO that were opened would block here
+    assert str(info.value).startswith(f"{special[name]}: ") and phrase in str(info.value)
+
+
+def test_the_photo_formats_are_one_list():
+    from PIL import Image
+
+    Image.init()
+    readable = {ext for ext, fmt in Image.registered_extensions().items() if fmt in Image.OPEN}
+    assert set(PHOTO_EXTENSIONS) <= readable  # the list promises nothing Pillow cannot open here
+    assert {".heic", ".avif", ".jpg", ".png"} <= set(PHOTO_EXTENSIONS) and ".gif" not in PHOTO_EXTENSIONS
 
 
 def test_arrays_of_each_dtype():

@@ -7,6 +7,9 @@ error whose message contains the given words, or ``None``: loaded (and, with a f
 
 from __future__ import annotations
 
+import io
+import os
+import socket
 import struct
 import zlib
 from pathlib import Path
@@ -14,6 +17,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 from skimage import data
+
+from .heif import add_rotation
 
 # file name -> None (must load) or a phrase the one-line error must contain
 CASES: dict[str, str | None] = {
@@ -32,6 +37,18 @@ CASES: dict[str, str | None] = {
     "rgba.png": None,
     "greyscale.jpg": None,
     "exif_rotated.jpg": None,
+    "exif_rotated.heic": None,
+    "exif_rotated.avif": None,
+    "anim.gif": "not a photo format",
+    "drawing.svg": "not a photo format",
+    "scan.pdf": "not a photo format",
+}
+# Not regular files: each must be refused by its stat, never opened (a pipe's open blocks forever)
+SPECIAL_FILES: dict[str, str] = {
+    "fifo.jpg": "is a named pipe",
+    "socket.png": "is a socket",
+    "zero.jpg": "is a device",  # a link to /dev/zero, which never ends
+    "loop.jpg": "symbolic link that loops",
 }
 NEEDS_DETECTION = {"faceless.png"}  # loads fine, but has no face
 
@@ -65,6 +82,46 @@ def exif_rotated_jpeg(path: Path) -> None:
     stored.save(path, quality=95, exif=exif)
 
 
+def _sideways_with_exif() -> tuple[Image.Image, Image.Exif]:
+    stored = Image.fromarray(astronaut()).transpose(Image.Transpose.ROTATE_90)
+    exif = Image.Exif()
+    exif[0x0112] = 6  # "rotate 90 CW to view"
+    return stored, exif
+
+
+def exif_rotated_heic(path: Path) -> None:
+    """The astronaut as an iPhone stores a portrait: pixels sideways, EXIF Orientation=6, and the
+    container's ``irot`` (three quarter turns anticlockwise) that says the same."""
+    stored, exif = _sideways_with_exif()
+    buffer = io.BytesIO()
+    stored.save(buffer, format="HEIF", quality=95, exif=exif)
+    path.write_bytes(add_rotation(buffer.getvalue(), 3))
+
+
+def exif_rotated_avif(path: Path) -> None:
+    """The astronaut stored sideways as AVIF with EXIF Orientation=6 (Pillow's own AVIF writer)."""
+    stored, exif = _sideways_with_exif()
+    stored.save(path, format="AVIF", quality=95, exif=exif)
+
+
+def make_special_files(folder: Path) -> dict[str, Path]:
+    """Write every case of ``SPECIAL_FILES`` into ``folder``: a FIFO, a Unix socket, a link to /dev/zero
+    and a symbolic link to itself; return name -> path."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    os.mkfifo(folder / "fifo.jpg")
+    here = os.getcwd()
+    os.chdir(folder)  # a socket's path must be short: bind it by its bare name
+    try:
+        with socket.socket(socket.AF_UNIX) as sock:
+            sock.bind("socket.png")
+    finally:
+        os.chdir(here)
+    os.symlink("/dev/zero", folder / "zero.jpg")
+    os.symlink("loop.jpg", folder / "loop.jpg")
+    return {name: folder / name for name in SPECIAL_FILES}
+
+
 def make_corpus(folder: Path) -> dict[str, Path]:
     """Write every case of ``CASES`` into ``folder``; return name -> path (missing.jpg is not created)."""
     folder = Path(folder)
@@ -92,5 +149,10 @@ def make_corpus(folder: Path) -> dict[str, Path]:
     Image.fromarray(rgba).save(folder / "rgba.png")
     image.convert("L").save(folder / "greyscale.jpg", quality=92)
     exif_rotated_jpeg(folder / "exif_rotated.jpg")
+    exif_rotated_heic(folder / "exif_rotated.heic")
+    exif_rotated_avif(folder / "exif_rotated.avif")
+    image.save(folder / "anim.gif")  # a real GIF with a face: refused for its format, not its pixels
+    (folder / "drawing.svg").write_text('<svg xmlns="http://www.w3.org/2000/svg" width="8" height="8"/>\n')
+    image.save(folder / "scan.pdf")
     (folder / "whole.jpg").unlink()
     return {name: folder / name for name in CASES}
