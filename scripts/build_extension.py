@@ -17,7 +17,7 @@ The package (see docs/blender.md):
   a checkout (``lap_model`` uses absolute imports of itself, so it cannot be vendored as a sub-package);
 * with ``--bundle all`` (default) the dependency wheels for each platform: torch (CPU build, from the
   PyTorch CPU index), its pure-Python requirements, opencv-python-headless < 4.12 (the last built
-  against numpy 1.x), pillow, safetensors.
+  against numpy 1.x), pillow, pillow-heif (HEIC photos), safetensors.
   numpy is not bundled: Blender ships it (numpy 1.26 in Blender 4.2 to 5.0).  Wheels are for CPython
   3.11, Blender 4.2 to 5.0; the manifest then says blender_version_max = "5.1.0".
 
@@ -66,7 +66,9 @@ TORCH_REQUIREMENTS = (
 # requirements (opencv-contrib, jax, ...) are not what it imports: like everything here it is fetched
 # with --no-deps, beside the few packages it really imports.
 MEDIAPIPE_REQUIREMENTS = ("mediapipe==0.10.21", "protobuf>=4.25.3,<5", "absl-py", "flatbuffers", "attrs")
-OTHER_REQUIREMENTS = ("opencv-python-headless>=4.8,<4.12", "pillow", "safetensors", *MEDIAPIPE_REQUIREMENTS)
+OTHER_REQUIREMENTS = (
+    "opencv-python-headless>=4.8,<4.12", "pillow", "pillow-heif", "safetensors", *MEDIAPIPE_REQUIREMENTS,
+)  # fmt: skip
 REQUIRED_DISTS = ("torch", *[re.split(r"[<>=]", r)[0] for r in TORCH_REQUIREMENTS + OTHER_REQUIREMENTS])
 
 # Blender platform -> pip --platform tags (newest first is not needed: pip tries them all).
@@ -135,6 +137,7 @@ def build_model_wheel(out_dir: Path) -> Path:
         "License: GPL-3.0-or-later\nRequires-Python: >=3.11\n"
         f"Requires-Dist: torch=={TORCH_VERSION}\nRequires-Dist: numpy<2,>=1.26\n"
         "Requires-Dist: opencv-python-headless<5,>=4.8\nRequires-Dist: pillow>=10\n"
+        "Requires-Dist: pillow-heif>=1\n"
         "Requires-Dist: safetensors>=0.4\nRequires-Dist: tqdm>=4.66\n"
         "Requires-Dist: protobuf<5,>=4.25.3\nRequires-Dist: absl-py\nRequires-Dist: flatbuffers\n"
         "Requires-Dist: attrs\n"

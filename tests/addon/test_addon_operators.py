@@ -183,6 +183,28 @@ def test_photo_list_operators(addon, astronaut_png, tmp_path):
     assert bpy.ops.lap.remove_photo.poll() is False
 
 
+def test_add_photos_takes_heic_and_avif_and_skips_what_is_not_a_photo(addon, tmp_path, capfd):
+    """The panel's list takes lap_model's formats (one list) and judges files by stat: a FIFO, a socket,
+    /dev/zero and a link loop are skipped with why, never opened (a FIFO's open would hang Blender)."""
+    from bad_inputs.corpus import SPECIAL_FILES, exif_rotated_avif, exif_rotated_heic, make_special_files
+
+    from lap_blender_addon.paths import photo_extensions
+    from lap_model.photo_files import PHOTO_EXTENSIONS
+
+    assert photo_extensions() == PHOTO_EXTENSIONS and {".heic", ".avif"} <= set(PHOTO_EXTENSIONS)
+    make_special_files(tmp_path)
+    exif_rotated_heic(tmp_path / "iphone.heic")
+    exif_rotated_avif(tmp_path / "phone.avif")
+    (tmp_path / "anim.gif").write_bytes(b"GIF89a")
+    names = ["iphone.heic", "phone.avif", "anim.gif", *SPECIAL_FILES]
+    assert bpy.ops.lap.add_photos(directory=str(tmp_path), files=[{"name": n} for n in names]) == {"FINISHED"}
+    assert [p.name for p in bpy.context.scene.lap.photos] == ["iphone.heic", "phone.avif"]
+    report = capfd.readouterr()
+    shown = report.out + report.err
+    for name, phrase in {**SPECIAL_FILES, "anim.gif": "not a photo format"}.items():
+        assert f"{name} (" in shown and phrase in shown.split(f"{name} (")[1].split(")")[0], name
+
+
 def test_device_that_is_missing_is_reported(prefs, astronaut_png):
     import torch
 
