@@ -90,7 +90,7 @@ def _open_regular(path: Path):
     """``path`` opened for reading, without blocking, and checked again on the open file (it may have
     been swapped for a pipe since the ``stat``); PhotoError when it cannot be read."""
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
     except OSError as exc:
         raise PhotoError(path, f"cannot be read ({exc.strerror or exc})") from None
     problem = mode_problem(os.fstat(fd).st_mode)

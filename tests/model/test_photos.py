@@ -96,6 +96,14 @@ def test_special_files_are_refused_without_being_opened(special, name, phrase):
     assert str(info.value).startswith(f"{special[name]}: ") and phrase in str(info.value)
 
 
+def test_a_pipe_swapped_in_after_the_stat_is_still_not_read(special, monkeypatch):
+    import lap_model.photos as photos
+
+    monkeypatch.setattr(photos, "file_problem", lambda path: None)  # as if it were a photo at stat time
+    with pytest.raises(PhotoError, match="is a named pipe"):
+        load_photo(special["fifo.jpg"])  # opened without blocking, then refused by fstat
+
+
 def test_the_photo_formats_are_one_list():
     from PIL import Image
 
