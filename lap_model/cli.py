@@ -99,6 +99,9 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
 def _reconstruct_run(args) -> int:
     from pathlib import Path
 
+    skipped: dict[int, str] = {}  # argument index -> why, each printed as it is found
+    unopened = _refuse_non_photos(args.photos, skipped)  # first, before PyTorch is imported (seconds)
+
     from .errors import LapError
     from .export import asset_folder_names, write_asset
     from .reconstruct import load_model, reconstruct_all
@@ -108,8 +111,7 @@ def _reconstruct_run(args) -> int:
     if output.exists() and not output.is_dir():
         raise LapError(f"{output}: exists and is not a folder")
     folders = [output / name for name in asset_folder_names(args.photos)]
-    skipped: dict[int, str] = {}  # argument index -> why, each printed as it is found
-    unopened = _refuse_files(args, folders, skipped)
+    _refuse_clashes(args, folders, unopened, skipped)
     if len(skipped) == len(args.photos):
         return _finish(args.photos, skipped)
 
@@ -144,22 +146,26 @@ def _skip(skipped: dict[int, str], index: int, message: str) -> None:
     _error(message)
 
 
-def _refuse_files(args, folders, skipped: dict[int, str]) -> set[int]:
-    """Before the model is loaded, skip the photos whose outputs are in the way, and those that are not
-    a photo file (judged by ``stat`` and the name: a pipe is never opened).  Returns the latter."""
-    from .export import existing_outputs
+def _refuse_non_photos(photos: list[str], skipped: dict[int, str]) -> set[int]:
+    """Skip what is not a photo file, judged by ``stat`` and the name (a pipe is never opened, nothing
+    heavy is imported); returns their indices."""
     from .photo_files import file_problem
 
-    unopened = set()
-    for i, (photo, folder) in enumerate(zip(args.photos, folders, strict=True)):
+    for i, photo in enumerate(photos):
         problem = file_problem(photo)
-        clashes = existing_outputs(folder)
         if problem:
             _skip(skipped, i, f"{photo}: {problem}")
-            unopened.add(i)
-        elif clashes and not args.overwrite:
+    return set(skipped)
+
+
+def _refuse_clashes(args, folders, unopened: set[int], skipped: dict[int, str]) -> None:
+    """Skip, as targets, the photos whose outputs are in the way (without --overwrite)."""
+    from .export import existing_outputs
+
+    for i, (photo, folder) in enumerate(zip(args.photos, folders, strict=True)):
+        clashes = existing_outputs(folder)
+        if i not in unopened and clashes and not args.overwrite:
             _skip(skipped, i, f"{clashes[0]}: already exists (use --overwrite to replace); skipping {photo}")
-    return unopened
 
 
 def _prepare_photos(args, unopened: set[int], skipped: dict[int, str]):
