@@ -140,10 +140,9 @@ def test_special_files_are_refused_before_the_model_loads(weights, astronaut_fil
                "--resolution", "64"]  # fmt: skip
     done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=120)
     assert done.returncode == 1
-    for name, phrase in SPECIAL_FILES.items():
-        line = next(x for x in done.stderr.splitlines() if x.startswith(f"error: {special[name]}: "))
-        assert phrase in line, line
-        assert done.stderr.index(line) < done.stderr.index("loading the model")
+    first = done.stderr.splitlines()[: len(special)]  # refused before the progress bar or MediaPipe
+    for line, (name, phrase) in zip(first, SPECIAL_FILES.items(), strict=True):
+        assert line.startswith(f"error: {special[name]}: ") and phrase in line, line
     assert "skipped 4 of 5 photo(s):" in done.stderr and "Traceback" not in done.stderr
     assert (tmp_path / "out" / "astronaut" / "mesh.obj").is_file()
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["astronaut"]
