@@ -131,6 +131,8 @@ def test_wheel_selection_per_platform(tmp_path):
         "opencv_python_headless-4.11.0.86-cp37-abi3-win_amd64.whl",
         "pillow-11.0.0-cp311-cp311-manylinux_2_28_x86_64.whl",
         "pillow-11.0.0-cp311-cp311-win_amd64.whl",
+        "pillow_heif-1.9.0-cp311-cp311-manylinux_2_27_x86_64.manylinux_2_28_x86_64.whl",
+        "pillow_heif-1.9.0-cp311-cp311-win_amd64.whl",
         "safetensors-0.5.0-cp38-abi3-manylinux_2_17_x86_64.manylinux2014_x86_64.whl",
         "safetensors-0.5.0-cp38-abi3-win_amd64.whl",
         "mediapipe-0.10.21-cp311-cp311-manylinux_2_28_x86_64.whl",
