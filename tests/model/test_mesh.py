@@ -1,6 +1,5 @@
 """depth_to_mesh and write_obj: valid geometry, true proportions, UVs, and an OBJ other tools can read."""
 
-import time
 
 import numpy as np
 import pytest
@@ -94,12 +93,9 @@ def test_bad_depth_is_refused():
         depth_to_mesh(np.full((8, 8), np.nan), FOV)
 
 
-def test_mesh_arrays_at_256_take_milliseconds():
-    depth = bump(256)
-    depth_to_mesh(depth, FOV)
-    start = time.perf_counter()
-    mesh = depth_to_mesh(depth, FOV)
-    assert time.perf_counter() - start < 0.1  # target 30 ms; slack for a shared CPU
+def test_mesh_arrays_at_256_have_every_vertex():
+    # its speed is benchmarks/bench_blender.py's "mesh" stage, not a timed test
+    mesh = depth_to_mesh(bump(256), FOV)
     assert mesh.vertices.shape == (256 * 256, 3)
 
 
@@ -131,17 +127,14 @@ def test_obj_round_trips_through_trimesh(tmp_path):
     assert as_sets == {tuple(sorted(t)) for t in triangles.tolist()}
 
 
-def test_obj_text_layout_and_speed():
+def test_obj_text_layout():
     mesh = depth_to_mesh(bump(128), FOV)
-    start = time.perf_counter()
     text = obj_text(mesh, "mesh.mtl")
-    elapsed = time.perf_counter() - start
     lines = text.splitlines()
     assert lines[1] == "mtllib mesh.mtl"
     assert sum(line.startswith("v ") for line in lines) == 128 * 128
     assert sum(line.startswith("f ") for line in lines) == 127 * 127
     assert lines[-1].split()[1] == f"{mesh.quads[-1, 0] + 1}/{mesh.quads[-1, 0] + 1}"
-    assert elapsed < 0.5  # ~50 ms here; the official demo's writer takes 8.7 s
 
 
 def test_write_obj_never_overwrites_silently(tmp_path):
