@@ -28,11 +28,13 @@ from ..renderer.photometric import descend, face_region, rebuild_error, shrink, 
 from ..results import Light, View
 from ..surface import surface_depth
 
-# Coarse to fine: (divisor of the reconstruction's side, Adam steps).  The 13 numbers are resolution-
-# free, and a step at a quarter of the side costs about a fifth of one at full size, so most of the
-# descent runs coarse and a few steps polish at full size (benchmarks/bench_collection_fit.py times it).
-REGISTER_STAGES = ((4, 60), (2, 20), (1, 10))
-REGISTER_MIN_SIDE = 32  # a stage below this side is skipped
+# (divisor of the reconstruction's side, Adam steps), coarse to fine.  The 13 numbers are resolution-
+# free and a step at a quarter of the side costs about a fifth of one at full size, but a coarse start
+# (60 at 1/4, 20 at 1/2, 30 at full) left 0.65 degrees of a known 3-degree offset where 100 steps at
+# full size leave under 0.6 (tests/model/test_phototexture_register.py), so the shipped schedule is
+# one stage at full size (60 steps leave about 1 degree).
+REGISTER_STAGES = ((1, 100),)
+REGISTER_MIN_SIDE = 32  # no stage runs coarser than this side
 REGISTER_LR = 0.1
 # One Adam unit of each parameter: degrees for the angles, 0.01 model units for the translations (the
 # face spans about 0.2), 0.1 for ambient and diffuse, 0.3 for the light's slopes, 10 % (log) for a gain.
@@ -120,10 +122,12 @@ def _scene(rec, crop: np.ndarray, view: View) -> _Scene:
 
 
 def _stages(scene: _Scene) -> list[tuple[_Scene, int]]:
-    """[(scene, steps)] of ``REGISTER_STAGES`` at the scene's side (those below the minimum side skipped)."""
+    """[(scene, steps)] of ``REGISTER_STAGES`` at the scene's side; a stage is never coarser than
+    ``REGISTER_MIN_SIDE`` (a small reconstruction runs its coarse steps at that side)."""
     full = scene.photo.shape[-1]
-    stages = [(full // k, n) for k, n in REGISTER_STAGES if full // k >= REGISTER_MIN_SIDE or k == 1]
-    return [(scene if side == full else _downsized(scene, side), n) for side, n in stages]
+    sides = [max(full // k, min(REGISTER_MIN_SIDE, full)) for k, _ in REGISTER_STAGES]
+    return [(scene if side == full else _downsized(scene, side), n)
+            for side, (_, n) in zip(sides, REGISTER_STAGES, strict=True)]  # fmt: skip
 
 
 def _downsized(scene: _Scene, side: int) -> _Scene:

@@ -8,6 +8,7 @@ import torch
 
 from lap_model.data.synthetic import SyntheticFaces
 from lap_model.errors import ConfigError
+from lap_model.phototexture.register import REGISTER_STAGES
 from lap_model.reconstruct import Registration, load_model, reconstruct, register_photo, render_registered
 from lap_model.results import Light, View
 
@@ -31,14 +32,15 @@ def _moved(view: View) -> View:
     return View(rotation, translation)
 
 
-def test_registration_recovers_a_known_view_light_and_tint(left_out):
+@pytest.mark.parametrize("steps", [120, None], ids=["120 steps at full size", "the default stages"])
+def test_registration_recovers_a_known_view_light_and_tint(left_out, steps):
     rec, _ = left_out
     start_light = rec.lights[0]
     truth = Registration(_moved(rec.views[0]),
                          dataclasses.replace(start_light, ambient=min(1.0, start_light.ambient + 0.05)),
                          (1.1, 0.95, 1.0), 0.0, 0.0, 0)  # fmt: skip
     photo, _ = render_registered(rec, truth)
-    found = register_photo(rec, photo, rec.views[0], start_light, steps=120)
+    found = register_photo(rec, photo, rec.views[0], start_light, steps=steps)
     angles = np.subtract(found.view.rotation_deg, truth.view.rotation_deg)
     assert np.abs(angles).max() < 0.6, angles
     assert np.abs(np.subtract(found.view.translation[:2], truth.view.translation[:2])).max() < 0.004
@@ -46,7 +48,7 @@ def test_registration_recovers_a_known_view_light_and_tint(left_out):
     assert np.prod(found.gain) == pytest.approx(1.0, abs=1e-4)
     assert np.abs(tint / tint.mean() - 1).max() < 0.01, found.gain  # the brightness is the light's
     assert found.error_after < 0.05 * found.error_before, (found.error_before, found.error_after)
-    assert found.steps == 120
+    assert found.steps == (120 if steps else sum(n for _, n in REGISTER_STAGES))
 
 
 def test_registering_the_left_out_photo_brings_the_render_closer_to_it(left_out):
