@@ -45,6 +45,12 @@ class Request:
     set_camera: bool = True
     set_world: bool = True
     name: str = DEFAULT_NAME
+    asset: str = "face"  # "face" (the relief) | "head" (the full head, lap_model.head) | "both"
+    head_expression: str = "PHOTO"  # the head's shape keys at the photo's expression, or "NEUTRAL"
+    head_texture_size: int = 1024  # the head's skin atlas height (its width is twice that)
+
+
+ASSETS = ("face", "head", "both")
 
 
 @dataclass
@@ -57,6 +63,7 @@ class Computed:
     mask: np.ndarray  # (R, R) bool, canonical pixels kept in the mesh
     scale: float  # mesh units per model unit
     timings: dict[str, float] = field(default_factory=dict)
+    head: object = None  # lap_model.head.build.HeadArrays when the request's asset has a head
 
 
 _model_lock = threading.Lock()
@@ -142,7 +149,23 @@ def assemble(rec, request: Request, timings: dict | None = None) -> Computed:
     else:  # a reconstruction without the face prior (hand-made ones): the plain grid mesh
         mesh = depth_to_mesh(depth, rec.fov_deg, mask=mask, step=request.step)
     timings["mesh"] = time.perf_counter() - started
-    return Computed(request, rec, mesh, mask, float(mesh.scale), timings)
+    head = assemble_head(rec, request, float(mesh.scale), timings)
+    return Computed(request, rec, mesh, mask, float(mesh.scale), timings, head)
+
+
+def assemble_head(rec, request: Request, scale: float, timings: dict):
+    """The full head in the face relief's frame when the request asks for one (None otherwise)."""
+    if request.asset not in ASSETS:
+        from lap_model.errors import ConfigError
+
+        raise ConfigError(f"unknown asset {request.asset!r}; choose one of {', '.join(ASSETS)}")
+    if request.asset == "face":
+        return None
+    from lap_model.head.build import build_head
+
+    head = build_head(rec, scale, texture_size=request.head_texture_size)
+    timings.update(head.timings)
+    return head
 
 
 def face_mask(rec) -> np.ndarray:

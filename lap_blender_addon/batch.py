@@ -124,6 +124,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--texture-size", type=int, default=512, help="side of the albedo texture, 16 to 2048")
     p.add_argument("--texture-denoise", type=float, default=None,
                    help="how hard each photo's grain is filtered, 0 (kept) to 8 (default: the model's, 2)")
+    p.add_argument("--asset", default="face", choices=("face", "head", "both"),
+                   help="the face relief, the full head (ARKit shape keys), or both")  # fmt: skip
     p.add_argument("--no-detect", action="store_true", help="photos are already square face crops")
     p.add_argument("--normal-map", action="store_true", help="add a tangent-space normal map")
     p.add_argument(
@@ -133,10 +135,10 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _outputs(out: Path, person: str, formats: list[str], normal_map: bool) -> list[Path]:
+def _outputs(out: Path, person: str, formats: list[str], normal_map: bool, both: bool = False) -> list[Path]:
     from .export import planned_files
 
-    return planned_files(out / person, person, formats, has_normal=normal_map)
+    return planned_files(out / person, person, formats, has_normal=normal_map, has_head=both)
 
 
 def run(argv: list[str] | None = None) -> int:
@@ -188,7 +190,9 @@ def _plan(args, skipped: list) -> tuple[tuple[str, ...], list[tuple[str, list[Pa
         other = f" ({len(skipped)} other file(s), e.g. {skipped[0][0]}: {skipped[0][1]})" if skipped else ""
         raise _UsageError(f"no photos ({', '.join(photo_extensions())}) in {src} or its sub-folders{other}")
     reports = [out / "report.json", out / "report.csv"]
-    planned = [p for person, _ in people for p in _outputs(out, person, formats, args.normal_map)] + reports
+    both = getattr(args, "asset", "face") == "both"  # a head beside the relief brings its own atlas
+    planned = [p for person, _ in people for p in _outputs(out, person, formats, args.normal_map, both)]
+    planned += reports
     existing = [str(p) for p in planned if p.exists()]
     if existing and not args.overwrite:
         raise _UsageError(
@@ -217,6 +221,7 @@ def _settings(args, formats: tuple[str, ...]) -> BatchSettings:
         step=DENSITY_STEPS[args.density], depth_scale=args.depth_scale, device=args.device,
         weights_path=args.weights, normal_map=args.normal_map, collection_fit=not args.no_collection_fit,
         texture=args.texture, texture_size=args.texture_size, texture_denoise=args.texture_denoise,
+        asset=args.asset,
     )  # fmt: skip
     return BatchSettings(Path(args.output), formats, bool(args.overwrite), request)
 

@@ -29,7 +29,8 @@ class ExportError(Exception):
     """An export cannot proceed; the message says what to do."""
 
 
-def planned_files(folder: str | os.PathLike, stem: str, formats, has_normal: bool = False) -> list[Path]:
+def planned_files(folder: str | os.PathLike, stem: str, formats, has_normal: bool = False,
+                  has_head: bool = False) -> list[Path]:  # fmt: skip
     """Every file an export of ``formats`` will write."""
     folder = Path(folder)
     files = [folder / f"{stem}{suffix}" for fmt in formats for suffix in WRITERS[fmt].suffixes]
@@ -37,6 +38,8 @@ def planned_files(folder: str | os.PathLike, stem: str, formats, has_normal: boo
         files.append(folder / f"{stem}_albedo.png")
         if has_normal:
             files.append(folder / f"{stem}_normal.png")
+        if has_head:
+            files.append(folder / f"{stem}_head_albedo.png")
     return files
 
 
@@ -49,6 +52,9 @@ def _images(coll) -> dict[str, bpy.types.Image]:
     node = keys.material_node(coll.get(keys.FACE_OBJECT), keys.NODE_NORMAL)
     if node is not None and node.image is not None:
         out["normal"] = node.image
+    head_albedo = coll.get(keys.HEAD_ALBEDO)
+    if head_albedo is not None and head_albedo != albedo:  # a head beside the relief: its own atlas
+        out["head_albedo"] = head_albedo
     return out
 
 
@@ -115,6 +121,7 @@ def _write_glb(job: _Job) -> list[Path]:
         filepath=str(path), export_format="GLB", collection=job.coll.name, use_selection=False,
         export_cameras=False, export_lights=False, export_yup=True, export_apply=True,
         export_image_format="AUTO", export_materials="EXPORT",
+        export_morph_normal=False,  # the head's 51 shape keys: positions only (importers recompute normals)
     )  # fmt: skip
     return [path]
 
@@ -190,7 +197,8 @@ def export_collection(
     formats = _checked_formats(coll, formats)
     folder = Path(bpy.path.abspath(str(folder)))
     job = _Job(coll, folder, bpy.path.clean_name(stem or coll.name), _images(coll), blend_whole_file)
-    targets = planned_files(folder, job.stem, formats, has_normal="normal" in job.images)
+    targets = planned_files(folder, job.stem, formats, has_normal="normal" in job.images,
+                            has_head="head_albedo" in job.images)  # fmt: skip
     existing = [str(p) for p in targets if p.exists()]
     if existing and not overwrite:
         raise ExportError(

@@ -29,6 +29,9 @@ MESH_SCALE = "lap_mesh_scale"
 MODEL_ID = "lap_model_id"
 MODEL_VERSION = "lap_model_version"
 TARGET_PHOTO = "lap_target_photo"
+HEAD_OBJECT = "lap_head_object"  # the full head (issue 21), when the asset asked for one
+HEAD_ALBEDO = "lap_head_albedo"  # image: the head's baked skin atlas
+ASSET = "lap_asset"  # "face" | "head" | "both": what the reconstruction built
 TEXTURE_SOURCE = "lap_texture_source"  # "photos" or "model": what the re-render check judges against
 CHECK_SSIM = "lap_check_ssim"  # written by the re-render check operator: against the model's rendering
 CHECK_PSNR = "lap_check_psnr"
@@ -46,6 +49,7 @@ FEATHER = "lap_feather"  # point attribute: 1 inside the face, 0 on the oval rim
 UV_MAP = "UVMap"  # the mesh's UV map, which the normal map node names
 NODE_ALBEDO = "LAP Albedo"
 NODE_NORMAL = "LAP Normal"
+HEAD_EXPRESSION = "lap_head_expression"  # object property: "PHOTO" or "NEUTRAL", what the shape keys show
 
 
 def is_reconstruction(coll) -> bool:

@@ -62,6 +62,7 @@ class LAP_PT_reconstruct(_SidebarPanel, bpy.types.Panel):
         col = layout.column()
         col.use_property_split = True
         col.use_property_decorate = False
+        _draw_asset(col, s)
         col.prop(s, "resolution")
         col.prop(s, "mesh_density")
         col.prop(s, "depth_scale")
@@ -91,6 +92,14 @@ class LAP_PT_reconstruct(_SidebarPanel, bpy.types.Panel):
             if last is not None and last.message:
                 icon = {jobs.DONE: "CHECKMARK", jobs.CANCELLED: "CANCEL"}.get(last.state, "ERROR")
                 layout.label(text=last.message, icon=icon)
+
+
+def _draw_asset(col, s) -> None:
+    """Asset (face relief / full head / both) and the head's expression setting."""
+    col.prop(s, "asset")
+    sub = col.column()
+    sub.enabled = s.asset != "FACE"  # the face relief has no shape keys
+    sub.prop(s, "head_expression")
 
 
 class LAP_PT_result(_SidebarPanel, bpy.types.Panel):

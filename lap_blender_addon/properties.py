@@ -63,6 +63,16 @@ TEXTURE_SIZE_ITEMS = tuple(
 DEFAULT_TEXTURE_DENOISE = 2.0
 MAX_TEXTURE_DENOISE = 8.0
 
+ASSET_ITEMS = (
+    ("FACE", "Face Relief", "The displaced face grid, cut along the face oval"),
+    ("HEAD", "Full Head", "A full head on one fixed topology (ICT-FaceKit): skull, ears, neck, eyes, "
+     "51 ARKit shape keys, the texture baked into its UVs"),
+    ("BOTH", "Both", "The face relief and the full head, overlaid"),
+)
+HEAD_EXPRESSION_ITEMS = (
+    ("PHOTO", "Photo Expression", "The head's shape keys set to the target photo's expression"),
+    ("NEUTRAL", "Neutral", "Every shape key at 0: the neutral head"),
+)
 SCENE_DEVICE_ITEMS = (
     ("DEFAULT", "Preferences Default", "Use the device chosen in the add-on preferences"),
     *DEVICE_ITEMS,
@@ -155,6 +165,8 @@ class LAP_PG_settings(bpy.types.PropertyGroup):
         "every photo after the model has run (a few seconds; more accurate depth, docs/model.md)",
         default=True,
     )
+    asset: _choice("Asset", "What the reconstruction builds", ASSET_ITEMS, "FACE")
+    head_expression: _choice("Expression", "What the head's shape keys show", HEAD_EXPRESSION_ITEMS, "PHOTO")
     texture_source: _choice("Texture", "Where the face's albedo comes from", TEXTURE_SOURCE_ITEMS, "PHOTOS")
     texture_size: _choice("Texture Size", "Side of the photo texture", TEXTURE_SIZE_ITEMS, "512")
     texture_denoise: FloatProperty(

@@ -252,7 +252,9 @@ def _check_scene(coll, yaw_deg: float, temp: list) -> bpy.types.Scene:
     albedo_raw = albedo.copy()
     temp.append(albedo_raw)
     albedo_raw.colorspace_settings.name = "Non-Color"  # the model multiplies the raw albedo values
-    mat = _lambertian_material(albedo_raw, coll.get(keys.NORMAL_OBJECT), world_ambient(world))
+    # the model's normals address the canonical frame, as the relief's UVs do; the head's atlas does not
+    normals = None if coll.get(keys.ASSET) == "head" else coll.get(keys.NORMAL_OBJECT)
+    mat = _lambertian_material(albedo_raw, normals, world_ambient(world))
     temp.append(mat)
     tmp_scene.camera = cam_copy
     tmp_scene.world = None  # the ambient term is in the material; nothing else lights the face

@@ -30,6 +30,7 @@ import numpy as np
 from . import geometry, keys
 from .builders.camera import camera_object
 from .builders.collection import Parts, new_collection, store_keys
+from .builders.head import head_object
 from .builders.images import image_from_array, image_to_array
 from .builders.light import sun_object
 from .builders.material import face_material
@@ -155,16 +156,20 @@ def _build(scene, computed, created: list) -> bpy.types.Collection:
     scale = float(computed.scale)
     name = unique_name(request.name)
     coll = new_collection(name, created)
-    face, albedo = _face(name, computed, created)
+    asset = getattr(request, "asset", "face")
+    face, albedo = _face(name, computed, created) if asset != "head" else (None, None)
+    has_head = getattr(computed, "head", None) is not None
+    head, head_albedo = _head(name, computed, created) if has_head else (None, None)
     sun = sun_object(f"{name} sun", rec.light, float(rec.rot_center_depth) * scale, created)
     new_world = ambient_world(f"{name} world", rec.light.ambient, created)
     crop = image_from_array(f"{name} photo crop", rec.image, non_color=False, created=created)
     cam = camera_object(f"{name} camera", rec, scale, crop, created)
     parts = Parts(
-        face=face, camera=cam, sun=sun, world=new_world, albedo=albedo, photo_crop=crop,
-        **_check_images(name, rec, created),
+        face=face or head, camera=cam, sun=sun, world=new_world, albedo=albedo or head_albedo,
+        photo_crop=crop, **_check_images(name, rec, created),
     )  # fmt: skip
     store_keys(coll, parts, computed)
+    _store_head(coll, head, head_albedo, asset)
     _link(scene, coll, new_world, cam, request, rec.resolution)
     _store_results(scene, computed, name)
     return coll
@@ -184,6 +189,28 @@ def _face(name: str, computed, created: list):
         normal_img = image_from_array(f"{name} normal", normal_map, non_color=True, created=created)
     mat = face_material(f"{name} material", albedo, normal_img, created)
     return face_object(f"{name} face", me, mat, created), albedo
+
+
+def _head(name: str, computed, created: list):
+    """The full head object (world frame, shape keys at the requested expression) and its skin atlas."""
+    head, rec = computed.head, computed.reconstruction
+    rot_center = float(rec.rot_center_depth) * float(computed.scale)
+    world = geometry.model_to_world(head.vertices, rot_center)
+    deltas = geometry.direction_to_world_many(head.shape_key_deltas)
+    atlas = head.texture if head.texture is not None else np.full((8, 16, 3), 0.6, np.float32)
+    albedo = image_from_array(f"{name} head albedo", atlas, non_color=False, created=created)
+    expression = getattr(computed.request, "head_expression", "PHOTO")
+    return head_object(f"{name} head", head, world, deltas, albedo, expression, created), albedo
+
+
+def _store_head(coll, head, head_albedo, asset: str) -> None:
+    coll[keys.ASSET] = asset
+    if head is None:
+        return
+    if head.name not in coll.objects:
+        coll.objects.link(head)
+    coll[keys.HEAD_OBJECT] = head
+    coll[keys.HEAD_ALBEDO] = head_albedo
 
 
 def _check_images(name: str, rec, created: list) -> dict:

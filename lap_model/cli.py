@@ -92,6 +92,9 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
         help="how hard each photo's sensor noise is kept out of the texture, 0 to 8 (0 keeps the grain; "
         "default 2, in units of the noise each photo shows)",
     )  # fmt: skip
+    parser.add_argument("--asset", default="face", choices=("face", "head", "both"),
+                        help="the face relief (default), the full head (head.obj, head.mtl, head_albedo.png, "
+                        "head_shape_keys.npz; docs/head.md) or both")  # fmt: skip
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     return parser
 
@@ -103,7 +106,7 @@ def _reconstruct_run(args) -> int:
     unopened = _refuse_non_photos(args.photos, skipped)  # first, before PyTorch is imported (seconds)
 
     from .errors import LapError
-    from .export import asset_folder_names, write_asset
+    from .export import asset_folder_names
     from .reconstruct import load_model, reconstruct_all
 
     _check_options(args)
@@ -134,7 +137,7 @@ def _reconstruct_run(args) -> int:
         for warning in rec.crops[rec.target_index].warnings:
             print(f"warning: {warning}", file=sys.stderr)
         try:
-            write_asset(rec, folders[i], overwrite=args.overwrite, face_width=args.face_width)
+            _write_outputs(rec, folders[i], args)
             print(f"{args.photos[i]} -> {folders[i]}/")
         except (LapError, OSError) as exc:
             _skip(skipped, i, str(exc))
@@ -160,10 +163,8 @@ def _refuse_non_photos(photos: list[str], skipped: dict[int, str]) -> set[int]:
 
 def _refuse_clashes(args, folders, unopened: set[int], skipped: dict[int, str]) -> None:
     """Skip, as targets, the photos whose outputs are in the way (without --overwrite)."""
-    from .export import existing_outputs
-
     for i, (photo, folder) in enumerate(zip(args.photos, folders, strict=True)):
-        clashes = existing_outputs(folder)
+        clashes = _clashes(folder, args.asset)
         if i not in unopened and clashes and not args.overwrite:
             _skip(skipped, i, f"{clashes[0]}: already exists (use --overwrite to replace); skipping {photo}")
 
@@ -197,6 +198,35 @@ def _finish(photos: list[str], skipped: dict[int, str]) -> int:
     for i in sorted(skipped):
         print(f"  {skipped[i]}", file=sys.stderr)
     return EXIT_SOME_FAILED
+
+
+def _clashes(folder, asset: str) -> list:
+    """The files of ``asset`` that already exist in ``folder``."""
+    from .export import existing_outputs
+    from .head.export import existing_head_outputs
+
+    return (existing_outputs(folder) if asset != "head" else []) + (
+        existing_head_outputs(folder) if asset != "face" else [])  # fmt: skip
+
+
+def _write_outputs(rec, folder, args) -> None:
+    """The face relief's asset files and/or the full head's (``--asset``), overlaid in one frame."""
+    import numpy as np
+
+    from .export import write_asset
+    from .mesh import depth_to_mesh, face_mesh
+
+    if args.asset != "head":
+        write_asset(rec, folder, overwrite=args.overwrite, face_width=args.face_width)
+    if args.asset != "face":
+        from .head.build import build_head
+        from .head.export import write_head
+
+        width = args.face_width
+        relief = (face_mesh(rec.depth, rec.fov_deg, rec.face_mask, face_width=width)
+                  if rec.face_mask is not None else depth_to_mesh(rec.depth, rec.fov_deg, face_width=width))
+        head = build_head(rec, relief.scale)
+        write_head(head, folder, overwrite=args.overwrite, pivot=float(np.median(relief.vertices[:, 2])))
 
 
 def _check_options(args) -> None:

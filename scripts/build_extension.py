@@ -67,8 +67,9 @@ TORCH_REQUIREMENTS = (
 # with --no-deps, beside the few packages it really imports.
 MEDIAPIPE_REQUIREMENTS = ("mediapipe==0.10.21", "protobuf>=4.25.3,<5", "absl-py", "flatbuffers", "attrs")
 OTHER_REQUIREMENTS = (
-    "opencv-python-headless>=4.8,<4.12", "pillow", "pillow-heif", "safetensors", *MEDIAPIPE_REQUIREMENTS,
-)  # fmt: skip
+    "opencv-python-headless>=4.8,<4.12", "pillow", "pillow-heif", "safetensors", "scipy>=1.11",
+    *MEDIAPIPE_REQUIREMENTS,
+)  # fmt: skip  (scipy: the full head's fit, lap_model.head)
 REQUIRED_DISTS = ("torch", *[re.split(r"[<>=]", r)[0] for r in TORCH_REQUIREMENTS + OTHER_REQUIREMENTS])
 
 # Blender platform -> pip --platform tags (newest first is not needed: pip tries them all).
@@ -115,7 +116,7 @@ def _model_files() -> list[Path]:
             files.append(path)
         elif rel.parts[0] == "weights" and path.suffix in (".safetensors", ".json"):
             files.append(path)
-        elif rel.parts[:2] == ("data", "assets"):
+        elif rel.parts[:2] in (("data", "assets"), ("head", "assets")):
             files.append(path)
     return files
 
@@ -138,7 +139,7 @@ def build_model_wheel(out_dir: Path) -> Path:
         f"Requires-Dist: torch=={TORCH_VERSION}\nRequires-Dist: numpy<2,>=1.26\n"
         "Requires-Dist: opencv-python-headless<5,>=4.8\nRequires-Dist: pillow>=10\n"
         "Requires-Dist: pillow-heif>=1\n"
-        "Requires-Dist: safetensors>=0.4\nRequires-Dist: tqdm>=4.66\n"
+        "Requires-Dist: safetensors>=0.4\nRequires-Dist: tqdm>=4.66\nRequires-Dist: scipy>=1.11\n"
         "Requires-Dist: protobuf<5,>=4.25.3\nRequires-Dist: absl-py\nRequires-Dist: flatbuffers\n"
         "Requires-Dist: attrs\n"
     )

@@ -88,6 +88,8 @@ def request_from_settings(context, scene=None) -> Request:
         set_camera=s.set_camera,
         set_world=s.set_world,
         name=f"{DEFAULT_NAME} {target_stem}"[:60],
+        asset=s.asset.lower(),
+        head_expression=s.head_expression,
     )
 
 

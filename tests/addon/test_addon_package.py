@@ -139,6 +139,8 @@ def test_wheel_selection_per_platform(tmp_path):
         "mediapipe-0.10.21-cp311-cp311-win_amd64.whl",
         "protobuf-4.25.8-cp37-abi3-manylinux2014_x86_64.whl",
         "protobuf-4.25.8-cp310-abi3-win_amd64.whl",
+        "scipy-1.15.3-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl",
+        "scipy-1.15.3-cp311-cp311-win_amd64.whl",
         *[
             f"{d}-1.0-py3-none-any.whl"
             for d in (

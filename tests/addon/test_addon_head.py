@@ -1,0 +1,119 @@
+"""The full head in Blender: one object with the ARKit shape keys, and its .glb / .fbx round trips."""
+
+import sys
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from lap_blender_addon import api, export, keys
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "model" / "head"))
+from head_synthetic import random_person, synthetic_reconstruction  # noqa: E402
+
+EXPRESSION = {"jawOpen": 0.4, "mouthSmileLeft": 0.7, "eyeBlinkRight": 0.5}
+
+
+@pytest.fixture(scope="module")
+def reconstruction():
+    return synthetic_reconstruction(*random_person(11, EXPRESSION))
+
+
+def build(rec, asset="head", expression="PHOTO"):
+    request = api.Request(photos=("<synthetic>",), asset=asset, head_expression=expression,
+                          head_texture_size=64, set_world=False)  # fmt: skip
+    return api.build(api.assemble(rec, request), bpy.context.scene)
+
+
+def key_data(obj):
+    """{name: (V, 3) world-frame key positions} of ``obj``'s shape keys."""
+    mw = np.array(obj.matrix_world)
+    out = {}
+    for block in obj.data.shape_keys.key_blocks:
+        co = np.empty(len(block.data) * 3, np.float32)
+        block.data.foreach_get("co", co)
+        out[block.name] = co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
+    return out
+
+
+def test_the_head_carries_51_arkit_keys_at_the_photo_expression(addon, reconstruction):
+    coll = build(reconstruction, asset="both")
+    head, face = coll[keys.HEAD_OBJECT], coll[keys.FACE_OBJECT]
+    assert head is not face and head.name in coll.objects and face.name in coll.objects
+    assert len(head.data.vertices) == 24591 and len(head.data.polygons) == 24692
+    blocks = head.data.shape_keys.key_blocks
+    assert len(blocks) == 52 and blocks[0].name == "Basis"
+    assert "tongueOut" not in blocks and "browInnerUp" in blocks and "cheekPuff" in blocks
+    assert blocks["mouthSmileLeft"].value > 0.4 and blocks["jawOpen"].value > 0.2
+    materials = [m.name.split()[-1] for m in head.data.materials]
+    assert materials == ["skin", "sclera", "iris", "pupil", "teeth", "gums"]
+    assert coll[keys.HEAD_ALBEDO].size[:] == (128, 64)
+
+
+def test_neutral_setting_leaves_every_key_at_zero(addon, reconstruction):
+    head = build(reconstruction, expression="NEUTRAL")[keys.HEAD_OBJECT]
+    assert all(b.value == 0.0 for b in head.data.shape_keys.key_blocks[1:])
+    assert head[keys.HEAD_EXPRESSION] == "NEUTRAL"
+
+
+def test_head_only_asset_is_the_collection_face(addon, reconstruction):
+    coll = build(reconstruction, asset="head")
+    assert coll[keys.FACE_OBJECT] == coll[keys.HEAD_OBJECT]
+    assert coll[keys.ASSET] == "head"
+    assert [o.type for o in coll.objects].count("MESH") == 1
+
+
+def _imported_head(before):
+    new = [o for o in bpy.data.objects if o.name not in before and o.type == "MESH"]
+    heads = [o for o in new if o.data.shape_keys is not None]
+    assert len(heads) == 1
+    return heads[0]
+
+
+def _assert_same_keys(original, imported, tolerance=1e-4):
+    """Same names and counts; every imported vertex's deltas match its original vertex's."""
+    a, b = key_data(original), key_data(imported)
+    assert sorted(a) == sorted(b) and len(b) == 52
+    tree = cKDTree(a["Basis"])
+    dist, index = tree.query(b["Basis"])
+    assert dist.max() < 1e-5  # the basis came back (vertices split at UV seams map onto their original)
+    assert len(np.unique(index)) == len(a["Basis"])
+    worst = max(np.abs((b[n] - b["Basis"]) - (a[n] - a["Basis"])[index]).max() for n in a if n != "Basis")
+    assert worst < tolerance
+
+
+@pytest.mark.parametrize("fmt", ["GLB", "FBX"])
+def test_shape_keys_survive_the_round_trip(addon, reconstruction, tmp_path, fmt):
+    coll = build(reconstruction, asset="head")
+    original = coll[keys.HEAD_OBJECT]
+    written = export.export_collection(coll, tmp_path, [fmt], stem="head")
+    before = {o.name for o in bpy.data.objects}
+    path = str(written[fmt][0])
+    if fmt == "GLB":
+        bpy.ops.import_scene.gltf(filepath=path)
+    else:
+        bpy.ops.import_scene.fbx(filepath=path)
+    _assert_same_keys(original, _imported_head(before))
+
+
+def test_batch_and_panel_settings_choose_the_asset(addon):
+    from lap_blender_addon import batch
+
+    args = batch._parser().parse_args(["in", "out", "--asset", "both"])
+    assert batch._settings(args, ("GLB",)).request.asset == "both"
+    assert batch._parser().parse_args(["in", "out"]).asset == "face"
+    settings = bpy.context.scene.lap
+    assert settings.asset == "FACE" and settings.head_expression == "PHOTO"
+    names = [item.identifier for item in settings.bl_rna.properties["asset"].enum_items]
+    assert names == ["FACE", "HEAD", "BOTH"]
+
+
+def test_the_render_check_runs_on_the_head(addon, reconstruction, tmp_path):
+    from lap_blender_addon import render_check
+
+    coll = build(reconstruction, asset="head")
+    result = render_check.check(coll, samples=4, out_path=str(tmp_path / "check.png"))
+    assert np.isfinite(result.ssim_rerender) and np.isfinite(result.ssim_photo)
+    assert result.render.shape == (64, 64, 3) and result.render.max() > 0.05  # the head is in view
