@@ -10,8 +10,8 @@ difficulty 0.6) written as 128 px PNG files, so that every stage the add-on runs
 runs after a warm-up:
 
 * one photo of the collection (no fit: it runs from three photos on);
-* six photos with the shipped collection fit;
-* six photos with 0.8.1's fit settings (150 Adam steps at 64 px, no coarse stage): the baseline.
+* six photos with the collection fit;
+* six photos without it (the networks alone): the difference is the fit's share.
 
 Targets (issue 24): six photos <= 1.5 s, and at most 10x one photo.
 """
@@ -92,13 +92,12 @@ def main(argv=None) -> int:
     photos = write_collection(args.identity, Path(tempfile.mkdtemp(prefix="lap_six_")))
     api.get_model(None, "cpu")
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, {torch.get_num_threads()} torch "
-          f"threads; shipped fit: {CollectionFitConfig()}")
+          f"threads; the fit: {CollectionFitConfig()}")
     one = report("one photo", timed_runs(api.Request(photos=(photos[0],)), args.runs))
     six_photos = api.Request(photos=tuple(photos))
-    six = report("six photos, shipped collection fit", timed_runs(six_photos, args.runs))
-    baseline = CollectionFitConfig(steps=150, coarse_size=0, coarse_steps=0, tolerance=0.0)
-    report("six photos, 0.8.1's fit (baseline)",
-           timed_runs(api.Request(photos=tuple(photos), collection_fit=baseline), args.runs))
+    six = report("six photos, with the collection fit", timed_runs(six_photos, args.runs))
+    report("six photos, no collection fit",
+           timed_runs(api.Request(photos=tuple(photos), collection_fit=False), args.runs))
     verdict = "met" if six <= TARGET_SIX_S and six <= TARGET_RATIO * one else "MISSED"
     print(f"six photos / one photo = {six / one:.1f}x; targets <= {TARGET_SIX_S} s and "
           f"<= {TARGET_RATIO:.0f}x: {verdict}")

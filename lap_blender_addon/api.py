@@ -33,7 +33,7 @@ class Request:
     resolution: int = 128
     detect: bool = True
     refine_steps: int = 0
-    collection_fit: bool | object = True  # fit the face to every photo (3+); or a CollectionFitConfig
+    collection_fit: bool = True  # fit the face to every photo (3 photos or more)
     texture: str = "photos"  # the albedo from the photos ("model": the network's albedo)
     texture_size: int = 512  # the photo texture's side in pixels (16 to 2048)
     texture_denoise: float | None = None  # how hard each photo's grain is filtered (None: the default)

@@ -184,11 +184,9 @@ class CollectionFitConfig:
     (:mod:`lap_model.inference.collection_fit`; not part of a model, so not stamped in its weights)."""
 
     min_photos: int = 3  # with fewer the shared albedo absorbs what the shape should explain
-    steps: int = 150  # at the canonical size, after the coarse stage
-    coarse_size: int = 0  # the side of a first, coarse stage (0: none); its photos, depth, region by area
-    coarse_steps: int = 0
-    tolerance: float = 0.0  # a stage stops once its loss fell by less than this (relative) over ``patience``
-    patience: int = 10  # steps
+    # Adam steps at the canonical size; a coarse start at 32 px or fewer steps cost 1.4-5.6 % of the
+    # six-photo depth (research/README.md, "Faster collection fits")
+    steps: int = 150
     coarse: int = 16  # the shared depth residual's grid side (bicubic up to the canonical size)
     smooth: float = 0.01  # weight of the residual grid's bending (mean squared Laplacian)
     lr: float = 0.05  # Adam, on parameters in the step units of the module
@@ -198,7 +196,6 @@ class CollectionFitConfig:
 
     def __post_init__(self):
         invalid = self.steps < 0 or self.coarse < 3 or self.smooth < 0 or self.lr <= 0 or self.robust < 0
-        invalid |= self.coarse_steps < 0 or self.coarse_size < 0 or self.tolerance < 0 or self.patience < 1
         if self.min_photos < 2 or invalid:
             raise ConfigError(f"collection fit: invalid settings {self}")
 

@@ -40,7 +40,7 @@ import torch.nn.functional as F
 
 from ..config import CollectionFitConfig, RendererConfig
 from ..renderer import depth_to_normals, light_from_raw
-from ..renderer.photometric import descend, face_region, rebuild_error, shrink, tint_gains
+from ..renderer.photometric import descend, face_region, rebuild_error, tint_gains
 
 # One Adam unit of each raw parameter: 1 degree of the view's angles, 0.01 model units of its x, y
 # translation, 0.1 of ambient and diffuse, 0.3 of the light's slopes, 10 % (log) of a tint, 0.01
@@ -103,9 +103,7 @@ def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: Render
     deltas = [torch.zeros(shape, requires_grad=True) for shape in shapes]
     with torch.no_grad():
         before = float(_photo_error(problem, albedo, *deltas)[0])
-    for stage_size, steps in _stages(cfg, size):
-        stage = problem if stage_size == size else _downsized(problem, stage_size)
-        albedo = _descend(stage, _resized(albedo, stage_size), deltas, cfg, steps)
+    albedo = _descend(problem, albedo, deltas, cfg)
     with torch.no_grad():
         after = float(_photo_error(problem, albedo, *deltas)[0])
         view, light = _views(problem, deltas[1]), _lights(problem, deltas[2])
@@ -116,18 +114,10 @@ def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: Render
     return CollectionFit(deltas[0].detach(), all_views, all_z, all_lights, before, after)
 
 
-def _stages(cfg: CollectionFitConfig, size: int) -> list[tuple[int, int]]:
-    """[(side, steps)]: coarse to fine, the coarse stage at ``cfg.coarse_size`` (skipped when it is not
-    below ``size``), then ``cfg.steps`` at the canonical ``size``."""
-    coarse = [(cfg.coarse_size, cfg.coarse_steps)] if 0 < cfg.coarse_size < size else []
-    return [stage for stage in [*coarse, (size, cfg.steps)] if stage[1] > 0]
-
-
-def _descend(problem: _Problem, albedo: torch.Tensor, deltas: list[torch.Tensor], cfg: CollectionFitConfig,
-             steps: int) -> torch.Tensor:  # fmt: skip
-    """The fit at the problem's side s: the free ``albedo`` (1, 3, s, s) and the shared ``deltas`` (moved
-    in place) for at most ``steps`` steps (:func:`~lap_model.renderer.photometric.descend`).  Returns
-    the albedo found."""
+def _descend(problem: _Problem, albedo: torch.Tensor, deltas: list[torch.Tensor],
+             cfg: CollectionFitConfig) -> torch.Tensor:  # fmt: skip
+    """The free ``albedo`` (1, 3, S, S) and the shared ``deltas`` (moved in place) by ``cfg.steps``
+    steps of :func:`~lap_model.renderer.photometric.descend`.  Returns the albedo found."""
     albedo = albedo.detach().clone().requires_grad_(True)
 
     def loss() -> torch.Tensor:
@@ -135,24 +125,8 @@ def _descend(problem: _Problem, albedo: torch.Tensor, deltas: list[torch.Tensor]
         return sum(errors) + cfg.smooth * _bending(deltas[0])
 
     clamp = lambda: albedo.clamp_(0.0, 1.0)  # noqa: E731
-    descend(loss, [albedo, *deltas], steps, cfg.lr, cfg.tolerance, cfg.patience, clamp)
+    descend(loss, [albedo, *deltas], cfg.steps, cfg.lr, clamp)
     return albedo.detach()
-
-
-def _resized(image: torch.Tensor, size: int) -> torch.Tensor:
-    """(B, C, size, size) in the camera's pixel convention: shrunk (:func:`shrink`) or, a coarse albedo
-    onto the fine grid, grown bilinearly with the corners aligned."""
-    if image.shape[-1] >= size:
-        return shrink(image, size)
-    return F.interpolate(image, size=(size, size), mode="bilinear", align_corners=True)
-
-
-def _downsized(problem: _Problem, size: int) -> _Problem:
-    """The same problem at a coarser side ``size`` (:func:`shrink`): photos and depth, the region where
-    at least half of it was (the views, lights and camera are resolution-free)."""
-    region = (shrink(problem.region, size) >= 0.5).float()
-    return dataclasses.replace(problem, photos=shrink(problem.photos, size), region=region,
-                               depth=shrink(problem.depth[:, None], size)[:, 0])  # fmt: skip
 
 
 def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConfig,

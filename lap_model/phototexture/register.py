@@ -15,7 +15,6 @@ view moves, so the fit cannot shrink its own region.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import cv2
@@ -24,17 +23,14 @@ import torch
 
 from ..config import RendererConfig
 from ..errors import ConfigError
-from ..renderer.photometric import descend, face_region, rebuild_error, shrink, tint_gains
+from ..renderer.photometric import descend, face_region, rebuild_error, tint_gains
 from ..results import Light, View
 from ..surface import surface_depth
 
-# (divisor of the reconstruction's side, Adam steps), coarse to fine.  The 13 numbers are resolution-
-# free and a step at a quarter of the side costs about a fifth of one at full size, but a coarse start
-# (60 at 1/4, 20 at 1/2, 30 at full) left 0.65 degrees of a known 3-degree offset where 100 steps at
-# full size leave under 0.6 (tests/model/test_phototexture_register.py), so the shipped schedule is
-# one stage at full size (60 steps leave about 1 degree).
-REGISTER_STAGES = ((1, 100),)
-REGISTER_MIN_SIDE = 32  # no stage runs coarser than this side
+# Adam steps at the reconstruction's resolution.  60 leave about 1 degree of a 3-degree offset at 64
+# px (tests); a coarse start (60 steps at a quarter of the side, 20 at half, 30 at full) still left
+# 0.65 degrees, so every step runs at full size (research/README.md, "Faster collection fits").
+REGISTER_STEPS = 100
 REGISTER_LR = 0.1
 # One Adam unit of each parameter: degrees for the angles, 0.01 model units for the translations (the
 # face spans about 0.2), 0.1 for ambient and diffuse, 0.3 for the light's slopes, 10 % (log) for a gain.
@@ -68,12 +64,11 @@ class _Scene:
 
 
 def register_photo(rec, crop: np.ndarray, view: View | None = None, light: Light | None = None,
-                   steps: int | None = None) -> Registration:
+                   steps: int = REGISTER_STEPS) -> Registration:
     """Fit ``crop`` (R, R, 3) float in [0, 1], a photo cropped at the reconstruction's resolution
     (``prepare_photo(path, rec.resolution, ...).crop``), to the asset ``rec`` (a Reconstruction with a
-    texture), starting from ``view`` and ``light`` (default: the target's), by ``REGISTER_STAGES``
-    (``steps``: that many steps at full size instead).  ConfigError if the crop does not fit the
-    reconstruction."""
+    texture), starting from ``view`` and ``light`` (default: the target's).  ConfigError if the crop
+    does not fit the reconstruction."""
     view, light = view or rec.view, light or rec.light
     scene = _scene(rec, crop, view)
     params = [torch.zeros(6, requires_grad=True), torch.zeros(4, requires_grad=True),
@@ -81,15 +76,12 @@ def register_photo(rec, crop: np.ndarray, view: View | None = None, light: Light
     start = _start(view, light)
     with torch.no_grad():
         before = float(_error(scene, *_unpack(start, params)))
-    stages = _stages(scene) if steps is None else [(scene, steps)]
-    for stage, stage_steps in stages:
-        descend(lambda stage=stage: _error(stage, *_unpack(start, params)), params, stage_steps, REGISTER_LR)
+    descend(lambda: _error(scene, *_unpack(start, params)), params, steps, REGISTER_LR)
     with torch.no_grad():
         raw_view, light_params, gain = _unpack(start, params)
         after = float(_error(scene, raw_view, light_params, gain))
     return Registration(_as_view(raw_view), _as_light(light_params, scene.light_sign),
-                        tuple(float(g) for g in gain), before, after,
-                        sum(n for _, n in stages))  # fmt: skip
+                        tuple(float(g) for g in gain), before, after, int(steps))  # fmt: skip
 
 
 def render_registered(rec, registration: Registration) -> tuple[np.ndarray, np.ndarray]:
@@ -119,26 +111,6 @@ def _scene(rec, crop: np.ndarray, view: View) -> _Scene:
     photo = _chw(np.clip(crop, 0.0, 1.0))
     sign = -1.0 if rec.light.direction[2] <= 0 else 1.0
     return _Scene(_chw(texture), torch.from_numpy(normals)[None], depth, photo, region, cfg, sign)
-
-
-def _stages(scene: _Scene) -> list[tuple[_Scene, int]]:
-    """[(scene, steps)] of ``REGISTER_STAGES`` at the scene's side; a stage is never coarser than
-    ``REGISTER_MIN_SIDE`` (a small reconstruction runs its coarse steps at that side)."""
-    full = scene.photo.shape[-1]
-    sides = [max(full // k, min(REGISTER_MIN_SIDE, full)) for k, _ in REGISTER_STAGES]
-    return [(scene if side == full else _downsized(scene, side), n)
-            for side, (_, n) in zip(sides, REGISTER_STAGES, strict=True)]  # fmt: skip
-
-
-def _downsized(scene: _Scene, side: int) -> _Scene:
-    """The scene at ``side`` (:func:`~lap_model.renderer.photometric.shrink`): images and depth, normals
-    renormalised, the region where at least half of it was."""
-    normals = shrink(scene.normals.permute(0, 3, 1, 2), side).permute(0, 2, 3, 1)
-    normals = normals / normals.norm(dim=-1, keepdim=True).clamp(min=1e-6)
-    region = (shrink(scene.region, side) >= 0.5).float()
-    depth = shrink(scene.depth[:, None], side)[:, 0]
-    return dataclasses.replace(scene, texture=shrink(scene.texture, side), normals=normals.contiguous(),
-                               depth=depth, photo=shrink(scene.photo, side), region=region)  # fmt: skip
 
 
 def _chw(image: np.ndarray) -> torch.Tensor:

@@ -6,7 +6,6 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 from ..config import RendererConfig
@@ -68,15 +67,13 @@ def cauchy_weights(error: Tensor, region: Tensor, scale: float) -> Tensor:
         return 1.0 / (1.0 + ratio * ratio)
 
 
+
 def descend(loss: Callable[[], Tensor], params: Sequence[Tensor], steps: int, lr: float,
-            tolerance: float = 0.0, patience: int = 10,
-            project: Callable[[], None] | None = None) -> int:  # fmt: skip
-    """Adam on ``params`` (leaf tensors, moved in place) minimising ``loss()`` for at most ``steps`` steps:
-    the one optimiser loop of both test-time fits.  ``project`` runs after each step, without grad (a
-    box constraint).  Stops early once the loss has fallen by less than ``tolerance`` (relative) over
-    the last ``patience`` steps (0: never).  Returns the steps taken."""
+            project: Callable[[], None] | None = None) -> None:
+    """Adam on ``params`` (leaf tensors, moved in place) minimising ``loss()`` for ``steps`` steps: the
+    one optimiser loop of both test-time fits.  ``project`` runs after each step, without grad (a box
+    constraint)."""
     optimiser = torch.optim.Adam(list(params), lr=lr)
-    history: list[float] = []
     for _ in range(steps):
         value = loss()
         optimiser.zero_grad()
@@ -85,37 +82,3 @@ def descend(loss: Callable[[], Tensor], params: Sequence[Tensor], steps: int, lr
         if project is not None:
             with torch.no_grad():
                 project()
-        history.append(float(value.detach()))
-        if converged(history, patience, tolerance):
-            break
-    return len(history)
-
-
-def converged(history: Sequence[float], patience: int, tolerance: float) -> bool:
-    """Whether the loss fell by less than ``tolerance`` of itself over the last ``patience`` steps.  Adam's
-    loss is noisy step to step, so the best of that window is compared with the best before it."""
-    if tolerance <= 0 or len(history) <= 2 * patience:
-        return False
-    earlier, recent = min(history[:-patience]), min(history[-patience:])
-    return earlier - recent < tolerance * earlier
-
-
-def shrink(image: Tensor, side: int) -> Tensor:
-    """(B, C, side, side): ``image`` (B, C, S, S) seen by the same camera at a smaller side.  The camera
-    puts the corner pixels' centres on the field's edges at every size (align_corners=True), so the
-    image is low-passed (a Gaussian of sigma = half the shrink factor, reflected at the borders) and then
-    sampled bilinearly with align_corners=True.  Area averaging would instead shrink the content towards
-    the centre by (S - S / side) / (S - 1) pixels, which biases a fit's views and depth."""
-    size = image.shape[-1]
-    if side >= size:
-        return image
-    sigma = 0.5 * size / side
-    radius = max(1, int(round(1.5 * sigma)))
-    taps = torch.arange(-radius, radius + 1, dtype=image.dtype, device=image.device)
-    kernel = torch.exp(-0.5 * (taps / sigma) ** 2)
-    kernel = kernel / kernel.sum()
-    b, c = image.shape[:2]
-    flat = F.pad(image.reshape(b * c, 1, size, size), (radius,) * 4, mode="reflect")
-    flat = F.conv2d(F.conv2d(flat, kernel.view(1, 1, 1, -1)), kernel.view(1, 1, -1, 1))
-    smooth = flat.view(b, c, size, size)
-    return F.interpolate(smooth, size=(side, side), mode="bilinear", align_corners=True)

@@ -8,7 +8,7 @@ import torch
 
 from lap_model.data.synthetic import SyntheticFaces
 from lap_model.errors import ConfigError
-from lap_model.phototexture.register import REGISTER_STAGES
+from lap_model.phototexture.register import REGISTER_STEPS
 from lap_model.reconstruct import Registration, load_model, reconstruct, register_photo, render_registered
 from lap_model.results import Light, View
 
@@ -32,7 +32,7 @@ def _moved(view: View) -> View:
     return View(rotation, translation)
 
 
-@pytest.mark.parametrize("steps", [120, None], ids=["120 steps at full size", "the default stages"])
+@pytest.mark.parametrize("steps", [120, REGISTER_STEPS])
 def test_registration_recovers_a_known_view_light_and_tint(left_out, steps):
     rec, _ = left_out
     start_light = rec.lights[0]
@@ -48,7 +48,7 @@ def test_registration_recovers_a_known_view_light_and_tint(left_out, steps):
     assert np.prod(found.gain) == pytest.approx(1.0, abs=1e-4)
     assert np.abs(tint / tint.mean() - 1).max() < 0.01, found.gain  # the brightness is the light's
     assert found.error_after < 0.05 * found.error_before, (found.error_before, found.error_after)
-    assert found.steps == (120 if steps else sum(n for _, n in REGISTER_STAGES))
+    assert found.steps == steps
 
 
 def test_registering_the_left_out_photo_brings_the_render_closer_to_it(left_out):
