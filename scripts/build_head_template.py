@@ -24,15 +24,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from lap_model.head.correspondence import closest_points, fit_modes, similarity
 
-from lap_model.head.correspondence import closest_points, fit_modes, similarity  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 OUT = ROOT / "lap_model" / "head" / "assets" / "ict_head.npz"
 CANONICAL = ROOT / "lap_model" / "data" / "assets" / "canonical_face_mesh.npz"
