@@ -107,8 +107,7 @@ def remove_reconstruction(coll: bpy.types.Collection) -> None:
     (face, sun, camera) and their data, the face's material, its images and its world (a scene lit by
     that world is left without one, as a scene whose camera is removed).  A mesh, material or image the
     artist also uses elsewhere is kept; nothing is left behind as an orphan for the file to carry."""
-    objects = [coll.get(k) for k in (keys.FACE_OBJECT, keys.SUN, keys.CAMERA)]
-    objects = [o for o in objects if o is not None]
+    objects = _objects(coll)
     materials = [m for o in objects if o.type == "MESH" for m in o.data.materials if m is not None]
     images = reconstruction_images(coll)
     world, name = coll.get(keys.WORLD), coll.name
@@ -127,12 +126,21 @@ def remove_reconstruction(coll: bpy.types.Collection) -> None:
             settings.last_collection = ""
 
 
+def _objects(coll: bpy.types.Collection) -> list[bpy.types.Object]:
+    """The objects a reconstruction made: the face (or the head in its place), the head beside it, the
+    sun and the camera, once each."""
+    objects = [coll.get(k) for k in (keys.FACE_OBJECT, keys.HEAD_OBJECT, keys.SUN, keys.CAMERA)]
+    return list({o.name: o for o in objects if o is not None}.values())
+
+
 def reconstruction_images(coll: bpy.types.Collection) -> list[bpy.types.Image]:
-    """Every image a reconstruction refers to: its custom properties' and its face material's, once each."""
-    kinds = (keys.ALBEDO, keys.RERENDER, keys.PHOTO_CROP, keys.MASK_VIEW, keys.NORMAL_OBJECT)
+    """Every image a reconstruction refers to: its custom properties' and its meshes' materials', once
+    each (the face's and the full head's)."""
+    kinds = (keys.ALBEDO, keys.HEAD_ALBEDO, keys.RERENDER, keys.PHOTO_CROP, keys.MASK_VIEW,
+             keys.NORMAL_OBJECT)  # fmt: skip
     images = [coll.get(k) for k in kinds]
-    face = coll.get(keys.FACE_OBJECT)
-    materials = [m for m in face.data.materials if m is not None] if face is not None and face.data else []
+    meshes = [o for o in _objects(coll) if o.type == "MESH" and o.data is not None]
+    materials = [m for o in meshes for m in o.data.materials if m is not None]
     images += [
         n.image for m in materials if m.node_tree is not None for n in m.node_tree.nodes
         if n.type == "TEX_IMAGE" and n.image is not None

@@ -117,3 +117,31 @@ def test_the_render_check_runs_on_the_head(addon, reconstruction, tmp_path):
     result = render_check.check(coll, samples=4, out_path=str(tmp_path / "check.png"))
     assert np.isfinite(result.ssim_rerender) and np.isfinite(result.ssim_photo)
     assert result.render.shape == (64, 64, 3) and result.render.max() > 0.05  # the head is in view
+
+
+def _datablock_counts() -> dict[str, int]:
+    return {name: len(getattr(bpy.data, name)) for name in dir(bpy.data)
+            if isinstance(getattr(bpy.data, name, None), bpy.types.bpy_prop_collection)
+            and name != "window_managers"}  # fmt: skip
+
+
+@pytest.mark.parametrize("asset", ["head", "both"])
+def test_removing_a_reconstruction_with_a_head_leaves_no_datablock_behind(addon, reconstruction, asset):
+    from lap_blender_addon import scene as scene_mod
+
+    before = _datablock_counts()
+    coll = build(reconstruction, asset=asset)
+    assert _datablock_counts()["images"] > before["images"]
+    scene_mod.remove_reconstruction(coll)
+    assert _datablock_counts() == before
+
+
+def test_the_exported_head_atlas_is_a_png(addon, reconstruction, tmp_path):
+    coll = build(reconstruction, asset="both")
+    export.export_collection(coll, tmp_path, ["OBJ"], stem="asset")
+    atlas = tmp_path / "asset_head_albedo.png"
+    assert atlas.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"  # not the BMP the scene packs while it is built
+    import cv2
+
+    pixels = cv2.imread(str(atlas))
+    assert pixels is not None and pixels.shape[1] == 2 * pixels.shape[0]
