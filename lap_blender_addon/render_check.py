@@ -31,6 +31,7 @@ import numpy as np
 
 from . import keys
 from . import scene as scene_mod
+from .builders.images import linear_to_srgb, srgb_to_linear
 from .paths import user_dir
 
 SSIM_THRESHOLD = 0.8  # against the model's own re-rendering, face region (docs/blender.md)
@@ -132,12 +133,6 @@ def erode(mask: np.ndarray, pixels: int = 1) -> np.ndarray:
     return out
 
 
-def srgb_to_linear(x: np.ndarray) -> np.ndarray:
-    """Inverse of the sRGB curve the Standard view transform applies (IEC 61966-2-1)."""
-    x = np.asarray(x, dtype=np.float64)
-    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
-
-
 # -- the render -------------------------------------------------------------------------------------
 
 
@@ -151,10 +146,12 @@ def _require(coll, key: str):
     return value
 
 
-def _lambertian_material(albedo_raw: bpy.types.Image, normals: bpy.types.Image | None, ambient: float):
+def _lambertian_material(albedo_raw: bpy.types.Image | None, normals: bpy.types.Image | None, ambient: float,
+                         colour=(1.0, 1.0, 1.0)):  # fmt: skip
     """albedo * (ambient + diffuse * max(0, n . l)): a Diffuse BSDF lit by the sun plus an unoccluded
     ambient term (an emission of albedo * ambient that lights nothing else), like the model's shading;
-    with the model's normals (object space) as shading normals when available."""
+    with the model's normals (object space) as shading normals when available.  The albedo is the
+    image ``albedo_raw``, or the plain ``colour`` without one (the head's eyes, teeth and gums)."""
     mat = bpy.data.materials.new("LAP check Lambertian")
     if mat.node_tree is None:
         mat.use_nodes = True
@@ -164,9 +161,13 @@ def _lambertian_material(albedo_raw: bpy.types.Image, normals: bpy.types.Image |
     out = nodes.new("ShaderNodeOutputMaterial")
     diffuse = nodes.new("ShaderNodeBsdfDiffuse")
     diffuse.inputs["Roughness"].default_value = 0.0  # pure Lambert
-    tex = nodes.new("ShaderNodeTexImage")
-    tex.image = albedo_raw
-    tex.interpolation = "Linear"
+    if albedo_raw is not None:
+        tex = nodes.new("ShaderNodeTexImage")
+        tex.image = albedo_raw
+        tex.interpolation = "Linear"
+    else:
+        tex = nodes.new("ShaderNodeRGB")
+        tex.outputs["Color"].default_value = (*[float(c) for c in colour[:3]], 1.0)
     links.new(tex.outputs["Color"], diffuse.inputs["Color"])
     if normals is not None:
         ntex = nodes.new("ShaderNodeTexImage")
@@ -178,7 +179,7 @@ def _lambertian_material(albedo_raw: bpy.types.Image, normals: bpy.types.Image |
         links.new(nmap.outputs["Normal"], diffuse.inputs["Normal"])
     emission = nodes.new("ShaderNodeEmission")
     emission.inputs["Strength"].default_value = float(ambient)
-    links.new(tex.outputs["Color"], emission.inputs["Color"])
+    links.new(tex.outputs["Color"], emission.inputs["Color"])  # an RGB node's output is "Color" too
     add = nodes.new("ShaderNodeAddShader")
     links.new(diffuse.outputs["BSDF"], add.inputs[0])
     links.new(emission.outputs["Emission"], add.inputs[1])
@@ -258,8 +259,30 @@ def _check_scene(coll, yaw_deg: float, temp: list) -> bpy.types.Scene:
     temp.append(mat)
     tmp_scene.camera = cam_copy
     tmp_scene.world = None  # the ambient term is in the material; nothing else lights the face
-    tmp_scene.view_layers[0].material_override = mat
+    if len(face.material_slots) > 1:  # the head: the atlas on the skin, its own colours on the eyes
+        temp += _lambertian_slots(face_copy, face, mat, world_ambient(world))
+    else:
+        tmp_scene.view_layers[0].material_override = mat
     return tmp_scene
+
+
+def _lambertian_slots(copy, original, skin, ambient: float) -> list:
+    """Give ``copy`` (sharing ``original``'s mesh) object-level materials, leaving the mesh's own
+    alone: slot 0 the Lambertian ``skin``, every other slot a Lambertian of its material's colour (the
+    head's eyes, teeth and gums take no part of the atlas: their UVs are tiles of their own).  Returns
+    the materials made."""
+    made = []
+    for index, slot in enumerate(original.material_slots):
+        if index == 0 or slot.material is None:
+            material = skin
+        else:
+            # the check's albedo is in the model's (sRGB-encoded) values, a material's colour is linear
+            colour = linear_to_srgb(np.asarray(slot.material.diffuse_color[:3]))
+            material = _lambertian_material(None, None, ambient, tuple(colour))
+            made.append(material)
+        copy.material_slots[index].link = "OBJECT"
+        copy.material_slots[index].material = material
+    return made
 
 
 def _render_settings(tmp_scene: bpy.types.Scene, size: int, samples: int, out_path: str) -> None:

@@ -11,8 +11,10 @@ import bpy
 import numpy as np
 
 from .. import keys
+from .images import srgb_to_linear
 from .material import face_material
 
+# display (sRGB) values, like the photo-derived iris colour; the materials take them linear
 SCLERA_COLOUR = (0.85, 0.82, 0.78)
 PUPIL_COLOUR = (0.01, 0.01, 0.01)
 TEETH_COLOUR = (0.80, 0.76, 0.66)
@@ -55,15 +57,16 @@ def add_shape_keys(obj: bpy.types.Object, head, deltas_world: np.ndarray, expres
 
 
 def eye_material(name: str, colour, created: list) -> bpy.types.Material:
-    """A plain Principled BSDF of ``colour`` (sclera or iris), glossy like a wet eye."""
+    """A plain Principled BSDF of ``colour`` (sclera or iris; display values), glossy like a wet eye."""
     mat = bpy.data.materials.new(name)
     created.append(mat)
     if mat.node_tree is None:
         mat.use_nodes = True
     bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
-    bsdf.inputs["Base Color"].default_value = (*[float(c) for c in colour], 1.0)
+    linear = [float(c) for c in srgb_to_linear(colour)]
+    bsdf.inputs["Base Color"].default_value = (*linear, 1.0)
     bsdf.inputs["Roughness"].default_value = 0.15
-    mat.diffuse_color = (*[float(c) for c in colour], 1.0)
+    mat.diffuse_color = (*linear, 1.0)
     return mat
 
 

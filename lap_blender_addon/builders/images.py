@@ -106,3 +106,16 @@ def image_to_array(img: bpy.types.Image) -> np.ndarray:
     buf = np.empty(w * h * 4, dtype=np.float32)
     img.pixels.foreach_get(buf)
     return buf.reshape(h, w, 4)[::-1, :, :3].copy()
+
+
+def srgb_to_linear(x) -> np.ndarray:
+    """Inverse of the sRGB curve (IEC 61966-2-1): display values to Blender's linear colours."""
+    x = np.asarray(x, dtype=np.float64)
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(x) -> np.ndarray:
+    """The sRGB curve (IEC 61966-2-1): Blender's linear colours to display values."""
+    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, None)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+

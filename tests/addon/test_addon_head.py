@@ -145,3 +145,28 @@ def test_the_exported_head_atlas_is_a_png(addon, reconstruction, tmp_path):
 
     pixels = cv2.imread(str(atlas))
     assert pixels is not None and pixels.shape[1] == 2 * pixels.shape[0]
+
+
+def test_the_render_check_gives_the_eyes_their_own_colours(addon, reconstruction):
+    from lap_blender_addon import render_check
+    from lap_blender_addon import scene as scene_mod
+    from lap_blender_addon.builders.images import linear_to_srgb
+
+    coll = build(reconstruction, asset="head")
+    head = coll[keys.FACE_OBJECT]
+    temp: list = []
+    try:
+        check_scene = render_check._check_scene(coll, 0.0, temp)
+        copy = next(o for o in check_scene.collection.objects if o.type == "MESH")
+        assert check_scene.view_layers[0].material_override is None
+        assert [s.link for s in copy.material_slots] == ["OBJECT"] * len(head.material_slots)
+        skin = copy.material_slots[0].material
+        assert any(n.type == "TEX_IMAGE" for n in skin.node_tree.nodes)  # the atlas on the skin
+        for own, checked in zip(head.material_slots[1:], copy.material_slots[1:], strict=True):
+            rgb = next(n for n in checked.material.node_tree.nodes if n.type == "RGB")
+            expected = linear_to_srgb(np.asarray(own.material.diffuse_color[:3]))
+            np.testing.assert_allclose(rgb.outputs["Color"].default_value[:3], expected, atol=1e-5)
+        assert [s.material for s in head.material_slots][0].name.endswith("skin")  # the mesh's own kept
+    finally:
+        for datablock in temp:
+            scene_mod.remove_datablock(datablock)
