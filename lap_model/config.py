@@ -184,8 +184,8 @@ class CollectionFitConfig:
     (:mod:`lap_model.inference.collection_fit`; not part of a model, so not stamped in its weights)."""
 
     min_photos: int = 3  # with fewer the shared albedo absorbs what the shape should explain
-    # Adam steps at the canonical size; a coarse start at 32 px or fewer steps cost 1.4-5.6 % of the
-    # six-photo depth (research/README.md, "Faster collection fits")
+    # Adam steps at the canonical size: a coarse start at 32 px cost 3.6-5.6 % of the six-photo SIDE,
+    # 75 steps 3.5 % (research/README.md, "Faster collection fits")
     steps: int = 150
     coarse: int = 16  # the shared depth residual's grid side (bicubic up to the canonical size)
     smooth: float = 0.01  # weight of the residual grid's bending (mean squared Laplacian)

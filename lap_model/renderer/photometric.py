@@ -67,7 +67,6 @@ def cauchy_weights(error: Tensor, region: Tensor, scale: float) -> Tensor:
         return 1.0 / (1.0 + ratio * ratio)
 
 
-
 def descend(loss: Callable[[], Tensor], params: Sequence[Tensor], steps: int, lr: float,
             project: Callable[[], None] | None = None) -> None:
     """Adam on ``params`` (leaf tensors, moved in place) minimising ``loss()`` for ``steps`` steps: the
