@@ -15,16 +15,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
+from bench_texture import timed  # this folder is sys.path[0] when a benchmark runs
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from bench_texture import timed  # noqa: E402  (this folder is on sys.path when a benchmark runs)
 
 
 def main(argv=None) -> None:

@@ -11,16 +11,12 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
-import sys
 import time
-from pathlib import Path
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
-
-from lap_model.config import RendererConfig  # noqa: E402
-from lap_model.renderer import Renderer  # noqa: E402
+from lap_model.config import RendererConfig
+from lap_model.renderer import Renderer
 
 CASES = ((16, 64, 64), (4, 64, 128), (4, 128, 128), (1, 256, 256), (1, 64, 256))
 

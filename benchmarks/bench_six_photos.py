@@ -28,7 +28,6 @@ from pathlib import Path
 
 os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="lap_bench_user_"))
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 TARGET_SIX_S, TARGET_RATIO = 1.5, 10.0
 STAGES = ("load photos", "detect", "model", "mesh", "scene build")
