@@ -211,9 +211,8 @@ def _clashes(folder, asset: str) -> list:
 
 def _write_outputs(rec, folder, args) -> None:
     """The face relief's asset files and/or the full head's (``--asset``), overlaid in one frame."""
-    import numpy as np
 
-    from .export import write_asset
+    from .export import asset_pivot, write_asset
     from .mesh import depth_to_mesh, face_mesh
 
     if args.asset != "head":
@@ -226,7 +225,7 @@ def _write_outputs(rec, folder, args) -> None:
         relief = (face_mesh(rec.depth, rec.fov_deg, rec.face_mask, face_width=width)
                   if rec.face_mask is not None else depth_to_mesh(rec.depth, rec.fov_deg, face_width=width))
         head = build_head(rec, relief.scale)
-        write_head(head, folder, overwrite=args.overwrite, pivot=float(np.median(relief.vertices[:, 2])))
+        write_head(head, folder, overwrite=args.overwrite, pivot=asset_pivot(rec, relief.scale))
 
 
 def _check_options(args) -> None:

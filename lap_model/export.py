@@ -127,7 +127,8 @@ def asset_params(rec: Reconstruction, depth_range: tuple[float, float], face_wid
         "mesh": {
             "face_width": face_width,
             "scale_rule": f"face_width / ({FRAMING_OVAL_WIDTH} * 2 * median_depth * tan(fov / 2))",
-            "frame": "+Y up, the face looking along +Z, origin on the optical axis at the median depth",
+            "frame": "+Y up, the face looking along +Z, origin on the optical axis at the rotation centre "
+                     "(rot_center_depth x scale), as in the Blender scene and its exports",
         },
         "normal_map": NORMAL_MAP_CONVENTION,
         "warnings": list(rec.warnings),
@@ -137,9 +138,16 @@ def asset_params(rec: Reconstruction, depth_range: tuple[float, float], face_wid
 def asset_mesh(rec: Reconstruction, face_width: float = 0.2, density: int | None = None, closed=False):
     """The mesh of ``rec`` in the asset frame: the artist-ready oval-cut mesh when the face prior is known."""
     if rec.face_mask is None:
-        return to_asset_frame(depth_to_mesh(rec.depth, rec.fov_deg, face_width=face_width))
-    mesh = face_mesh(rec.depth, rec.fov_deg, rec.face_mask, density, closed, face_width)
-    return to_asset_frame(mesh)
+        mesh = depth_to_mesh(rec.depth, rec.fov_deg, face_width=face_width)
+    else:
+        mesh = face_mesh(rec.depth, rec.fov_deg, rec.face_mask, density, closed, face_width)
+    return to_asset_frame(mesh, asset_pivot(rec, mesh.scale))
+
+
+def asset_pivot(rec: Reconstruction, scale: float) -> float:
+    """The asset frame's origin depth in mesh units: the canonical rotation centre, which is the
+    Blender scene's world origin (lap_blender_addon.geometry), so every export of one face coincides."""
+    return float(rec.rot_center_depth) * float(scale)
 
 
 def _baked_normals(rec: Reconstruction) -> np.ndarray:

@@ -118,11 +118,13 @@ def depth_to_mesh(
     )
 
 
-def to_asset_frame(mesh: MeshArrays) -> MeshArrays:
+def to_asset_frame(mesh: MeshArrays, pivot: float) -> MeshArrays:
     """The mesh in the OBJ/glTF convention: +Y up, the face looking along +Z, origin on the optical
-    axis at the face's median depth.  A 180-degree turn about X (x, -y, -z), so windings stay valid."""
+    axis at depth ``pivot`` (mesh units; the exports use the canonical rotation centre, the origin
+    of the Blender scene, so the CLI's asset and the add-on's exports coincide).  A 180-degree turn
+    about X (x, -y, -z), so windings stay valid."""
     vertices = mesh.vertices.astype(np.float64)
-    pivot = float(np.median(vertices[:, 2]))
+    pivot = float(pivot)
     turned = np.stack([vertices[:, 0], -vertices[:, 1], pivot - vertices[:, 2]], axis=-1)
     return replace(mesh, vertices=turned.astype(np.float32))
 

@@ -1,7 +1,7 @@
 """The full head as files: the neutral head as OBJ (+ MTL, the baked atlas) and its shape keys.
 
 ``head.obj`` is the neutral head in the OBJ / glTF convention of :func:`lap_model.mesh.to_asset_frame`
-(+Y up, the face looking along +Z, origin on the optical axis at the face's median depth), polygons
+(+Y up, the face looking along +Z, origin on the optical axis at the rotation centre), polygons
 as the template has them (quads and a few triangles), one UV per corner, materials ``skin``,
 ``sclera``, ``iris``, ``pupil``, ``teeth``, ``gums``.  ``head_shape_keys.npz`` holds ``names`` (51 ARKit
 names), ``deltas`` (51, V, 3) float32 in the same frame, and ``weights`` (51,) the photo's expression.
@@ -27,7 +27,8 @@ def existing_head_outputs(folder: str | Path) -> list[Path]:
 
 def asset_frame(head, pivot: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(vertices (V, 3), deltas (K, V, 3)) turned 180 degrees about X about the depth ``pivot`` (the
-    face relief's median depth, so both assets overlay; None: the head's face's median depth)."""
+    face relief's, :func:`lap_model.export.asset_pivot`, so both assets overlay; None: the head's face's
+    median depth)."""
     v = head.vertices.astype(np.float64)
     pivot = float(np.median(v[:9409, 2])) if pivot is None else float(pivot)  # 0-9408: the face part
     turn = np.array([1.0, -1.0, -1.0])

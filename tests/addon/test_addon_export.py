@@ -151,3 +151,20 @@ def test_warnings_round_trip_through_one_string_property():
     warnings = ["a.jpg: 2 faces found; using the largest", "b.jpg: the face is only 20 pixels wide"]
     assert split_warnings(join_warnings(warnings)) == warnings
     assert split_warnings("") == []
+
+
+def test_the_cli_asset_and_the_blender_export_coincide(coll, computed, tmp_path):
+    """One reconstruction, two writers: lap_model's (what lap-reconstruct writes) and the add-on's OBJ
+    export (what the batch writes).  The same vertices in the same frame, the same texture."""
+    trimesh = pytest.importorskip("trimesh")
+    from lap_model.export import write_asset
+
+    cli = write_asset(computed.reconstruction, tmp_path / "cli")
+    blender = export.export_collection(coll, tmp_path / "blender", ["OBJ"], stem="face")
+    ours = trimesh.load(cli["mesh.obj"], process=False, force="mesh")
+    theirs = trimesh.load(blender["OBJ"][0], process=False, force="mesh")
+    assert ours.vertices.shape == theirs.vertices.shape
+    np.testing.assert_allclose(theirs.vertices, ours.vertices, atol=1e-5)  # OBJ writes 6 decimals
+    a = cv2.imread(str(cli["albedo.png"])).astype(int)
+    b = cv2.imread(str(tmp_path / "blender" / "face_albedo.png")).astype(int)
+    assert a.shape == b.shape and np.abs(a - b).max() <= 1  # 8-bit rounding of one float texture

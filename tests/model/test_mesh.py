@@ -101,7 +101,7 @@ def test_mesh_arrays_at_256_have_every_vertex():
 
 def test_asset_frame_is_y_up_facing_plus_z():
     mesh = depth_to_mesh(bump(64), FOV)
-    asset = to_asset_frame(mesh)
+    asset = to_asset_frame(mesh, float(np.median(mesh.vertices[:, 2])))
     top = asset.vertices[mesh.grid_index // 64 == 0][:, 1].mean()
     bottom = asset.vertices[mesh.grid_index // 64 == 63][:, 1].mean()
     assert top > bottom  # image row 0 is up
@@ -115,7 +115,8 @@ def test_obj_round_trips_through_trimesh(tmp_path):
     trimesh = pytest.importorskip("trimesh")
     depth = bump(48)
     depth[:, :3] = np.nan
-    mesh = to_asset_frame(depth_to_mesh(depth, FOV))
+    flat = depth_to_mesh(depth, FOV)
+    mesh = to_asset_frame(flat, float(np.median(flat.vertices[:, 2])))
     obj, mtl = write_obj(tmp_path / "mesh.obj", mesh, "mesh.mtl", "albedo.png")
     assert mtl.read_text().splitlines()[-1] == "map_Kd albedo.png"
     loaded = trimesh.load(obj, process=False, force="mesh")
