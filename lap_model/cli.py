@@ -85,6 +85,8 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
     parser.add_argument("--weights", metavar="PATH", help="a weights file (default: the shipped model)")
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     parser.add_argument("--face-width", type=float, default=0.2, help="mesh width of the face in metres")
+    parser.add_argument("--texture", default="photos", choices=("photos", "model"),
+                        help="albedo.png from the photos (default) or the network's own albedo")  # fmt: skip
     parser.add_argument("--texture-size", type=int, default=512, metavar="T",
                         help="albedo.png's side in pixels, 16 to 2048 (default 512)")  # fmt: skip
     parser.add_argument(
@@ -129,7 +131,7 @@ def _reconstruct_run(args) -> int:
     results = reconstruct_all(
         prepared, resolution=args.resolution, detect=not args.no_detect, refine_steps=args.refine_steps,
         model=loaded, device=args.device, progress=bar, targets=targets,
-        collection_fit=not args.no_collection_fit, texture_size=args.texture_size,
+        collection_fit=not args.no_collection_fit, texture=args.texture, texture_size=args.texture_size,
         texture_denoise=args.texture_denoise,
     )  # fmt: skip
     for rec in results:
@@ -244,8 +246,8 @@ def _check_options(args) -> None:
 
 def reconstruct_main(argv: list[str] | None = None) -> int:
     """``lap-reconstruct PHOTO... --output DIR [--resolution R] [--no-detect] [--refine-steps K]
-    [--overwrite] [--weights PATH] [--texture-size T] [--texture-denoise S]``.  Exit status 0 only when
-    every photo succeeded."""
+    [--overwrite] [--weights PATH] [--texture photos|model] [--texture-size T] [--texture-denoise S]
+    [--asset face|head|both]``.  Exit status 0 only when every photo succeeded."""
     args = _reconstruct_parser().parse_args(argv)
     return _run_guarded(_reconstruct_run, args)
 

@@ -107,6 +107,13 @@ def test_texture_options_reach_the_asset(weights, astronaut_file, tmp_path):
     grainy, default = (cv2.imread(str(out / f / "astronaut" / "albedo.png")) for f in ("a", "b"))
     assert grainy.shape == default.shape == (256, 256, 3)
     assert 0 < np.abs(grainy.astype(int) - default).mean() < 5  # the default filters a little grain
+    assert reconstruct_main([*args, "--output", str(out / "c"), "--texture", "model"]) == 0
+    from lap_model.reconstruct import load_model, reconstruct
+
+    network = reconstruct(str(astronaut_file), model=load_model(weights), texture="model", texture_size=256)
+    written = cv2.imread(str(out / "c" / "astronaut" / "albedo.png"))[..., ::-1].astype(int)
+    assert np.abs(written - np.round(np.clip(network.texture, 0, 1) * 255)).max() <= 1  # the network's
+    assert np.abs(written - default[..., ::-1]).mean() > 1  # not the photos'
 
 
 def test_bad_inputs_get_one_line_each_and_the_rest_is_written(weights, corpus, tmp_path, capsys):
