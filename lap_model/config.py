@@ -109,6 +109,8 @@ class SyntheticConfig:
     num_identities: int = 100000  # identity indices are seeds; held-out sets use a disjoint range
     heldout_offset: int = 10_000_000
     supersample: int = 1  # anti-aliasing: n x n samples per pixel (1: a cheaper outline blend; docs/data.md)
+    generator: str = "canonical"  # "canonical" (MediaPipe's mesh deformed), "ict" (ICT-FaceKit) or "mixed"
+    ict_fraction: float = 0.5  # with "mixed": the share of identities drawn from the ICT generator
 
 
 @dataclass(frozen=True)

@@ -55,20 +55,42 @@ class SurfaceLook:
 # Geometry
 
 
+@dataclass(frozen=True)
+class Topology:
+    """The mesh a generator renders: which vertices, triangles, materials and texture coordinates.
+
+    Geometry vertices carry the shape; render vertices are geometry vertices with a texture
+    coordinate (``render_source`` maps back), so a seam can have two.  Triangles are wound so that a
+    front-facing one has ``cross(p1 - p0, p2 - p0) > 0`` in image coordinates (v down).
+    """
+
+    triangles: np.ndarray  # (T, 3) render vertex indices
+    render_source: np.ndarray  # (R,) geometry vertex of each render vertex
+    uv: np.ndarray  # (R, 2) texture coordinates in the triangle's material, (0, 0) = top-left texel
+    material: np.ndarray  # (T,) index into the look's textures
+    is_face: np.ndarray  # (T,) True where the ground truth is face
+    normal_triangles: np.ndarray  # (N, 3) geometry triangles that define the shading normals
+
+    @property
+    def geometry_triangles(self) -> np.ndarray:
+        return self.render_source[self.triangles]
+
+
 @cache
-def _normal_triangles() -> np.ndarray:
-    """Geometry triangles that define the shading normals: all but the eye fills (flat lids)."""
+def head_topology() -> Topology:
+    """The canonical-mesh template's topology; its normals skip the eye fills (flat lids)."""
     t = head_template()
-    return t.geometry_triangles[t.material != MATERIAL_EYE]
+    normal_triangles = t.geometry_triangles[t.material != MATERIAL_EYE]
+    return Topology(t.triangles, t.render_source, t.uv, t.material, t.is_face, normal_triangles)
 
 
-def vertex_normals(positions: np.ndarray) -> np.ndarray:
+def vertex_normals(positions: np.ndarray, topology: Topology | None = None) -> np.ndarray:
     """Area-weighted unit vertex normals of the head, pointing out of it.
 
-    The template's windings are chosen for the image (v down), so in a right-handed frame the
-    outward normal is ``-cross(p1 - p0, p2 - p0)``, in the template frame and the camera frame alike.
+    The windings are chosen for the image (v down), so in a right-handed frame the outward normal
+    is ``-cross(p1 - p0, p2 - p0)``, in the template frame and the camera frame alike.
     """
-    tris = _normal_triangles()
+    tris = (topology or head_topology()).normal_triangles
     p0, p1, p2 = positions[tris[:, 0]], positions[tris[:, 1]], positions[tris[:, 2]]
     face_normals = -np.cross(p1 - p0, p2 - p0)
     out = np.zeros_like(positions)
@@ -86,14 +108,16 @@ def _ao_neighbours() -> np.ndarray:
     return np.argsort(dist, axis=1)[:, 1 : AO_NEIGHBOURS + 1]
 
 
-def ambient_occlusion(positions: np.ndarray) -> np.ndarray:
+def ambient_occlusion(positions: np.ndarray, topology: Topology | None = None,
+                      neighbours: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
     """A cheap ambient-occlusion estimate: how far the neighbourhood rises in front of each vertex.
 
     Vertices in a hollow (eye sockets, beside the nose, mouth corners) see their neighbours stand in
-    front of them along the normal; they get darker.  Template units.
+    front of them along the normal; they get darker.  Template units.  ``neighbours`` (G, K): each
+    vertex's nearest vertices (default: the canonical template's).
     """
-    normals = vertex_normals(positions)
-    nbr = _ao_neighbours()
+    normals = vertex_normals(positions, topology)
+    nbr = _ao_neighbours() if neighbours is None else neighbours
     diff = positions[nbr] - positions[:, None, :]  # (G, K, 3)
     weight = np.exp(-np.sum(diff * diff, axis=-1) / (2 * AO_RADIUS**2))
     rise = np.einsum("gkc,gc->gk", diff, normals)
@@ -118,15 +142,18 @@ class Surface:
     depth: np.ndarray  # (K,)
 
 
-def rasterise_head(vertices_cam: np.ndarray, size: int, subsamples: int) -> Fragments:
-    t = head_template()
+def rasterise_head(vertices_cam: np.ndarray, size: int, subsamples: int,
+                   topology: Topology | None = None) -> Fragments:  # fmt: skip
+    t = topology or head_topology()
     render = vertices_cam[t.render_source]
     return rasterize(project(render, size), render[:, 2], t.triangles, size, subsamples)
 
 
-def surface(fragments: Fragments, normals: np.ndarray, ao: np.ndarray) -> Surface:
+def surface(
+    fragments: Fragments, normals: np.ndarray, ao: np.ndarray, topology: Topology | None = None
+) -> Surface:
     """Interpolate the attributes of the covered samples; ``normals`` (G, 3) are the geometry's."""
-    t = head_template()
+    t = topology or head_topology()
     flat_tri = fragments.triangle.reshape(-1)
     where = np.flatnonzero(flat_tri >= 0)
     tri = flat_tri[where]
@@ -182,9 +209,14 @@ def sample_points(surf: Surface, size: int, subsamples: int) -> np.ndarray:
 
 
 def cast_shadow(
-    vertices_cam: np.ndarray, points: np.ndarray, normals: np.ndarray, light: np.ndarray
+    vertices_cam: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    light: np.ndarray,
+    triangles: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Fraction of light reaching each point past the head itself (orthographic shadow map, 2x2 PCF)."""
+    """Fraction of light reaching each point past the head itself (orthographic shadow map, 2x2 PCF);
+    ``triangles`` (T, 3) geometry triangles (default: the canonical template's)."""
     e1 = np.cross(light, [0.0, 1.0, 0.0] if abs(light[1]) < 0.9 else [1.0, 0.0, 0.0])
     e1 /= np.linalg.norm(e1)
     basis = np.stack([e1, np.cross(light, e1)], axis=1)
@@ -194,7 +226,8 @@ def cast_shadow(
     nearest = (vertices_cam @ light).max()
     light_depth = nearest - vertices_cam @ light + 1.0  # positive, larger = farther from the light
     depth_map = rasterize(
-        (plane - lo) * scale, light_depth, head_template().geometry_triangles, SHADOW_MAP_SIZE,
+        (plane - lo) * scale, light_depth,
+        head_topology().geometry_triangles if triangles is None else triangles, SHADOW_MAP_SIZE,
         perspective=False, cull=0,
     ).depth  # fmt: skip
     # Normal-offset lookup: a point lifted off its surface by about a texel cannot be shadowed by
@@ -214,14 +247,16 @@ def cast_shadow(
 
 
 def shade(look: SurfaceLook, surf: Surface, points: np.ndarray, light: Lighting, vertices_cam: np.ndarray,
-          size: int, subsamples: int) -> np.ndarray:  # fmt: skip
+          size: int, subsamples: int, topology: Topology | None = None) -> np.ndarray:  # fmt: skip
     """(K, 3) colours of the covered samples."""
     texel = sample_texture(look.textures, surf.material, surf.uv)
     albedo, gloss = texel[:, :3], texel[:, 3]
     l = light.direction
     lambert = np.maximum(surf.normal @ l, 0.0)
     if light.shadow_softness > 0:
-        lit = cast_shadow(vertices_cam, points, surf.normal, l)
+        lit = cast_shadow(
+            vertices_cam, points, surf.normal, l, (topology or head_topology()).geometry_triangles
+        )
         lit = _blur_samples(lit, surf.where, size * subsamples, light.shadow_softness * subsamples)
     else:
         lit = np.ones(len(points))
@@ -257,16 +292,17 @@ class Rendered:
 
 
 def render_head(look: SurfaceLook, vertices_cam: np.ndarray, light: Lighting | None, backdrop: np.ndarray,
-                size: int, subsamples: int) -> Rendered:  # fmt: skip
-    """Render the head over ``backdrop`` ((n S, n S, 3)); ``light=None`` renders the bare albedo."""
-    normals = vertex_normals(vertices_cam)
-    fine = rasterise_head(vertices_cam, size, subsamples)
-    surf = surface(fine, normals, look.ambient_occlusion)
+                size: int, subsamples: int, topology: Topology | None = None) -> Rendered:  # fmt: skip
+    """Render the head over ``backdrop`` ((n S, n S, 3)); ``light=None`` renders the bare albedo.
+    ``topology``: the mesh ``vertices_cam`` (G, 3) belong to (default: the canonical template)."""
+    normals = vertex_normals(vertices_cam, topology)
+    fine = rasterise_head(vertices_cam, size, subsamples, topology)
+    surf = surface(fine, normals, look.ambient_occlusion, topology)
     if light is None:
         colour = sample_texture(look.textures, surf.material, surf.uv)[:, :3]
     else:
         colour = shade(
-            look, surf, sample_points(surf, size, subsamples), light, vertices_cam, size, subsamples
+            look, surf, sample_points(surf, size, subsamples), light, vertices_cam, size, subsamples, topology
         )
     grid = size * subsamples
     image = backdrop.reshape(-1, 3).astype(np.float64)
@@ -276,8 +312,8 @@ def render_head(look: SurfaceLook, vertices_cam: np.ndarray, light: Lighting | N
     image, covered = image.reshape(grid, grid, 3), covered.reshape(grid, grid)
     if subsamples == 1:
         image = _soften_silhouette(image, covered, backdrop)
-    coarse = fine if subsamples == 1 else rasterise_head(vertices_cam, size, 1)
-    gt = surf if subsamples == 1 else surface(coarse, normals, look.ambient_occlusion)
+    coarse = fine if subsamples == 1 else rasterise_head(vertices_cam, size, 1, topology)
+    gt = surf if subsamples == 1 else surface(coarse, normals, look.ambient_occlusion, topology)
     depth, normal_map, mask, regions = _ground_truth(look, gt, size)
     return Rendered(
         colour=box_downsample(image, subsamples).astype(np.float32),

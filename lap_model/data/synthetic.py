@@ -268,7 +268,7 @@ class SyntheticFaces:
         """Frontal, neutral, unlit: the ground truth of the model's canonical depth and albedo."""
         size, n = self.size, self.cfg.supersample
         backdrop = np.zeros((size * n, size * n, 3))
-        out = render_head(identity.look, identity.canonical_vertices(), None, backdrop, size, n)
+        out = self.render(identity, identity.canonical_vertices(), None, backdrop)
         return dataclasses.replace(
             identity,
             canonical_depth=out.depth,
@@ -289,23 +289,39 @@ class SyntheticFaces:
         d = float(np.clip(difficulty, 0.0, 1.0))
         identity = self.identity(index)
         rng = self.photo_generators(index, photo_id)
-        params = sample_photo_params(rng, d)
-        geometry = apply_expression(identity.positions, params.expression)
-        canonical = template_to_camera(geometry, identity.scale, identity.offset)
+        params = self.photo_params(rng, d)
+        canonical = template_to_camera(self.posed(identity, params), identity.scale, identity.offset)
         cam = view_transform(canonical, params.rotation_deg, params.translation)
         size, n = self.size, self.cfg.supersample
-        out = render_head(identity.look, cam, params.light, background(rng["background"], size * n), size, n)
+        out = self.render(identity, cam, params.light, background(rng["background"], size * n))
         skin = (
             identity.appearance.skin
             * params.light.colour
             * (params.light.ambient + 0.5 * params.light.diffuse)
         )
-        occ_colour, occ_alpha = occluders(rng["occluders"], size, d, eye_pixels(cam, size), skin)
+        occ_colour, occ_alpha = occluders(rng["occluders"], size, d, self.eye_pixels(cam), skin)
         image = out.colour * (1 - occ_alpha[..., None]) + occ_colour * occ_alpha[..., None]
         image = camera_effects(np.clip(image, 0, 1).astype(np.float32), rng["noise"], d)
         occluded = occ_alpha > 0.5
         regions = np.where(occluded, REGION_BACKGROUND, out.regions).astype(np.uint8)
         return Photo(image, out.depth, out.normals, out.mask, regions, occluded, params, cam)
+
+    # The generator's mesh: what a generator on another face model (lap_model.data.ict) replaces.
+
+    def photo_params(self, rng: dict[str, np.random.Generator], difficulty: float) -> PhotoParams:
+        return sample_photo_params(rng, difficulty)
+
+    def posed(self, identity: Identity, params: PhotoParams) -> np.ndarray:
+        """(G, 3) the identity's geometry with the photo's expression, template units."""
+        return apply_expression(identity.positions, params.expression)
+
+    def render(self, identity: Identity, vertices_cam: np.ndarray, light: Lighting | None,
+               backdrop: np.ndarray):  # fmt: skip
+        return render_head(identity.look, vertices_cam, light, backdrop, self.size, self.cfg.supersample)
+
+    def eye_pixels(self, vertices_cam: np.ndarray) -> np.ndarray:
+        """(2, 2) the pixels of the eye centres (where glasses go)."""
+        return eye_pixels(vertices_cam, self.size)
 
     def render_collection(self, index: int, n_photos: int, difficulty: float, rng_or_seed=0) -> Collection:
         """``n_photos`` photos of identity ``index``.

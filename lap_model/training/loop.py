@@ -35,11 +35,12 @@ def setup_distributed(device: str) -> tuple[int, int]:
 
 
 def make_source(cfg: Config, rank: int, image_size: int = 64, first_index: int = 0):
-    """The synthetic pool for photos of ``image_size`` (64, or 128 for 128 px targets)."""
-    from ..data.synthetic import SyntheticFaces
+    """The synthetic pool for photos of ``image_size`` (64, or 128 for 128 px targets), from the
+    generator ``cfg.synthetic.generator`` names (the canonical mesh, ICT-FaceKit, or both mixed)."""
+    from ..data.ict import make_faces
     from ..pool import GrowingPool
 
-    faces = SyntheticFaces(replace(cfg.synthetic, image_size=image_size), seed=cfg.train.seed * 1000 + rank)
+    faces = make_faces(replace(cfg.synthetic, image_size=image_size), seed=cfg.train.seed * 1000 + rank)
     # a resumed run starts past the identities it has already seen
     return GrowingPool(
         faces,

@@ -1,0 +1,429 @@
+"""A second face generator: ICT-FaceKit's scan-derived head under the same photos.
+
+The canonical-mesh generator (:mod:`lap_model.data.synthetic`) deforms MediaPipe's 468-vertex mesh
+with smooth bumps: its faces are piecewise flat between the landmarks, and a network that learns
+a residual on MediaPipe's landmarks learns those shapes.  This one draws people from ICT-FaceKit's
+100 identity modes (principal components of light-stage scans; MIT licence, the template vendored in
+``lap_model/head/assets``), with its 53 expression shapes, its eyeballs, teeth, gums and tongue, and
+renders them in the same camera, framing, lighting, backgrounds, occluders and camera noise.
+
+* **Shape:** the neutral head plus ``N(0, 1)`` coefficients (clipped at 2.5) on the 100 modes, in
+  MediaPipe's template units (a fixed similarity puts ICT's mean face onto MediaPipe's canonical
+  mesh through the 468 landmark correspondences of the vendored template).
+* **Appearance:** the canonical generator's procedural skin, brows, lips, beard and hair atlas,
+  transferred onto ICT's UV atlas through a landmark-driven warp (each ICT point is moved by the
+  interpolated offsets of the 468 landmarks onto the canonical template, where the atlas is defined),
+  so brows sit on ICT's brow ridge and lips on its lips; hair stands off the scalp as a cap; the eyes
+  get a sclera, an iris of the identity's colour and a pupil, the mouth teeth and gums.
+* **Expression:** each photo's expression (smile or frown, jaw, blinks, brows; :mod:`synthetic`)
+  drives the matching ICT shapes, plus up to two further shapes (pucker, funnel, puff, sneer,
+  squint, jaw or mouth sideways, ...) of size up to 0.6 x difficulty.
+* **Ground truth:** "face" is the region of ICT's skin that the canonical template's face covers
+  (fixed on the topology), its eye sockets, eyeballs and mouth: as for the canonical generator.
+
+Identity ``index`` depends only on (seed, index), with another stream than the canonical
+generator's; held-out identities start at ``cfg.heldout_offset``, as there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..head.correspondence import apply_similarity, similarity
+from ..head.template import load_template
+from . import landmarks as lm
+from .head import HEAD_CHART_V, head_chart_uv, head_template, load_canonical_mesh, neck_chart_uv
+from .noise import fractal_noise
+from .raster import interpolate, rasterize
+from .render import SurfaceLook, Topology, ambient_occlusion, eye_pixels, render_head, vertex_normals
+from .synthetic import (
+    TEXTURE_SCALE,
+    Identity,
+    PhotoParams,
+    SyntheticFaces,
+    frame_identity,
+    sample_photo_params,
+)
+from .texture import REGION_EYES, REGION_MOUTH, atlas_geometry, build_textures, hair_coverage
+
+IDENTITY_CLIP = 2.5
+WARP_SIGMA = 1.5  # cm: how far a landmark's offset reaches in the appearance warp
+HAIR_FADE = 1.5  # cm from the face region over which the hair cap rises to its full height
+MATERIAL_EYEBALL, MATERIAL_INSIDE = 1, 2
+FACE_PARTS_ALWAYS = ("eye_socket_l", "eye_socket_r", "sclera_l", "iris_l", "sclera_r", "iris_r",
+                     "mouth_socket", "gums_tongue", "teeth")  # fmt: skip
+EXTRA_SHAPES = (
+    ("mouthPucker",), ("mouthFunnel",), ("cheekPuff_L", "cheekPuff_R"), ("noseSneer_L", "noseSneer_R"),
+    ("eyeSquint_L", "eyeSquint_R"), ("eyeWide_L", "eyeWide_R"), ("mouthLeft",), ("mouthRight",),
+    ("jawLeft",), ("jawRight",), ("mouthRollLower",), ("mouthShrugUpper",),
+    ("mouthPress_L", "mouthPress_R"), ("mouthDimple_L", "mouthDimple_R"),
+    ("mouthStretch_L", "mouthStretch_R"), ("cheekSquint_L", "cheekSquint_R"),
+    ("mouthUpperUp_L", "mouthUpperUp_R"), ("mouthLowerDown_L", "mouthLowerDown_R"), ("jawForward",),
+)  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------------------
+# The template in MediaPipe's units, and what stays fixed on its topology
+
+
+@dataclass(frozen=True)
+class IctBasis:
+    neutral: np.ndarray  # (V, 3) template units
+    identity: np.ndarray  # (100, V, 3) float32 deltas, template units
+    expression: np.ndarray  # (53, V, 3) float32 deltas, template units
+    names: tuple[str, ...]
+
+
+@cache
+def ict_basis() -> IctBasis:
+    """ICT's shapes, moved by the similarity that puts its mean face's landmarks onto MediaPipe's mesh."""
+    t = load_template()
+    canonical = load_canonical_mesh()["vertices"].astype(np.float64)
+    scale, rot, shift = similarity(landmarks(t.neutral), canonical)
+    linear = (scale * rot).T.astype(np.float32)
+    return IctBasis(
+        neutral=apply_similarity(t.neutral, scale, rot, shift),
+        identity=t.identity @ linear,
+        expression=t.expression @ linear,
+        names=t.expression_names,
+    )
+
+
+def landmarks(vertices: np.ndarray) -> np.ndarray:
+    """(468, 3) MediaPipe's landmarks on an ICT head (barycentric points of its skin)."""
+    t = load_template()
+    corners = vertices[t.mediapipe_triangles]
+    return np.einsum("lk,lkc->lc", t.mediapipe_barycentric, corners)
+
+
+def warp_to_canonical(points: np.ndarray, marks: np.ndarray) -> np.ndarray:
+    """Move ICT points onto MediaPipe's template by the landmarks' offsets (Gaussian-weighted).
+
+    Far from every landmark (the back of the head) the weights vanish and points keep their place.
+    """
+    target = head_template().positions[: lm.NUM_VERTICES]
+    offsets = target - marks
+    tree = cKDTree(marks)
+    dist, idx = tree.query(points, k=16)
+    w = np.exp(-(dist**2) / (2 * WARP_SIGMA**2))
+    shift = np.einsum("pk,pkc->pc", w, offsets[idx]) / (w.sum(axis=1, keepdims=True) + 0.05)
+    return points + shift
+
+
+def chart_uv(points: np.ndarray) -> np.ndarray:
+    """Canonical-atlas coordinates of template-space points: the neck chart for points nearest the
+    template's neck, the head chart elsewhere."""
+    t = head_template()
+    _, nearest = cKDTree(t.positions).query(points)
+    on_neck = np.isin(nearest, t.neck_vertices)
+    uv = head_chart_uv(points)
+    uv[on_neck] = neck_chart_uv(points[on_neck])
+    uv[:, 1] = np.where(on_neck, uv[:, 1], np.minimum(uv[:, 1], HEAD_CHART_V))
+    return uv
+
+
+@cache
+def ict_topology() -> Topology:
+    """ICT's polygons fanned into triangles over render vertices = polygon corners.
+
+    Materials: 0 the skin (ICT's own UV atlas), 1 the eyeballs (a polar map about each eye's axis),
+    2 the inside of the mouth.  The face is fixed on the topology: the skin polygons whose centre the
+    warp of the mean face puts on the canonical template's face, plus eye sockets, eyes and mouth.
+    """
+    t = load_template()
+    basis = ict_basis()
+    corners = t.triangle_corners()
+    poly_of_corner = np.repeat(np.arange(len(t.face_sizes)), t.face_sizes)
+    tri_part = t.face_part[poly_of_corner[corners[:, 0]]]
+    names = np.array(t.part_names)[tri_part]
+    material = np.zeros(len(corners), np.int64)
+    material[np.isin(names, ("sclera_l", "iris_l", "sclera_r", "iris_r"))] = MATERIAL_EYEBALL
+    material[np.isin(names, ("mouth_socket", "gums_tongue", "teeth"))] = MATERIAL_INSIDE
+    uv = _corner_uvs(t, basis.neutral, poly_of_corner)
+    centre = basis.neutral[t.corner_verts[corners]].mean(axis=1)
+    warped = warp_to_canonical(centre, landmarks(basis.neutral))
+    on_face = _on_canonical_face(chart_uv(warped))
+    is_face = np.where(np.isin(names, FACE_PARTS_ALWAYS), True, on_face & (material == 0))
+    tris = _front_facing_winding(corners, t.corner_verts, basis.neutral)
+    return Topology(tris, t.corner_verts, uv, material, is_face, t.corner_verts[tris])
+
+
+def _corner_uvs(t, neutral: np.ndarray, poly_of_corner: np.ndarray) -> np.ndarray:
+    uv = t.corner_uvs.astype(np.float64).copy()
+    part = np.array(t.part_names)[t.face_part[poly_of_corner]]
+    for side in ("l", "r"):
+        eye = np.isin(part, (f"sclera_{side}", f"iris_{side}"))
+        sclera = t.part_mask((f"sclera_{side}",))
+        centre = neutral[sclera].mean(axis=0)
+        axis = neutral[t.part_mask((f"iris_{side}",))].mean(axis=0) - centre
+        axis /= np.linalg.norm(axis)
+        d = neutral[t.corner_verts[eye]] - centre
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        angle = np.arccos(np.clip(d @ axis, -1, 1))  # 0 at the pupil
+        side_dir = np.cross(axis, [0.0, 1.0, 0.0])
+        up_dir = np.cross(side_dir, axis)
+        phi = np.arctan2(d @ up_dir, d @ side_dir)
+        r = 0.5 * np.minimum(angle / (np.pi / 2), 1.0)
+        uv[eye] = np.stack([0.5 + r * np.cos(phi), 0.5 - r * np.sin(phi)], axis=1)
+    for name, u in (("teeth", 0.2), ("gums_tongue", 0.5), ("mouth_socket", 0.8)):
+        uv[part == name] = (u, 0.5)
+    return uv
+
+
+def _on_canonical_face(uv: np.ndarray) -> np.ndarray:
+    """Whether canonical-atlas coordinates lie on the template's face, its eye and mouth openings
+    included (they are fills of their own materials there, skin on ICT's eyelids and lips)."""
+    from scipy.ndimage import binary_fill_holes
+
+    face = binary_fill_holes(atlas_geometry(256).on_face)
+    x = np.clip(np.round(uv[:, 0] * 255).astype(np.int64), 0, 255)
+    y = np.clip(np.round(uv[:, 1] * 255).astype(np.int64), 0, 255)
+    return face[y, x]
+
+
+def _front_facing_winding(corners: np.ndarray, corner_verts: np.ndarray, neutral: np.ndarray) -> np.ndarray:
+    """Flip the triangles if ICT's winding is the other way round from the renderer's (+1 cull in the
+    camera frame): the nose tip's triangles must face the camera in the frontal view."""
+    p = neutral[corner_verts[corners]] * np.array([1.0, -1.0, -1.0])  # template -> camera axes
+    u, v = p[..., 0] / (1 + p[..., 2] * 0.01), p[..., 1] / (1 + p[..., 2] * 0.01)
+    area = (u[:, 1] - u[:, 0]) * (v[:, 2] - v[:, 0]) - (v[:, 1] - v[:, 0]) * (u[:, 2] - u[:, 0])
+    nose = np.argsort(-neutral[corner_verts[corners[:, 0]], 2])[:50]  # the triangles nearest the camera
+    return corners if np.median(np.sign(area[nose])) > 0 else corners[:, ::-1].copy()
+
+
+@cache
+def ict_neighbours(k: int = 48) -> np.ndarray:
+    """(V, k) nearest vertices of each ICT vertex (for the ambient-occlusion estimate)."""
+    neutral = ict_basis().neutral
+    return cKDTree(neutral).query(neutral, k=k + 1)[1][:, 1:]
+
+
+# ---------------------------------------------------------------------------------------------
+# Appearance
+
+
+def ict_look(positions: np.ndarray, rng: np.random.Generator, size: int, supersample: int):
+    """(SurfaceLook, Appearance) of an ICT head: the canonical atlas transferred onto ICT's UVs."""
+    tex = build_textures(rng, size, supersample)
+    topo = ict_topology()
+    warped = warp_to_canonical(positions, landmarks(positions))
+    textures = np.zeros((3, size, size, 4), np.float32)
+    labels = np.zeros((3, size, size), np.uint8)
+    skin = topo.material == 0
+    uv_chart = _skin_texel_charts(topo, warped, skin, size)
+    canonical = np.concatenate([tex.albedo[0], tex.gloss[0][..., None]], axis=-1)
+    textures[0] = _bilinear(canonical, uv_chart)
+    labels[0] = _nearest(tex.labels[0], uv_chart)
+    textures[MATERIAL_EYEBALL] = _eyeball_texture(tex.appearance.iris, rng, size)
+    labels[MATERIAL_EYEBALL] = REGION_EYES
+    textures[MATERIAL_INSIDE] = _mouth_texture(size)
+    labels[MATERIAL_INSIDE] = REGION_MOUTH
+    look = SurfaceLook(textures, labels, ambient_occlusion(positions, topo, ict_neighbours()))
+    return look, tex.appearance
+
+
+def _skin_texel_charts(topo: Topology, warped: np.ndarray, skin: np.ndarray, size: int) -> np.ndarray:
+    """(T, T, 2) the canonical-atlas coordinates of every texel of ICT's skin atlas."""
+    tris = topo.triangles[skin]
+    frags = rasterize(topo.uv * (size - 1), np.ones(len(topo.uv)), tris, size, perspective=False, cull=0)
+    points = interpolate(frags, tris, warped[topo.render_source])
+    covered = frags.covered
+    flat = points.reshape(-1, 3)
+    uv = np.zeros((size * size, 2))
+    uv[covered.reshape(-1)] = chart_uv(flat[covered.reshape(-1)])
+    return _fill_uncovered(uv.reshape(size, size, 2), covered)
+
+
+def _fill_uncovered(values: np.ndarray, covered: np.ndarray) -> np.ndarray:
+    """Texels outside every polygon take the nearest covered texel's value (bilinear lookups at seams)."""
+    import cv2
+
+    _, labels = cv2.distanceTransformWithLabels(
+        (~covered).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    ys, xs = np.nonzero(covered)
+    lookup = np.zeros((labels.max() + 1, values.shape[-1]))
+    lookup[labels[ys, xs]] = values[ys, xs]
+    return np.where(covered[..., None], values, lookup[labels])
+
+
+def _bilinear(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    import cv2
+
+    size = texture.shape[0]
+    mx = (uv[..., 0] * (size - 1)).astype(np.float32)
+    my = (uv[..., 1] * (size - 1)).astype(np.float32)
+    return cv2.remap(texture.astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def _nearest(labels: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    size = labels.shape[0]
+    x = np.clip(np.round(uv[..., 0] * (size - 1)).astype(np.int64), 0, size - 1)
+    y = np.clip(np.round(uv[..., 1] * (size - 1)).astype(np.int64), 0, size - 1)
+    return labels[y, x]
+
+
+def _eyeball_texture(iris: np.ndarray, rng: np.random.Generator, size: int) -> np.ndarray:
+    """(T, T, 4) the polar eyeball map of :func:`_corner_uvs`: pupil, iris, limbus, sclera; wet gloss."""
+    ys, xs = np.mgrid[0:size, 0:size] / (size - 1)
+    angle = np.hypot(xs - 0.5, ys - 0.5) * 180.0  # degrees from the eye's axis
+    streaks = 0.85 + 0.3 * fractal_noise(rng, size, 3, 4)
+    sclera = np.array([0.86, 0.82, 0.78]) * (1 - 0.25 * np.clip((angle - 40) / 50, 0, 1))[..., None]
+    sclera = sclera * np.array([1.0, 0.93, 0.9]) ** np.clip((angle - 45) / 45, 0, 1)[..., None]
+    colour = np.where((angle < 28.0)[..., None], iris * streaks[..., None], sclera)
+    colour = np.where(((angle > 25.0) & (angle < 28.0))[..., None], colour * 0.6, colour)
+    colour = np.where((angle < 9.0)[..., None], 0.03, colour)
+    return np.concatenate([colour, np.full((size, size, 1), 0.8)], axis=-1).astype(np.float32)
+
+
+def _mouth_texture(size: int) -> np.ndarray:
+    """(T, T, 4) three colours along u: teeth, gums and tongue, the mouth's lining."""
+    out = np.zeros((size, size, 4), np.float32)
+    third = size // 3
+    out[:, :third] = (0.82, 0.78, 0.68, 0.5)
+    out[:, third : 2 * third] = (0.62, 0.26, 0.26, 0.3)
+    out[:, 2 * third :] = (0.35, 0.12, 0.12, 0.1)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Shape and expression
+
+
+def sample_ict_shape(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(coefficients (100,), neutral positions (V, 3)) of one ICT identity, template units."""
+    basis = ict_basis()
+    coeffs = np.clip(rng.standard_normal(len(basis.identity)), -IDENTITY_CLIP, IDENTITY_CLIP)
+    positions = basis.neutral + np.tensordot(coeffs.astype(np.float32), basis.identity, axes=1)
+    return coeffs, positions
+
+
+def grow_hair_cap(positions: np.ndarray, appearance) -> np.ndarray:
+    """Raise the scalp where the identity has hair (outside the face region only), fading in from it."""
+    topo = ict_topology()
+    face_vertices = np.unique(topo.geometry_triangles[topo.is_face])
+    scalp = np.setdiff1d(np.flatnonzero(load_template().part_mask(("head_neck",))), face_vertices)
+    warped = warp_to_canonical(positions[scalp], landmarks(positions))
+    dist, _ = cKDTree(positions[face_vertices]).query(positions[scalp])
+    lift = appearance.hair_volume * hair_coverage(warped, appearance) * np.clip(dist / HAIR_FADE, 0, 1)
+    out = positions.copy()
+    out[scalp] += vertex_normals(positions, topo)[scalp] * lift[:, None]
+    return out
+
+
+@dataclass(frozen=True)
+class IctPhotoParams(PhotoParams):
+    shape_weights: np.ndarray = None  # (53,) ICT expression weights of the photo
+
+
+def expression_weights(params: PhotoParams, extra_u: np.ndarray, difficulty: float) -> np.ndarray:
+    """(53,) ICT weights: the photo's expression on the matching shapes, then up to two extra shapes."""
+    names = ict_basis().names
+    w = np.zeros(len(names))
+    e = params.expression
+
+    def put(shape_names, value):
+        for n in shape_names:
+            w[names.index(n)] = max(w[names.index(n)], value)
+
+    put(("mouthSmile_L", "mouthSmile_R"), max(e.smile, 0.0))
+    put(("mouthFrown_L", "mouthFrown_R"), max(-e.smile, 0.0) * 2)
+    put(("jawOpen",), e.jaw_open)
+    put(("eyeBlink_R",), e.right_eye_close)
+    put(("eyeBlink_L",), e.left_eye_close)
+    put(("browInnerUp_L", "browInnerUp_R", "browOuterUp_L", "browOuterUp_R"), max(e.brow_raise, 0.0))
+    put(("browDown_L", "browDown_R"), max(-e.brow_raise, 0.0) * 2)
+    for k in range(2):
+        if extra_u[3 * k] < difficulty:
+            pick = EXTRA_SHAPES[int(extra_u[3 * k + 1] * len(EXTRA_SHAPES)) % len(EXTRA_SHAPES)]
+            put(pick, 0.6 * difficulty * extra_u[3 * k + 2])
+    return np.clip(w, 0.0, 1.0)
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+class IctFaces(SyntheticFaces):
+    """Deterministic ICT-FaceKit identities and their photo collections (same interface as
+    :class:`~lap_model.data.synthetic.SyntheticFaces`: ``identity``, ``render_photo``,
+    ``render_collection``, ``sample_batch``, ``heldout_index``)."""
+
+    IDENTITY_CACHE = 64  # an ICT identity holds ~3 MB of textures plus its 24k-vertex geometry
+    generator = "ict"
+
+    def _make_identity(self, index: int) -> Identity:
+        seq = np.random.SeedSequence([self.seed, 0x1C7, index])
+        shape_seq, texture_seq = seq.spawn(2)
+        coeffs, positions = sample_ict_shape(np.random.default_rng(shape_seq))
+        size = TEXTURE_SCALE * self.size
+        look, appearance = ict_look(positions, np.random.default_rng(texture_seq), size, self.cfg.supersample)
+        positions = grow_hair_cap(positions, appearance)
+        scale, offset = frame_identity(landmarks(positions))
+        empty = np.zeros(0)
+        identity = Identity(index, positions, coeffs, scale, offset, look, appearance,
+                            empty, empty, empty, empty.astype(bool))  # fmt: skip
+        return self._with_canonical(identity)
+
+    def photo_params(self, rng, difficulty: float) -> PhotoParams:
+        base = sample_photo_params(rng, difficulty)
+        extra = rng["expression"].uniform(0, 1, 6)  # drawn after the canonical generator's draws
+        weights = expression_weights(base, extra, difficulty)
+        return IctPhotoParams(base.rotation_deg, base.translation, base.light, base.expression, weights)
+
+    def posed(self, identity: Identity, params: PhotoParams) -> np.ndarray:
+        weights = getattr(params, "shape_weights", None)
+        if weights is None or not np.any(weights):
+            return identity.positions
+        delta = np.tensordot(weights.astype(np.float32), ict_basis().expression, axes=1)
+        return identity.positions + delta
+
+    def render(self, identity, vertices_cam, light, backdrop):
+        return render_head(identity.look, vertices_cam, light, backdrop, self.size, self.cfg.supersample,
+                           ict_topology())  # fmt: skip
+
+    def eye_pixels(self, vertices_cam: np.ndarray) -> np.ndarray:
+        return eye_pixels(landmarks(vertices_cam), self.size)
+
+
+class MixedFaces:
+    """Two generators behind one interface: identity ``index`` comes from the ICT generator when a
+    fixed hash of the index falls below ``ict_fraction``, else from the canonical-mesh one.
+
+    Each index has one generator for good, so a pool's identities keep their photos consistent."""
+
+    def __init__(self, canonical: SyntheticFaces, ict: IctFaces, ict_fraction: float):
+        self.canonical, self.ict, self.ict_fraction = canonical, ict, float(ict_fraction)
+        self.cfg, self.size, self.seed = canonical.cfg, canonical.size, canonical.seed
+
+    def source(self, index: int) -> SyntheticFaces:
+        u = ((int(index) * 2654435761) % 2**32) / 2**32  # Knuth's multiplicative hash
+        return self.ict if u < self.ict_fraction else self.canonical
+
+    def heldout_index(self, k: int) -> int:
+        return self.canonical.heldout_index(k)
+
+    def identity(self, index: int) -> Identity:
+        return self.source(index).identity(index)
+
+    def render_photo(self, index: int, photo_id: int, difficulty: float):
+        return self.source(index).render_photo(index, photo_id, difficulty)
+
+    def render_collection(self, index: int, n_photos: int, difficulty: float, rng_or_seed=0):
+        return self.source(index).render_collection(index, n_photos, difficulty, rng_or_seed)
+
+
+def make_faces(cfg, seed: int = 0):
+    """The generator ``cfg.generator`` names (a SyntheticConfig): "canonical", "ict" or "mixed"."""
+    from ..errors import ConfigError
+
+    if cfg.generator == "canonical":
+        return SyntheticFaces(cfg, seed)
+    if cfg.generator == "ict":
+        return IctFaces(cfg, seed)
+    if cfg.generator == "mixed":
+        return MixedFaces(SyntheticFaces(cfg, seed), IctFaces(cfg, seed), cfg.ict_fraction)
+    raise ConfigError(f"synthetic.generator must be 'canonical', 'ict' or 'mixed', not {cfg.generator!r}")
