@@ -149,26 +149,67 @@ def targets_from_evalset(root, n_photos: int, max_identities: int | None = None)
     return out
 
 
-def compare(targets: list[Target], rows: list, fov_deg: float = camera.FOV_DEG) -> list[dict]:
-    """Score every row on the pixels all rows cover (module docstring).  Returns one summary per row."""
+def compare(targets: list[Target], rows: list, fov_deg: float = camera.FOV_DEG, jobs: int = 1) -> list[dict]:
+    """Score every row on the pixels all rows cover (module docstring).  Returns one summary per row.
+
+    ``jobs`` > 1 scores slices of the targets in that many forked processes (one thread each; the
+    collection fit is small enough that two processes on two cores are twice as fast as two threads)."""
     scores = [RowScores(r.name) for r in rows]
-    for target in targets:
-        gt = torch.from_numpy(target.gt_depth.astype(np.float32))[None]
-        face = metrics.evaluation_mask(gt)
-        preds = [r.predict(target) for r in rows]
-        if any(p is None for p in preds):
-            continue  # a row that cannot score this photo (no landmarks) drops it for all rows
-        common = face.clone()
-        for _, cover in preds:
-            common &= metrics.erode_mask(torch.from_numpy(cover)[None], 1)
-        if not bool(common.any()):
+    for per_row in _scored(targets, rows, fov_deg, jobs):
+        if per_row is None:
             continue
-        for row, (depth, cover) in zip(scores, preds, strict=True):
-            d = torch.from_numpy(np.nan_to_num(depth, nan=1.0).astype(np.float32))[None]
-            row.side.append(float(metrics.side(d, gt, common)[0]) / metrics.SIDE_TABLE_UNIT)
-            row.mad.append(float(metrics.mad(d, gt, common, fov_deg)[0]))
-            row.coverage.append(float((torch.from_numpy(cover)[None] & face).sum() / face.sum()))
+        for row, (side, mad, coverage) in zip(scores, per_row, strict=True):
+            row.side.append(side)
+            row.mad.append(mad)
+            row.coverage.append(coverage)
     return [s.summary() for s in scores]
+
+
+_JOB: tuple = ()  # (targets, rows, fov) for forked workers: inherited, never pickled
+
+
+def _scored(targets, rows, fov_deg, jobs):
+    if jobs <= 1 or len(targets) < 2 * jobs:
+        return [score_target(t, rows, fov_deg) for t in targets]
+    import multiprocessing
+
+    global _JOB
+    _JOB = (targets, rows, fov_deg)
+    bounds = np.linspace(0, len(targets), jobs + 1).astype(int)
+    with multiprocessing.get_context("fork").Pool(jobs) as pool:
+        parts = pool.map(_score_slice, list(zip(bounds[:-1], bounds[1:], strict=True)))
+    _JOB = ()
+    return [r for part in parts for r in part]
+
+
+def _score_slice(bounds):
+    torch.set_num_threads(1)
+    targets, rows, fov_deg = _JOB
+    return [score_target(t, rows, fov_deg) for t in targets[bounds[0] : bounds[1]]]
+
+
+def score_target(target: Target, rows: list, fov_deg: float) -> list[tuple[float, float, float]] | None:
+    """(SIDE x1e2, MAD deg, coverage) of each row on one target's common pixels, or None where a row
+    cannot score it (no landmarks: it then drops for every row) or no pixel is common."""
+    gt = torch.from_numpy(target.gt_depth.astype(np.float32))[None]
+    face = metrics.evaluation_mask(gt)
+    preds = [r.predict(target) for r in rows]
+    if any(p is None for p in preds):
+        return None
+    common = face.clone()
+    for _, cover in preds:
+        common &= metrics.erode_mask(torch.from_numpy(cover)[None], 1)
+    if not bool(common.any()):
+        return None
+    out = []
+    for depth, cover in preds:
+        d = torch.from_numpy(np.nan_to_num(depth, nan=1.0).astype(np.float32))[None]
+        out.append((
+            float(metrics.side(d, gt, common)[0]) / metrics.SIDE_TABLE_UNIT,
+            float(metrics.mad(d, gt, common, fov_deg)[0]),
+            float((torch.from_numpy(cover)[None] & face).sum() / face.sum()),
+        ))  # fmt: skip
+    return out
 
 
 def format_table(summaries: list[dict], n_targets: int) -> str:
@@ -185,11 +226,11 @@ def format_table(summaries: list[dict], n_targets: int) -> str:
     return "\n".join(lines)
 
 
-def standard_rows(ours, baseline=None, counts=(1, 2, 4, 6), extra=()) -> list:
+def standard_rows(ours, baseline=None, counts=(1, 2, 4, 6), extra=(), full_extra=()) -> list:
     """Issue 9's rows: MediaPipe alone, the prior alone (1 and max photos), LAP with the prior at each
     count as the product runs it (the collection fit from its ``min_photos`` on), the same without the
-    fit where it would run, LAP without the prior (``baseline``), then ``extra`` (name, model) rows at one
-    photo."""
+    fit where it would run, LAP without the prior (``baseline``), then each ``full_extra`` (name, model)
+    at every count as the product runs it, then ``extra`` (name, model) rows at one photo."""
     from .config import CollectionFitConfig
 
     fit = CollectionFitConfig()
@@ -199,6 +240,8 @@ def standard_rows(ours, baseline=None, counts=(1, 2, 4, 6), extra=()) -> list:
              for k in counts if k >= fit.min_photos]  # fmt: skip
     if baseline is not None:
         rows.append(ModelRow(baseline, "LAP without the prior (lap-noprior), 1 photo", 1))
+    rows += [ModelRow(model, f"{name}, {k} photo(s)", k, fit=fit)
+             for name, model in full_extra for k in counts]  # fmt: skip
     rows += [ModelRow(model, name, 1) for name, model in extra]
     return rows
 
@@ -227,7 +270,9 @@ def load_row_model(weights: str | None = None, checkpoint: str | None = None, re
     return load_model(weights).model
 
 
-def run_comparison(dataset, ours, baseline=None, counts=(1, 2, 4, 6), extra=(), max_identities=None):
+def run_comparison(dataset, ours, baseline=None, counts=(1, 2, 4, 6), extra=(), max_identities=None,
+                   full_extra=(), jobs: int = 1):  # fmt: skip
     """The table of :func:`standard_rows` on ``dataset`` (the evaluation format): (summaries, targets)."""
     targets = targets_from_evalset(dataset, max(counts), max_identities)
-    return compare(targets, standard_rows(ours, baseline, counts, extra)), len(targets)
+    rows = standard_rows(ours, baseline, counts, extra, full_extra)
+    return compare(targets, rows, jobs=jobs), len(targets)

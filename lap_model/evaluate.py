@@ -137,8 +137,10 @@ def main(argv=None) -> int:
 
     p = argparse.ArgumentParser(prog="lap-eval", description=main.__doc__)
     p.add_argument(
-        "dataset", help="a folder in the evaluation format: <set>/<identity>/<name>.png + .depth.npy"
-    )
+        "dataset", nargs="+",
+        help="a folder in the evaluation format: <set>/<identity>/<name>.png + .depth.npy; with --compare "
+        "several (one table each, e.g. the canonical-mesh and the ICT held-out sets)",
+    )  # fmt: skip
     p.add_argument("--weights", default=None, help="a weights file (default: the shipped model)")
     p.add_argument("--photos", type=int, default=1, help="photos aggregated per target (1 = single image)")
     p.add_argument("--resolution", type=int, default=64)
@@ -159,9 +161,19 @@ def main(argv=None) -> int:
     p.add_argument("--extra", action="append", default=[], metavar="MODEL",
                    help="with --compare: one more row at one photo, a registered model id, a training "
                    "checkpoint or a weights file (repeatable)")  # fmt: skip
+    p.add_argument("--full-extra", action="append", default=[], metavar="MODEL",
+                   help="with --compare: another model at every --counts count as the product runs it "
+                   "(a before/after beside this model; repeatable)")  # fmt: skip
+    p.add_argument("--counts", type=int, nargs="+", default=[1, 2, 4, 6],
+                   help="with --compare: the photo counts of this model's rows")  # fmt: skip
+    p.add_argument("--jobs", type=int, default=1, help="with --compare: worker processes (one thread each)")
     args = p.parse_args(argv)
     if args.compare:
         return _compare_main(args)
+    if len(args.dataset) > 1:
+        print("lap-eval: several datasets need --compare", file=sys.stderr)
+        return 2
+    args.dataset = args.dataset[0]
     try:
         from .compare import load_row_model
         from .config import CollectionFitConfig
@@ -207,18 +219,24 @@ def _compare_main(args) -> int:
     from .compare import format_table, load_row_model, run_comparison
     from .errors import LapError
 
+    tables = {}
     try:
         ours = load_row_model(args.weights, args.checkpoint)
         baseline = load_row_model(registered="lap-noprior")
         extra = [(f"{name}, 1 photo", _row_model(name)) for name in args.extra]
-        table, count = run_comparison(args.dataset, ours, baseline, extra=extra,
-                                      max_identities=args.max_identities)  # fmt: skip
+        full = [(name, _row_model(name)) for name in args.full_extra]
+        for dataset in args.dataset:
+            table, count = run_comparison(dataset, ours, baseline, counts=tuple(args.counts), extra=extra,
+                                          max_identities=args.max_identities, full_extra=full,
+                                          jobs=args.jobs)  # fmt: skip
+            print(f"## {dataset}\n\n{format_table(table, count)}\n", flush=True)
+            tables[str(dataset)] = {"targets": count, "rows": table}
     except (LapError, ValueError) as exc:
         print(f"lap-eval: {exc}", file=sys.stderr)
         return 2
-    print(format_table(table, count))
     if args.json:
-        Path(args.json).write_text(json.dumps(table, indent=2))
+        only = next(iter(tables.values()))["rows"] if len(tables) == 1 else tables
+        Path(args.json).write_text(json.dumps(only, indent=2))
     return 0
 
 

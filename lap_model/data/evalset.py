@@ -100,7 +100,7 @@ def write_synthetic_evalset(root, set_name: str, faces, identities: int = 20, ph
                 "light_direction": collection.lights["direction"][j].round(5).tolist(),
             })  # fmt: skip
     manifest = {
-        "generator": "lap_model.data.synthetic",
+        "generator": f"{type(faces).__module__}.{type(faces).__qualname__}",
         "seed": faces.seed,
         "image_size": faces.size,
         "difficulty": difficulty,

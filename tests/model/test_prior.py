@@ -211,3 +211,35 @@ def test_lap_eval_compare_scores_every_row_on_the_same_targets_with_extra_rows(t
     assert len({r["count"] for r in rows}) == 1 and rows[0]["count"] == 2
     assert all(0.0 < r["side_x1e2"][0] < 5.0 and 0.0 < r["coverage"] <= 1.0 for r in rows)
     assert "| lap-noprior, 1 photo |" in capsys.readouterr().out
+
+
+def test_lap_eval_compare_takes_several_sets_full_extra_rows_and_parallel_jobs(tmp_path, capsys):
+    """The cross-generator protocol's command: one table per held-out set (the canonical-mesh and the
+    ICT generator's), a second model at every count, and forked workers that change nothing."""
+    import json
+
+    from lap_model import evaluate as E
+    from lap_model.config import SyntheticConfig
+    from lap_model.data.evalset import write_synthetic_evalset
+    from lap_model.data.ict import IctFaces
+
+    canonical = write_synthetic_evalset(tmp_path, "canonical", SyntheticFaces(seed=0), identities=1,
+                                        photos_per_identity=3, difficulty=0.5)  # fmt: skip
+    ict = write_synthetic_evalset(tmp_path, "ict", IctFaces(SyntheticConfig(), seed=0), identities=1,
+                                  photos_per_identity=3, difficulty=0.5)  # fmt: skip
+    tables = []
+    for jobs in ("1", "2"):
+        out = tmp_path / f"tables{jobs}.json"
+        argv = [str(canonical), str(ict), "--compare", "--counts", "1", "2",
+                "--full-extra", "lap-prior-0.2.0", "--jobs", jobs, "--json", str(out)]  # fmt: skip
+        assert E.main(argv) == 0
+        tables.append(json.loads(out.read_text()))
+    assert tables[0] == tables[1]
+    assert set(tables[0]) == {str(canonical), str(ict)}
+    rows = tables[0][str(ict)]["rows"]
+    names = [r["name"] for r in rows]
+    assert "lap-prior-0.2.0, 1 photo(s)" in names and "lap-prior-0.2.0, 2 photo(s)" in names
+    assert all(r["count"] == 3 for r in rows)
+    manifest = json.loads((ict / "manifest.json").read_text())
+    assert manifest["generator"] == "lap_model.data.ict.IctFaces"
+    assert f"## {ict}" in capsys.readouterr().out
