@@ -129,11 +129,8 @@ def evaluate(
     return EvalResult(len(sides), metrics.summarize(sides), metrics.summarize(mads), metrics.summarize(ssims))
 
 
-def main(argv=None) -> int:
-    """``lap-eval DATASET [--weights FILE] [--photos K]``: SIDE (x1e-2), MAD (deg) and SSIM, mean and std."""
+def _parser():
     import argparse
-
-    from .errors import LapError
 
     p = argparse.ArgumentParser(prog="lap-eval", description=main.__doc__)
     p.add_argument(
@@ -167,7 +164,14 @@ def main(argv=None) -> int:
     p.add_argument("--counts", type=int, nargs="+", default=[1, 2, 4, 6],
                    help="with --compare: the photo counts of this model's rows")  # fmt: skip
     p.add_argument("--jobs", type=int, default=1, help="with --compare: worker processes (one thread each)")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv=None) -> int:
+    """``lap-eval DATASET [--weights FILE] [--photos K]``: SIDE (x1e-2), MAD (deg) and SSIM, mean and std."""
+    from .errors import LapError
+
+    args = _parser().parse_args(argv)
     if args.compare:
         return _compare_main(args)
     if len(args.dataset) > 1:
