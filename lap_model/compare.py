@@ -234,7 +234,7 @@ def standard_rows(ours, baseline=None, counts=(1, 2, 4, 6), extra=(), full_extra
     from .config import CollectionFitConfig
 
     fit = CollectionFitConfig()
-    rows = [MediaPipeRow(), PriorRow(1), PriorRow(max(counts))]
+    rows = [MediaPipeRow(), PriorRow(1)] + ([PriorRow(max(counts))] if max(counts) > 1 else [])
     rows += [ModelRow(ours, f"LAP with the landmark prior, {k} photo(s)", k, fit=fit) for k in counts]
     rows += [ModelRow(ours, f"  the same without the collection fit, {k} photos", k)
              for k in counts if k >= fit.min_photos]  # fmt: skip
