@@ -5,7 +5,9 @@ version, the training recipe and a sha256, recorded in the weights registry.
     python scripts/ship_model.py runs/c --after runs/a --after runs/b --overwrite   # c grafted from b from a
 
 ``--after``: the runs this one continues (``scripts/graft_run.py``), oldest first; their recipes go
-into the file's ``lineage`` and their steps and minutes into the totals.
+into the file's ``lineage`` and their steps and minutes into the totals.  ``--after-shipped FILE``: the
+run was grafted from a shipped weights file instead (as ``lap-default`` itself); that file's lineage
+and its own run come first.  ``--model-id`` ships under another id (its own file, via ``--out``).
 
 Float16 halves the file (about 19 MB for the default width); `load_model` casts back to float32.
 """
@@ -57,6 +59,28 @@ def lineage_entry(run: Path) -> dict:
             "train_minutes": round(progress.seconds / 60, 1)}  # fmt: skip
 
 
+def shipped_lineage(path: Path, name: str) -> list[dict]:
+    """The lineage a weights file records, then that file's own run (named ``name``), oldest first."""
+    from lap_model.weights import load_model_file
+
+    _, meta = load_model_file(path)
+    recipe = meta.recipe
+    own = {"run": name, "run_config": recipe["run_config"], "loss": meta.config["loss"],
+           "landmark_prior": meta.config.get("landmark_prior"), "progress": recipe["progress"],
+           "train_minutes": recipe["train_minutes"], "synthetic": recipe.get("synthetic")}  # fmt: skip
+    return [*recipe["lineage"], own]
+
+
+def data_note(synthetic: dict) -> str:
+    """What the run trained on, from its synthetic config."""
+    canonical = "lap_model.data.synthetic (MediaPipe canonical mesh, Apache-2.0; procedural albedo)"
+    ict = "lap_model.data.ict (ICT-FaceKit identity and expression models, MIT)"
+    generator = synthetic.get("generator", "canonical")
+    mixed = f"{canonical} and {ict}, {synthetic.get('ict_fraction', 0.5):.0%} ICT"
+    which = {"canonical": canonical, "ict": ict, "mixed": mixed}[generator]
+    return f"synthetic collections from {which}; no real photos, no BFM"
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run", help="a lap-train run folder")
@@ -71,6 +95,11 @@ def main() -> int:
     )  # fmt: skip
     p.add_argument("--after", action="append", default=[], metavar="RUN",
                    help="a run this one was grafted from, oldest first (repeatable)")  # fmt: skip
+    p.add_argument("--after-shipped", default=None, metavar="FILE",
+                   help="a shipped weights file this run was grafted from (its lineage first)")  # fmt: skip
+    p.add_argument("--after-shipped-name", default="shipped", help="the name of that file's own run")
+    p.add_argument("--model-id", default=DEFAULT_MODEL_ID)
+    p.add_argument("--description", default=None, help="the registry line (default: steps, minutes)")
     args = p.parse_args()
     args.hardware = args.hardware or describe_hardware()
     run = Path(args.run)
@@ -85,23 +114,23 @@ def main() -> int:
         "progress": progress.__dict__,
         "train_minutes": round(progress.seconds / 60, 1),
         "hardware": args.hardware,
-        "data": "synthetic collections from lap_model.data.synthetic (MediaPipe canonical mesh, Apache-2.0; "
-        "procedural albedo); no real photos, no BFM",
+        "data": data_note(config["synthetic"]),
         "stored_dtype": "float16",
-        "lineage": [lineage_entry(Path(r)) for r in args.after],
-    }
+        "lineage": ([] if args.after_shipped is None else
+                    shipped_lineage(Path(args.after_shipped), args.after_shipped_name))
+        + [lineage_entry(Path(r)) for r in args.after],
+    }  # fmt: skip
     steps = progress.global_step + sum(e["progress"]["global_step"] for e in recipe["lineage"])
     earlier = sum(e["train_minutes"] for e in recipe["lineage"])
     recipe["total_minutes"] = round(recipe["train_minutes"] + earlier, 1)
     sha = save_model_file(
-        args.out, half, config["model"], recipe=recipe, model_id=DEFAULT_MODEL_ID, overwrite=args.overwrite
+        args.out, half, config["model"], recipe=recipe, model_id=args.model_id, overwrite=args.overwrite
     )
-    entry = register_model(
-        DEFAULT_MODEL_ID,
-        args.out,
+    description = args.description or (
         f"LAP Face default (nf={config['model']['network']['nf']}), {steps} steps, "
-        f"{recipe['total_minutes']} min on {args.hardware}",
+        f"{recipe['total_minutes']} min on {args.hardware}"
     )
+    entry = register_model(args.model_id, args.out, description)
     size = Path(args.out).stat().st_size / 2**20
     print(f"shipped {args.out} ({size:.1f} MiB, sha256 {sha[:16]}...) as {entry.model_id}")
     return 0
