@@ -138,3 +138,33 @@ def test_build_default_model_follows_the_recipe_stored_in_the_shipped_weights(tm
     resumed = build.commands(tmp_path, ship=False)
     assert len([c for c in resumed if c[1].endswith("graft_run.py")]) == 3
     assert not any(c[1].endswith("ship_model.py") for c in resumed)
+
+
+def test_the_ict_test_set_is_path_traced_in_the_models_camera(tmp_path):
+    """Cycles' photos show the rasteriser's head (same silhouette, same place) but not its shading,
+    and both sets share one exact ground truth."""
+    import os
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from lap_model.data.evalset import read_evalset
+
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "blender"), OMP_NUM_THREADS="1")
+    for extra in ([], ["--raster"]):
+        argv = [sys.executable, str(ROOT / "scripts" / "make_ict_testset.py"), str(tmp_path),
+                "--identities", "1", "--photos", "2", *extra]  # fmt: skip
+        subprocess.run(argv, check=True, env=env, capture_output=True)
+    traced = list(read_evalset(tmp_path / "ict_pathtraced"))
+    raster = list(read_evalset(tmp_path / "ict_raster"))
+    assert len(traced) == len(raster) == 2
+    for a, b in zip(traced, raster, strict=True):
+        assert np.array_equal(a.depth, b.depth, equal_nan=True) and np.array_equal(a.mask, b.mask)
+        face = a.mask
+        diff = np.abs(a.image - b.image)[face].mean()
+        corr = np.corrcoef(a.image[face].mean(-1), b.image[face].mean(-1))[0, 1]
+        assert 0.01 < diff < 0.2 and corr > 0.6, (diff, corr)
+        # The silhouette: where Cycles drew the head the image is not the backdrop the raster shows.
+        ring = ~face & (np.abs(a.image - b.image).max(-1) > 0.15)
+        assert ring.mean() < 0.08
