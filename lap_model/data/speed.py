@@ -12,8 +12,8 @@ import tempfile
 import time
 
 from ..config import SyntheticConfig
+from .ict import make_faces
 from .pool import SyntheticPool
-from .synthetic import SyntheticFaces
 
 
 def _rate(count: int, seconds: float) -> float:
@@ -21,8 +21,8 @@ def _rate(count: int, seconds: float) -> float:
 
 
 def measure(image_size: int = 64, supersample: int = 1, batches: int = 3, batch_identities: int = 8,
-            pool_identities: int = 20) -> dict[str, float]:  # fmt: skip
-    faces = SyntheticFaces(SyntheticConfig(image_size=image_size, supersample=supersample))
+            pool_identities: int = 20, generator: str = "canonical") -> dict[str, float]:  # fmt: skip
+    faces = make_faces(SyntheticConfig(image_size=image_size, supersample=supersample, generator=generator))
     faces.identity(0)
     t = time.perf_counter()
     for photo in range(20):
@@ -64,8 +64,9 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--size", type=int, default=64)
     parser.add_argument("--supersample", type=int, default=1)
+    parser.add_argument("--generator", default="canonical", choices=("canonical", "ict"))
     args = parser.parse_args(argv)
-    for name, value in measure(args.size, args.supersample).items():
+    for name, value in measure(args.size, args.supersample, generator=args.generator).items():
         print(f"{name:40s} {value:8.1f}")
 
 
