@@ -1,6 +1,6 @@
 """Benchmark finding, framing and the landmark prior against the Haar detector, and photo -> mesh arrays.
 
-    python benchmarks/bench_prior.py [--repeats 5] [--threads 2]
+    python benchmarks/bench_prior.py [--repeats 5] [--threads 2] [--baseline lap-prior-0.2.0]
 
 Per photo (the two sample photos and rolled copies of them, 6 photos), the median over repeats of:
 - the Haar cascades (the v0.1.0 detector, the baseline), detection only;
@@ -8,8 +8,9 @@ Per photo (the two sample photos and rolled copies of them, 6 photos), the media
   landmark prior of the photo (canonical depth, mask, pose);
 - photo -> mesh arrays at 128 px with the shipped model: load, find, crop, prior, networks, mesh
   (``texture="model"``: the photo texture is issue 10's own budget, measured by bench_texture.py),
-  and the same with the photo texture; beside it, the same mesh path with v0.2.0's model
-  (``lap-prior-0.2.0``, no pixel-aligned residual), the cost of the residual.
+  and the same with the photo texture; beside it, the same mesh path with ``--baseline`` (a registered
+  model: v0.2.0's ``lap-prior-0.2.0``, no pixel-aligned residual, the cost of the residual; or
+  ``lap-canonical-0.9.0``, the default before the ICT retraining).
 Targets (issue 9): detection + landmarks + prior <= 25 ms per photo; photo -> mesh arrays <= 0.12 s.
 """
 
@@ -69,6 +70,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--baseline", default="lap-prior-0.2.0", help="a registered model beside the shipped one")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
@@ -85,7 +87,7 @@ def main(argv=None) -> int:
     from lap_model.weights import registry_entry
 
     model = load_model()
-    before = load_model(str(registry_entry("lap-prior-0.2.0").path))  # the baseline: no pixel residual
+    before = load_model(str(registry_entry(args.baseline).path))
 
     def to_mesh(image, texture, which=model):
         rec = reconstruct([image], resolution=128, model=which, texture=texture)
@@ -104,7 +106,7 @@ def main(argv=None) -> int:
         ("MediaPipe detection + landmarks", landmarks_only, ""),
         ("MediaPipe detection + landmarks + crop + prior", ours, "<= 25"),
         ("photo -> mesh arrays at 128 px (network albedo)", mesh_ms, "<= 120"),
-        ("the same with v0.2.0's model (lap-prior-0.2.0, no pixel residual)", before_ms, ""),
+        (f"the same with {args.baseline}", before_ms, ""),
         ("photo -> mesh arrays at 128 px + photo texture 512", asset_ms, ""),
     ]
     for name, values, target in rows:
