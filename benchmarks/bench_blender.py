@@ -179,7 +179,7 @@ def measure(photo: str, resolution: int, runs: int, weights: str | None, repeats
     t = time.perf_counter()
     api.get_model(weights, "cpu")
     load_model = time.perf_counter() - t
-    request = api.Request(photos=(photo,), resolution=resolution, weights_path=weights)
+    request = api.request_of((photo,), resolution=resolution, weights_path=weights)
     rows = []
     for i in range(runs + 1):  # the first run warms up caches (Haar cascade, allocator)
         bpy.ops.wm.read_homefile(use_empty=True)

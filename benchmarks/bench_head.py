@@ -40,7 +40,8 @@ def one_time_costs(texture_size: int) -> dict[str, float]:
     costs, baked = {}, bake.bake_size(texture_size, 512)  # the shipped photo texture is 512 px
     for name, fn in (("read template", template.load_template),
                      (f"texel map ({baked} px)", lambda: bake.face_texels(baked)),
-                     ("Laplacian factor", lambda: deform._factor(deform.DeformOptions()))):  # fmt: skip
+                     ("Laplacian factor",
+                      lambda: deform.laplacian_factor(deform.DeformOptions()))):  # fmt: skip
         started = time.perf_counter()
         fn()
         costs[name] = time.perf_counter() - started

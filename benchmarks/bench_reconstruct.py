@@ -96,7 +96,7 @@ def child_config(width: str, resolution: int, n: int, repeats: int) -> dict:
     import torch
 
     from lap_model.mesh import depth_to_mesh
-    from lap_model.reconstruct import _photo_tensor, _predict, _to_reconstruction, prepare_photo
+    from lap_model.reconstruct import convert, predict, prepare, prepare_photo
 
     rss_imports = _rss_mb()
     loaded, params = _model(width)
@@ -104,12 +104,10 @@ def child_config(width: str, resolution: int, n: int, repeats: int) -> dict:
     detect_s, detect_cpu, prepared = _time(
         lambda: [prepare_photo(p, resolution, index=i) for i, p in enumerate(photos)], repeats
     )
-    tensor = _photo_tensor(prepared, 64, "cpu")
-    _predict(loaded, tensor, 0, resolution)  # warm-up: first-call allocations
-    model_s, model_cpu, out = _time(lambda: _predict(loaded, tensor, 0, resolution), repeats)
-    convert_s, convert_cpu, rec = _time(
-        lambda: _to_reconstruction(out, prepared, 0, resolution, loaded), repeats
-    )
+    tensor = prepare(prepared, loaded).tensor
+    predict(loaded, tensor, 0, resolution)  # warm-up: first-call allocations
+    model_s, model_cpu, out = _time(lambda: predict(loaded, tensor, 0, resolution), repeats)
+    convert_s, convert_cpu, rec = _time(lambda: convert(out, prepared, 0, resolution, loaded), repeats)
     mesh_s, mesh_cpu, mesh = _time(lambda: depth_to_mesh(rec.depth, rec.fov_deg), max(repeats, 5))
     return {
         "width": width, "params_m": params / 1e6, "resolution": resolution, "n": n,

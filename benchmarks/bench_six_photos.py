@@ -96,7 +96,7 @@ def main(argv=None) -> int:
     six_photos = api.Request(photos=tuple(photos))
     six = report("six photos, with the collection fit", timed_runs(six_photos, args.runs))
     report("six photos, no collection fit",
-           timed_runs(api.Request(photos=tuple(photos), collection_fit=False), args.runs))
+           timed_runs(api.request_of(photos, collection_fit=False), args.runs))
     verdict = "met" if six <= TARGET_SIX_S and six <= TARGET_RATIO * one else "MISSED"
     print(f"six photos / one photo = {six / one:.1f}x; targets <= {TARGET_SIX_S} s and "
           f"<= {TARGET_RATIO:.0f}x: {verdict}")

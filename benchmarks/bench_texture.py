@@ -41,7 +41,7 @@ def main(argv=None) -> None:
     from lap_model.inference.conversion import photo_views
     from lap_model.inference.face_region import canonical_face_mask
     from lap_model.phototexture import TextureOptions, texture_fields
-    from lap_model.reconstruct import _photo_tensor, _predict, load_model, prepare_photo
+    from lap_model.reconstruct import load_model, predict, prepare, prepare_photo
 
     model = load_model()
     names = ("samples/astronaut.png", "samples/grace_hopper.jpg")
@@ -51,7 +51,7 @@ def main(argv=None) -> None:
     default_geometry = phototexture.GEOMETRY_FACTOR
     for count in (1, 6):
         prepared = [copy.deepcopy(photos[i % 2]) for i in range(count)]
-        out = _predict(model, _photo_tensor(prepared, 64, "cpu"), 0, 128)
+        out = predict(model, prepare(prepared, model).tensor, 0, 128)
         albedo = out.target_albedo[0].permute(1, 2, 0).numpy() / 2 + 0.5
         seen_as = photo_views(out, model.config)
         for source, geometry, denoise in (("photos", 1, True), ("photos", 1, False), ("photos", 2, True),

@@ -7,17 +7,19 @@ Two halves, so that the model can run on a worker thread while only the main thr
 * :func:`build` (main thread): hands the arrays to :mod:`.scene`.
 
 :func:`reconstruct_photos` does both in one call; the ``lap.reconstruct`` operator does the same two
-steps through :mod:`.jobs`.  ``lap_model`` is imported lazily so that enabling the add-on does not load
-PyTorch.
+steps through :mod:`.jobs`.  ``lap_model``'s model side is imported lazily (its config, plain dataclasses,
+is not), so that enabling the add-on does not load PyTorch.
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
+
+from lap_model.config import ReconstructOptions  # plain dataclasses: no PyTorch
 
 from . import geometry
 
@@ -26,20 +28,15 @@ DEFAULT_NAME = "LAP Face"
 
 @dataclass(frozen=True)
 class Request:
-    """Everything one reconstruction needs, as plain values (safe to hand to a worker thread)."""
+    """Everything one reconstruction needs, as plain values (safe to hand to a worker thread):
+    lap_model's :class:`~lap_model.config.ReconstructOptions` and what the add-on does with the result."""
 
     photos: tuple[str, ...]
     target: int = 0
-    resolution: int = 128
-    detect: bool = True
-    refine_steps: int = 0
-    collection_fit: bool = True  # fit the face to every photo (3 photos or more)
-    texture: str = "photos"  # the albedo from the photos ("model": the network's albedo)
-    texture_size: int = 512  # the photo texture's side in pixels (16 to 2048)
-    texture_denoise: float | None = None  # how hard each photo's grain is filtered (None: the default)
+    # what the model is asked for (resolution, detect, refinement, collection fit, texture, device)
+    options: ReconstructOptions = ReconstructOptions()
     step: int = 1  # mesh density: every step-th depth row/column
     depth_scale: float = 1.0
-    device: str = "cpu"
     weights_path: str | None = None  # None: lap_model's default (shipped) weights
     normal_map: bool = False
     set_camera: bool = True
@@ -51,6 +48,16 @@ class Request:
 
 
 ASSETS = ("face", "head", "both")
+
+
+def request_of(photos, **settings) -> Request:
+    """A :class:`Request` for ``photos`` from keyword settings: the fields of ``ReconstructOptions``
+    go into its ``options``, the others are the request's own."""
+    option_names = {f.name for f in fields(ReconstructOptions)}
+    options = {k: v for k, v in settings.items() if k in option_names}
+    rest = {k: v for k, v in settings.items() if k not in option_names}
+    base = rest.pop("options", ReconstructOptions())
+    return Request(photos=tuple(str(p) for p in photos), options=replace(base, **options), **rest)
 
 
 @dataclass
@@ -111,15 +118,10 @@ def compute(
     timings.update(dict.fromkeys(("load model", "load photos", "detect"), 0.0))
     _step(progress, cancel, 0.0, "Loading the model")
     started = time.perf_counter()
-    model = get_model(request.weights_path, request.device)  # cached here, so timed here
+    model = get_model(request.weights_path, request.options.device)  # cached here, so timed here
     timings["load model"] = time.perf_counter() - started
-    rec = reconstruct(
-        list(request.photos), target=request.target, resolution=request.resolution, detect=request.detect,
-        refine_steps=request.refine_steps, model=model, device=request.device,
-        progress=_scaled(progress, 0.05, 0.9), cancel=cancel, timings=timings,
-        collection_fit=request.collection_fit, texture=request.texture, texture_size=request.texture_size,
-        texture_denoise=request.texture_denoise,
-    )  # fmt: skip
+    rec = reconstruct(list(request.photos), request.target, request.options, model=model,
+                      progress=_scaled(progress, 0.05, 0.9), cancel=cancel, timings=timings)  # fmt: skip
     _step(progress, cancel, 0.92, "Building the mesh")
     computed = assemble(rec, request, timings)
     _step(progress, cancel, 0.97, "Building the scene")
@@ -193,10 +195,11 @@ def build(computed: Computed, scene=None):
 
 def reconstruct_photos(photos, scene=None, progress=None, cancel=None, **settings):
     """Photos (paths) -> a new collection in ``scene`` holding the face mesh, its material, sun, world
-    and camera.  ``settings`` are :class:`Request` fields (target, resolution, detect, refine_steps, step,
-    depth_scale, device, weights_path, normal_map, set_camera, set_world, name).
+    and camera.  ``settings`` are :class:`Request` fields (target, step, depth_scale, weights_path,
+    normal_map, set_camera, set_world, name, ...) and :class:`~lap_model.config.ReconstructOptions`
+    fields (resolution, detect, refine_steps, device, ...), which go into the request's ``options``.
 
     Returns ``(collection, computed)``; raises lap_model.errors.LapError subclasses on bad input."""
-    request = Request(photos=tuple(str(p) for p in photos), **settings)
+    request = request_of(photos, **settings)
     computed = compute(request, progress=progress, cancel=cancel)
     return build(computed, scene), computed

@@ -103,7 +103,10 @@ def find_people(folder: Path, skipped: list[tuple[Path, str]] | None = None) -> 
     return people
 
 
-def _parser() -> argparse.ArgumentParser:
+def parser() -> argparse.ArgumentParser:
+    """The batch's command line: its own flags, then those it shares with ``lap-reconstruct``."""
+    from lap_model.flags import add_reconstruct_flags
+
     p = argparse.ArgumentParser(
         prog="python -m lap_blender_addon.batch",
         description="Reconstruct a folder of photos (one sub-folder per person, or loose single photos) "
@@ -113,25 +116,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("output", help="folder for the results (created)")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     p.add_argument("--formats", default="blend,glb,obj,fbx", help="comma-separated: blend,glb,obj,fbx")
-    p.add_argument("--resolution", type=int, default=128, choices=(64, 128, 256))
     p.add_argument("--density", default="FULL", choices=("FULL", "HALF", "QUARTER"))
     p.add_argument("--depth-scale", type=float, default=1.0)
-    p.add_argument("--refine-steps", type=int, default=0)
-    p.add_argument("--no-collection-fit", action="store_true",
-                   help="do not fit the face to every photo of a person (3 photos or more)")
-    p.add_argument("--texture", default="photos", choices=("photos", "model"),
-                   help="the albedo from the photos (default) or the network's own")
-    p.add_argument("--texture-size", type=int, default=512, help="side of the albedo texture, 16 to 2048")
-    p.add_argument("--texture-denoise", type=float, default=None,
-                   help="how hard each photo's grain is filtered, 0 (kept) to 8 (default: the model's, 2)")
-    p.add_argument("--asset", default="face", choices=("face", "head", "both"),
-                   help="the face relief, the full head (ARKit shape keys), or both")  # fmt: skip
-    p.add_argument("--no-detect", action="store_true", help="photos are already square face crops")
     p.add_argument("--normal-map", action="store_true", help="add a tangent-space normal map")
-    p.add_argument(
-        "--weights", default=None, help="a LAP Face .safetensors file (default: the shipped model)"
-    )
-    p.add_argument("--device", default="cpu", help="cpu, cuda or mps")
+    add_reconstruct_flags(p)  # the flags lap-reconstruct has too (lap_model.flags)
     return p
 
 
@@ -144,7 +132,7 @@ def _outputs(out: Path, person: str, formats: list[str], normal_map: bool, both:
 def run(argv: list[str] | None = None) -> int:
     """Run a batch; returns the exit status (see the module docstring)."""
     try:
-        args = _parser().parse_args(argv)
+        args = parser().parse_args(argv)
     except SystemExit as e:  # argparse exits on bad usage / --help
         return EXIT_OK if e.code in (0, None) else EXIT_USAGE
     skipped: list[tuple[Path, str]] = []
@@ -153,7 +141,7 @@ def run(argv: list[str] | None = None) -> int:
     except _UsageError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    settings = _settings(args, formats)
+    settings = settings_of(args, formats)
     settings.out.mkdir(parents=True, exist_ok=True)
     for path, reason in skipped:
         print(f"[lap batch] skipped {path}: {reason}", flush=True)
@@ -182,7 +170,7 @@ def _plan(args, skipped: list) -> tuple[tuple[str, ...], list[tuple[str, list[Pa
     formats = tuple(f.strip().upper() for f in args.formats.split(",") if f.strip())
     if not formats or any(f not in FORMATS for f in formats):
         raise _UsageError(f"--formats takes blend, glb, obj, fbx; got {args.formats!r}")
-    _check_texture_options(args)
+    _check_flags(args)
     if not src.is_dir():
         raise _UsageError(f"{src} is not a folder of photos")
     people = find_people(src, skipped)
@@ -202,26 +190,26 @@ def _plan(args, skipped: list) -> tuple[tuple[str, ...], list[tuple[str, list[Pa
     return formats, people
 
 
-def _check_texture_options(args) -> None:
-    """:class:`_UsageError` naming a texture flag the model would refuse (lap_model's own rule)."""
-    from lap_model.phototexture import texture_flag_error
+def _check_flags(args) -> None:
+    """:class:`_UsageError` naming a shared flag the model would refuse (``lap-reconstruct``'s check)."""
+    from lap_model.flags import flag_problem
 
-    message = texture_flag_error(args.texture_size, args.texture_denoise)
+    message = flag_problem(args)
     if message:
         raise _UsageError(message)
 
 
-def _settings(args, formats: tuple[str, ...]) -> BatchSettings:
+def settings_of(args, formats: tuple[str, ...]) -> BatchSettings:
+    """What every person of the batch is reconstructed and written with, from its parsed flags."""
+    from lap_model.flags import options_from_flags
+
     from . import api
     from .properties import DENSITY_STEPS
 
     # set_camera and set_world keep their defaults: each person's file gets its own camera and world
     request = api.Request(
-        photos=(), resolution=args.resolution, detect=not args.no_detect, refine_steps=args.refine_steps,
-        step=DENSITY_STEPS[args.density], depth_scale=args.depth_scale, device=args.device,
-        weights_path=args.weights, normal_map=args.normal_map, collection_fit=not args.no_collection_fit,
-        texture=args.texture, texture_size=args.texture_size, texture_denoise=args.texture_denoise,
-        asset=args.asset,
+        photos=(), options=options_from_flags(args), step=DENSITY_STEPS[args.density],
+        depth_scale=args.depth_scale, weights_path=args.weights, normal_map=args.normal_map, asset=args.asset,
     )  # fmt: skip
     return BatchSettings(Path(args.output), formats, bool(args.overwrite), request)
 

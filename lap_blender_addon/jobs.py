@@ -140,7 +140,14 @@ def _tag_redraw() -> None:
                 area.tag_redraw()
 
 
-def _tick():
+def reset(running: Job | None = None) -> None:
+    """Forget the last job and take ``running`` as the running one (None: nothing runs): a fresh start."""
+    global _current, _last
+    _current, _last = running, None
+
+
+def tick():
+    """The timer's callback: drain the running job once; the seconds to the next call, None when done."""
     global _current, _last
     job = _current
     if job is None:
@@ -161,7 +168,7 @@ def start(job: Job) -> Job:
     _current = job
     job.thread = threading.Thread(target=job._run_worker, name=f"LAP Face: {job.title}", daemon=True)
     job.thread.start()
-    bpy.app.timers.register(_tick, first_interval=POLL_INTERVAL)
+    bpy.app.timers.register(tick, first_interval=POLL_INTERVAL)
     return job
 
 
@@ -184,8 +191,8 @@ def _on_load_pre(*_args):
         job.cancel()
         job.finish = lambda value: "cancelled: another file was loaded"
         _current = None
-        if bpy.app.timers.is_registered(_tick):
-            bpy.app.timers.unregister(_tick)
+        if bpy.app.timers.is_registered(tick):
+            bpy.app.timers.unregister(tick)
 
 
 def register() -> None:
@@ -198,7 +205,7 @@ def unregister() -> None:
     if _current is not None:
         _current.cancel()
         _current = None
-    if bpy.app.timers.is_registered(_tick):
-        bpy.app.timers.unregister(_tick)
+    if bpy.app.timers.is_registered(tick):
+        bpy.app.timers.unregister(tick)
     if _on_load_pre in bpy.app.handlers.load_pre:
         bpy.app.handlers.load_pre.remove(_on_load_pre)

@@ -20,7 +20,11 @@ from bpy.props import (
     StringProperty,
 )
 
+from lap_model.config import ReconstructOptions  # plain dataclasses: no PyTorch
+
 from .preferences import DEVICE_ITEMS
+
+DEFAULTS = ReconstructOptions()  # the one home of the reconstruction's defaults
 
 WARNING_SEPARATOR = "\n"  # between warnings stored in one StringProperty (a warning may contain "; ")
 
@@ -35,11 +39,12 @@ def split_warnings(text: str) -> list[str]:
     return [w for w in text.split(WARNING_SEPARATOR) if w]
 
 
-RESOLUTION_ITEMS = (
-    ("64", "64 px", "64 x 64 maps: fastest"),
-    ("128", "128 px", "128 x 128 maps: the default"),
-    ("256", "256 px", "256 x 256 maps: most detail, slowest"),
-)
+_RESOLUTION_NOTES = {64: "fastest", 256: "most detail, slowest"}
+RESOLUTION_ITEMS = tuple(
+    (str(size), f"{size} px", f"{size} x {size} maps: "
+     + ("the default" if size == DEFAULTS.resolution else _RESOLUTION_NOTES.get(size, "")))
+    for size in (64, 128, 256)
+)  # fmt: skip
 
 # Every n-th row and column of the depth map becomes a vertex row / column.
 DENSITY_STEPS = {"FULL": 1, "HALF": 2, "QUARTER": 4}
@@ -55,7 +60,8 @@ TEXTURE_SOURCE_ITEMS = (
     ("MODEL", "Model", "The network's own albedo, upsampled (smooth)"),
 )
 TEXTURE_SIZE_ITEMS = tuple(
-    (str(size), f"{size} px", f"{size} x {size} albedo texture" + (": the default" if size == 512 else ""))
+    (str(size), f"{size} px",
+     f"{size} x {size} albedo texture" + (": the default" if size == DEFAULTS.texture_size else ""))
     for size in (256, 512, 1024, 2048)
 )
 # The model's defaults (lap_model.phototexture.project.DENOISE_STRENGTH and phototexture.MAX_DENOISE),
@@ -137,7 +143,9 @@ class LAP_PG_settings(bpy.types.PropertyGroup):
     target_index: IntProperty(
         name="Target Photo", description="Index of the photo whose face is reconstructed", default=0, min=0
     )
-    resolution: _choice("Resolution", "Size of the depth and albedo maps", RESOLUTION_ITEMS, "128")
+    resolution: _choice(
+        "Resolution", "Size of the depth and albedo maps", RESOLUTION_ITEMS, str(DEFAULTS.resolution)
+    )
     mesh_density: _choice("Mesh Density", "How many depth pixels become vertices", DENSITY_ITEMS, "FULL")
     depth_scale: FloatProperty(
         name="Depth Scale",
@@ -168,7 +176,9 @@ class LAP_PG_settings(bpy.types.PropertyGroup):
     asset: _choice("Asset", "What the reconstruction builds", ASSET_ITEMS, "FACE")
     head_expression: _choice("Expression", "What the head's shape keys show", HEAD_EXPRESSION_ITEMS, "PHOTO")
     texture_source: _choice("Texture", "Where the face's albedo comes from", TEXTURE_SOURCE_ITEMS, "PHOTOS")
-    texture_size: _choice("Texture Size", "Side of the photo texture", TEXTURE_SIZE_ITEMS, "512")
+    texture_size: _choice(
+        "Texture Size", "Side of the photo texture", TEXTURE_SIZE_ITEMS, str(DEFAULTS.texture_size)
+    )
     texture_denoise: FloatProperty(
         name="Denoise Photos",
         description="How hard each photo's sensor grain is filtered out before it is projected into the "

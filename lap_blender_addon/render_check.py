@@ -218,7 +218,7 @@ def render_collection(
     out_path = out_path or os.path.join(user_dir("render_check"), f"{bpy.path.clean_name(coll.name)}.png")
     temp: list = []
     try:
-        tmp_scene = _check_scene(coll, yaw_deg, temp)
+        tmp_scene = check_scene(coll, yaw_deg, temp)
         _render_settings(tmp_scene, size, samples, out_path)
         had_result = "Render Result" in bpy.data.images
         bpy.ops.render.render(write_still=True, scene=tmp_scene.name)
@@ -231,7 +231,7 @@ def render_collection(
     return srgb_to_linear(image).astype(np.float32), out_path
 
 
-def _check_scene(coll, yaw_deg: float, temp: list) -> bpy.types.Scene:
+def check_scene(coll, yaw_deg: float, temp: list) -> bpy.types.Scene:
     """A temporary scene of new objects sharing the collection's mesh and camera data, a shadowless
     copy of its sun, and the Lambertian material as the view layer's override.  Every datablock it
     makes goes into ``temp``."""

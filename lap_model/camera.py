@@ -16,7 +16,8 @@ The constants come from :class:`lap_model.config.RendererConfig`, the model's ow
 Framing (the crop rule the synthetic faces are rendered with and photos are cropped to): in the
 canonical view the face oval, MediaPipe landmarks 234 to 454, spans ``FRAMING_OVAL_WIDTH`` of the
 pixel-centre span S - 1, centred, with the midpoint of the eyes ``FRAMING_EYE_HEIGHT`` of S - 1 from
-the top.
+the top.  :func:`frame_identity` puts a neutral head (MediaPipe's canonical mesh or a synthetic
+identity, template units) into that framing at ``FACE_DEPTH``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import math
 
 import numpy as np
 
+from . import face_mesh as lm
 from .config import RendererConfig
 
 _RENDERER = RendererConfig()
@@ -32,9 +34,10 @@ FOV_DEG: float = _RENDERER.fov_deg  # full field of view, degrees
 ROT_CENTER_DEPTH: float = _RENDERER.rot_center_depth  # poses rotate about (0, 0, ROT_CENTER_DEPTH)
 BORDER_DEPTH: float = _RENDERER.border_depth  # depth of the canonical map's border (and outside the face)
 
-FRAMING_OVAL_LANDMARKS = (234, 454)  # MediaPipe face mesh: the widest points of the face, before the ears
+FRAMING_OVAL_LANDMARKS = (lm.RIGHT_CHEEK_EDGE, lm.LEFT_CHEEK_EDGE)  # 234, 454: the face's widest points
 FRAMING_OVAL_WIDTH = 0.75  # the oval's share of the pixel-centre span S - 1
 FRAMING_EYE_HEIGHT = 0.40  # eye midpoint, from the top, as a fraction of S - 1
+FACE_DEPTH = 1.0  # depth of the template's z = 0 plane (through the cheeks, just in front of the ears)
 
 
 def tan_half_fov(fov_deg: float = FOV_DEG) -> float:
@@ -106,3 +109,22 @@ def pixels_to_points(uv, depth, size: int, fov_deg: float = FOV_DEG) -> np.ndarr
     xy = (np.asarray(uv, np.float64) - c) / f * z[..., None]
     return np.concatenate([xy, z[..., None]], axis=-1)
 
+
+
+def frame_identity(positions: np.ndarray) -> tuple[float, np.ndarray]:
+    """Scale and offset that put a neutral head (template units: cm, y up, z toward the viewer) into
+    the canonical framing: ``p_cam = offset + scale * (x, -y, -z)``."""
+    half_tan = tan_half_fov()
+    width_target = FRAMING_OVAL_WIDTH * 2 * half_tan  # in tan units: u_n = x / z
+    eye_target = (FRAMING_EYE_HEIGHT - 0.5) * 2 * half_tan
+    a, b = positions[lm.RIGHT_CHEEK_EDGE], positions[lm.LEFT_CHEEK_EDGE]
+    eyes = positions[list(lm.RIGHT_EYE) + list(lm.LEFT_EYE)].mean(axis=0)
+    scale, x_off, y_off = 0.0087, 0.0, 0.0
+    for _ in range(6):  # fixed point: perspective makes the projected width depend on the scale
+        za, zb = FACE_DEPTH - scale * a[2], FACE_DEPTH - scale * b[2]
+        width = (scale * b[0] + x_off) / zb - (scale * a[0] + x_off) / za
+        scale *= width_target / width
+        za, zb = FACE_DEPTH - scale * a[2], FACE_DEPTH - scale * b[2]
+        x_off = -(scale * a[0] / za + scale * b[0] / zb) / (1 / za + 1 / zb)
+        y_off = eye_target * (FACE_DEPTH - scale * eyes[2]) + scale * eyes[1]
+    return float(scale), np.array([x_off, y_off, FACE_DEPTH])

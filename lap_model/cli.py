@@ -1,7 +1,8 @@
-"""Command-line entry points: the home of every console script (``lap-reconstruct``, ``lap-train``,
-``lap-eval``).  Each ``<name>_main(argv=None) -> int`` is one console script and imports what it needs
-inside itself, so ``lap-reconstruct --help`` never pays for another command's imports.
-``python -m lap_model.cli <name> ...`` dispatches to ``<name>_main``.
+"""The runtime's command line, ``lap-reconstruct``.  Each ``<name>_main(argv=None) -> int`` is one console
+script and imports what it needs inside itself, so ``--help`` pays for no model.
+``python -m lap_model.cli <name> ...`` dispatches to ``<name>_main``.  Training's and evaluation's
+console scripts (``lap-train``, ``lap-eval``) are ``lap_model.train.main`` and ``lap_model.evaluate.main``,
+beside the code they drive: the runtime imports neither.
 
 Errors reach the user as one line, ``error: <file>: <problem>``, never as a traceback (set
 ``LAP_DEBUG=1`` to see one).
@@ -60,7 +61,10 @@ def _run_guarded(run, args) -> int:
 # lap-reconstruct
 
 
-def _reconstruct_parser() -> argparse.ArgumentParser:
+def reconstruct_parser() -> argparse.ArgumentParser:
+    """``lap-reconstruct``'s parser."""
+    from .flags import add_reconstruct_flags
+
     parser = argparse.ArgumentParser(
         prog="lap-reconstruct",
         description="Reconstruct a textured 3D face from photos of one person. All photos form one "
@@ -70,33 +74,9 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("photos", nargs="+", metavar="PHOTO", help="photos of the same person")
     parser.add_argument("--output", "-o", required=True, metavar="DIR", help="folder for the results")
-    parser.add_argument("--resolution", "-r", type=int, default=128, choices=(64, 128, 256))
-    parser.add_argument(
-        "--no-detect", action="store_true", help="the photos are already face crops: use their centre square"
-    )
-    parser.add_argument(
-        "--refine-steps", type=int, default=0, metavar="K", help="fine-tune on these photos for K steps first"
-    )
-    parser.add_argument(
-        "--no-collection-fit", action="store_true",
-        help="do not fit the face to every photo after the model (done from 3 photos on)",
-    )  # fmt: skip
+    add_reconstruct_flags(parser)  # the flags shared with the Blender batch (lap_model.flags)
     parser.add_argument("--overwrite", action="store_true", help="replace existing result files")
-    parser.add_argument("--weights", metavar="PATH", help="a weights file (default: the shipped model)")
-    parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     parser.add_argument("--face-width", type=float, default=0.2, help="mesh width of the face in metres")
-    parser.add_argument("--texture", default="photos", choices=("photos", "model"),
-                        help="albedo.png from the photos (default) or the network's own albedo")  # fmt: skip
-    parser.add_argument("--texture-size", type=int, default=512, metavar="T",
-                        help="albedo.png's side in pixels, 16 to 2048 (default 512)")  # fmt: skip
-    parser.add_argument(
-        "--texture-denoise", type=float, default=None, metavar="S",
-        help="how hard each photo's sensor noise is kept out of the texture, 0 to 8 (0 keeps the grain; "
-        "default 2, in units of the noise each photo shows)",
-    )  # fmt: skip
-    parser.add_argument("--asset", default="face", choices=("face", "head", "both"),
-                        help="the face relief (default), the full head (head.obj, head.mtl, head_albedo.png, "
-                        "head_shape_keys.npz; docs/head.md) or both")  # fmt: skip
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     return parser
 
@@ -109,6 +89,7 @@ def _reconstruct_run(args) -> int:
 
     from .errors import LapError
     from .export import asset_folder_names
+    from .flags import options_from_flags
     from .reconstruct import load_model, reconstruct_all
 
     _check_options(args)
@@ -128,12 +109,7 @@ def _reconstruct_run(args) -> int:
     if not targets:
         return _finish(args.photos, skipped)
 
-    results = reconstruct_all(
-        prepared, resolution=args.resolution, detect=not args.no_detect, refine_steps=args.refine_steps,
-        model=loaded, device=args.device, progress=bar, targets=targets,
-        collection_fit=not args.no_collection_fit, texture=args.texture, texture_size=args.texture_size,
-        texture_denoise=args.texture_denoise,
-    )  # fmt: skip
+    results = reconstruct_all(prepared, options_from_flags(args), model=loaded, progress=bar, targets=targets)
     for rec in results:
         i = kept[rec.target_index]
         for warning in rec.crops[rec.target_index].warnings:
@@ -233,13 +209,10 @@ def _write_outputs(rec, folder, args) -> None:
 def _check_options(args) -> None:
     """LapError naming the first bad option (before the model and the photos are loaded)."""
     from .errors import LapError
-    from .phototexture import texture_flag_error
+    from .flags import flag_problem
 
-    if args.refine_steps < 0:
-        raise LapError(f"--refine-steps must be 0 or more, not {args.refine_steps}")
-    if args.face_width <= 0:
-        raise LapError(f"--face-width must be positive, not {args.face_width}")
-    message = texture_flag_error(args.texture_size, args.texture_denoise)
+    message = flag_problem(args) or (f"--face-width must be positive, not {args.face_width}"
+                                     if args.face_width <= 0 else None)  # fmt: skip
     if message:
         raise LapError(message)
 
@@ -248,26 +221,8 @@ def reconstruct_main(argv: list[str] | None = None) -> int:
     """``lap-reconstruct PHOTO... --output DIR [--resolution R] [--no-detect] [--refine-steps K]
     [--overwrite] [--weights PATH] [--texture photos|model] [--texture-size T] [--texture-denoise S]
     [--asset face|head|both]``.  Exit status 0 only when every photo succeeded."""
-    args = _reconstruct_parser().parse_args(argv)
+    args = reconstruct_parser().parse_args(argv)
     return _run_guarded(_reconstruct_run, args)
-
-
-# ---------------------------------------------------------------------------------------------------
-# lap-train, lap-eval: their parsers and runs live beside the code they drive
-
-
-def train_main(argv: list[str] | None = None) -> int:
-    """``lap-train``: see ``lap-train --help`` (:func:`lap_model.train.main`)."""
-    from .train import main as run
-
-    return run(argv)
-
-
-def eval_main(argv: list[str] | None = None) -> int:
-    """``lap-eval``: see ``lap-eval --help`` (:func:`lap_model.evaluate.main`)."""
-    from .evaluate import main as run
-
-    return run(argv)
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -57,7 +57,7 @@ class MediaPipeRow:
         self.cfg, self.name = cfg or RendererConfig(), name
 
     def predict(self, target: Target) -> tuple[np.ndarray, np.ndarray] | None:
-        from .data.raster import rasterize
+        from .raster import rasterize
 
         points = target.landmarks[0]
         if points is None:
@@ -96,7 +96,7 @@ class ModelRow:
 
     @torch.no_grad()
     def predict(self, target: Target) -> tuple[np.ndarray, np.ndarray] | None:
-        from .evaluate import _to_tensor
+        from .metrics import network_input as _to_tensor
 
         images = target.images[: self.photos]
         photos = torch.stack([_to_tensor(im) for im in images])[None]
@@ -116,7 +116,7 @@ class ModelRow:
 def target_face_depth(out, cfg, size: int) -> tuple[np.ndarray, np.ndarray]:
     """(depth, cover) (size, size) of a forward pass's target (batch item 0) in its own view, covered
     where the mesh is and the face region lies (as reconstructions cut it); ``cfg`` the ModelConfig."""
-    from .inference.conversion import _face_masks
+    from .inference.conversion import face_masks as _face_masks
 
     _, seen = _face_masks(out, 64, cfg)
     return _at_size(out.target_view_depth[0], out.target_mask[0] & torch.from_numpy(seen), size)
@@ -132,8 +132,8 @@ def _at_size(depth: torch.Tensor, cover: torch.Tensor, size: int) -> tuple[np.nd
 def targets_from_evalset(root, n_photos: int, max_identities: int | None = None) -> list[Target]:
     """Every photo of every identity as a target, its set the next ``n_photos - 1`` photos (cyclic);
     MediaPipe runs once per photo."""
+    from .data.evalset import group_by_identity as _group_by_identity
     from .data.evalset import read_evalset
-    from .evaluate import _group_by_identity
 
     groups = _group_by_identity(read_evalset(root))
     out = []

@@ -203,6 +203,24 @@ class CollectionFitConfig:
 
 
 @dataclass(frozen=True)
+class ReconstructOptions:
+    """What one reconstruction is asked for: the one home of the defaults of ``reconstruct`` /
+    ``reconstruct_all``, the add-on's ``Request``, ``lap-reconstruct`` and the Blender batch (their
+    shared flags: :mod:`lap_model.flags`).  Checked where they are used (``reconstruct_all``)."""
+
+    resolution: int = 128  # R, the side of the output maps (SUPPORTED_TARGET_SIZES)
+    detect: bool = True  # find and crop the face (False: the photos are already face crops)
+    refine_steps: int = 0  # per-subject fine-tuning steps before the reconstruction (0: none)
+    refine_lr: float = 1e-4  # the training learning rate: larger steps wreck the prior in a few steps
+    collection_fit: bool | CollectionFitConfig = True  # fit the face to every photo (from 3 photos on)
+    texture: str = "photos"  # the albedo from the photos, or "model": the network's own
+    texture_size: int = 512  # the texture's side T in pixels, 16 to 2048
+    texture_exclude: tuple[int, ...] = ()  # photos left out of the texture (the held-out check)
+    texture_denoise: float | None = None  # how hard each photo's grain is filtered (None: the default)
+    device: str = "cpu"  # where the shipped model loads when no model is given
+
+
+@dataclass(frozen=True)
 class Config:
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)

@@ -20,6 +20,8 @@ import torch
 import torch.nn.functional as F
 
 from . import metrics
+from .data.evalset import group_by_identity as _group_by_identity
+from .metrics import network_input as _to_tensor
 from .model import LAPModel
 from .prior import inputs_for
 
@@ -33,21 +35,6 @@ class EvalResult:
 
     def as_dict(self) -> dict:
         return {"count": self.count, "side_x1e2": self.side, "mad_deg": self.mad, "ssim": self.ssim}
-
-
-def _group_by_identity(samples) -> dict[str, list]:
-    groups: dict[str, list] = {}
-    for s in samples:
-        groups.setdefault(s.identity, []).append(s)
-    return groups
-
-
-def _to_tensor(image: np.ndarray) -> torch.Tensor:
-    """(H, W, 3) in [0, 1] -> (3, 64, 64) in [-1, 1]."""
-    t = torch.from_numpy(np.ascontiguousarray(image, dtype=np.float32)).permute(2, 0, 1)[None]
-    if t.shape[-1] != 64:
-        t = F.interpolate(t, size=(64, 64), mode="bilinear", align_corners=False, antialias=True)
-    return t[0] * 2 - 1
 
 
 def _landmarks(samples) -> list:

@@ -284,3 +284,14 @@ def summarize(values: torch.Tensor | Iterable[float]) -> tuple[float, float]:
         raise ValueError(f"summarize: {bad} of {v.numel()} values are not finite")
     std = float(v.std()) if v.numel() > 1 else float("nan")
     return float(v.mean()), std
+
+
+def network_input(image) -> torch.Tensor:
+    """The protocol's input of one photo: (H, W, 3) in [0, 1] -> (3, 64, 64) in [-1, 1], resized as
+    training resizes (bilinear, antialiased)."""
+    import numpy as np
+
+    t = torch.from_numpy(np.ascontiguousarray(image, dtype=np.float32)).permute(2, 0, 1)[None]
+    if t.shape[-1] != 64:
+        t = F.interpolate(t, size=(64, 64), mode="bilinear", align_corners=False, antialias=True)
+    return t[0] * 2 - 1

@@ -27,6 +27,7 @@ from .networks import (
 )
 from .prior import PIXEL_RESIDUAL_INPUTS, PriorInputs, mean_face_prior, pixel_residual_inputs  # noqa: F401
 from .renderer import Renderer
+from .renderer.camera import normalise_depth, rescale_depth
 
 
 @dataclass
@@ -66,16 +67,6 @@ class LAPOutput:
     def depth_shift(self, index: int) -> float:
         """Photo ``index``'s depth shift of batch item 0 (:attr:`view_z`), model units; 0 without one."""
         return 0.0 if self.view_z is None else float(self.view_z[0, index])
-
-
-def rescale_depth(normalised: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
-    """[-1, 1] -> [min_depth, max_depth]."""
-    return (1 + normalised) / 2 * cfg.max_depth + (1 - normalised) / 2 * cfg.min_depth
-
-
-def normalise_depth(depth: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
-    """[min_depth, max_depth] -> [-1, 1]; the inverse of :func:`rescale_depth`."""
-    return (2 * depth - cfg.max_depth - cfg.min_depth) / (cfg.max_depth - cfg.min_depth)
 
 
 def apply_border(depth: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:

@@ -28,9 +28,10 @@ import numpy as np
 import torch
 
 from . import camera
+from . import face_mesh as lm
 from .config import RendererConfig
-from .data import landmarks as lm
-from .data.raster import rasterize
+from .face_mesh import load_canonical_mesh
+from .raster import rasterize
 
 PRIOR_SIZE = 64
 EXTEND_FALLOFF_PX = 10.0  # beyond the landmark mesh the prior bends back to the border depth over this
@@ -76,11 +77,8 @@ class SetPrior:
 @cache
 def reference_landmarks(size: int = PRIOR_SIZE) -> np.ndarray:
     """(468, 3) the canonical mesh framed by the training rule, in pixel-3D at ``size``."""
-    from .data.head import load_canonical_mesh
-    from .data.synthetic import frame_identity
-
     vertices = load_canonical_mesh()["vertices"].astype(np.float64)
-    scale, offset = frame_identity(vertices)
+    scale, offset = camera.frame_identity(vertices)
     cam = offset + scale * vertices * np.array([1.0, -1.0, -1.0])  # template -> camera axes
     f, c = camera.focal_length(size, RendererConfig().fov_deg), (size - 1) / 2
     return np.stack([cam[:, 0] / cam[:, 2] * f + c, cam[:, 1] / cam[:, 2] * f + c, (cam[:, 2] - 1) * f], 1)
@@ -88,8 +86,6 @@ def reference_landmarks(size: int = PRIOR_SIZE) -> np.ndarray:
 
 @cache
 def mesh_triangles() -> np.ndarray:
-    from .data.head import load_canonical_mesh
-
     return load_canonical_mesh()["triangles"].astype(np.int64)
 
 
@@ -331,8 +327,8 @@ def pixel_residual_inputs(photos: torch.Tensor, prior: PriorInputs, views: torch
     (B, N, 3, S, S) unwrapped into the canonical frame through its own prior depth and its raw view
     (B, N, 6) (detached: the unwrapping is an input, not a path for gradients), its visibility, its
     own and the set's prior depth (normalised) and the prior's mask."""
-    from .model import normalise_depth
     from .renderer import unwrap_photo
+    from .renderer.camera import normalise_depth
 
     b, n, _, s, _ = photos.shape
     with torch.no_grad():

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import sys
 
+from .objective import stage_forward, stage_objective, target_face
 from .training.checkpoint import (
     CHECKPOINT_NAME,
     CheckpointIO,
@@ -19,15 +20,7 @@ from .training.checkpoint import (
 )
 from .training.logging import StageBar, TrainLog, save_samples
 from .training.loop import is_main, main, make_source, setup_distributed, train, trainable
-from .training.objective import (
-    depth_supervision_weight,
-    prepare_batch,
-    stage_difficulty,
-    stage_forward,
-    stage_losses,
-    stage_objective,
-    target_face,
-)
+from .training.objective import depth_supervision_weight, prepare_batch, stage_difficulty, stage_losses
 
 __all__ = [
     "CHECKPOINT_NAME",

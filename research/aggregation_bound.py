@@ -141,8 +141,8 @@ class GroundTruth:
 
 def load_targets(dataset: Path, truth: GroundTruth, max_identities: int | None) -> list[Target]:
     """:func:`targets_from_evalset`'s targets (same order), each given ``.truth`` (a :class:`Truth`)."""
+    from lap_model.data.evalset import group_by_identity as _group_by_identity
     from lap_model.data.evalset import read_evalset
-    from lap_model.evaluate import _group_by_identity
 
     targets = targets_from_evalset(dataset, PHOTOS, max_identities)
     groups = _group_by_identity(read_evalset(dataset))
@@ -189,7 +189,7 @@ class OracleRow:
 
     @torch.no_grad()
     def predict(self, target: Target):
-        from lap_model.evaluate import _to_tensor
+        from lap_model.metrics import network_input as _to_tensor
 
         depth = self.truth.canonical(target.truth.index)
         original = self.model.aggregate
@@ -229,7 +229,7 @@ class TrueViewRow:
 @torch.no_grad()
 def predicted_view(model, target: Target) -> torch.Tensor:
     """(1, 6) the model's raw view of the target photo (a set of one; the view is per photo)."""
-    from lap_model.evaluate import _to_tensor
+    from lap_model.metrics import network_input as _to_tensor
 
     photos = _to_tensor(target.images[0])[None, None]
     prior = inputs_for(target.landmarks[:1], target.images[0].shape[0], model.cfg.renderer)

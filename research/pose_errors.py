@@ -22,9 +22,10 @@ import torch
 
 def pose_errors(model, root: Path, max_identities: int | None) -> tuple[np.ndarray, np.ndarray]:
     """(landmark pose errors, model view errors), each (photos, 3) degrees."""
+    from lap_model.data.evalset import group_by_identity as _group_by_identity
     from lap_model.data.evalset import read_evalset
-    from lap_model.evaluate import _group_by_identity, _to_tensor
     from lap_model.landmarker import find_landmarks
+    from lap_model.metrics import network_input as _to_tensor
     from lap_model.prior import inputs_for
 
     photos = json.loads((root / "manifest.json").read_text())["photos"]

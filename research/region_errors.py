@@ -32,10 +32,10 @@ import torch
 
 from lap_model import metrics
 from lap_model.compare import MediaPipeRow, PriorRow, Target, target_face_depth, targets_from_evalset
-from lap_model.data.head import load_canonical_mesh
-from lap_model.data.raster import rasterize
-from lap_model.evaluate import _to_tensor
+from lap_model.face_mesh import load_canonical_mesh
+from lap_model.metrics import network_input as _to_tensor
 from lap_model.prior import inputs_for, mesh_triangles
+from lap_model.raster import rasterize
 from lap_model.renderer import warp_canonical
 
 REGIONS = ("forehead", "eyes", "nose", "cheeks", "mouth", "jaw", "outside")

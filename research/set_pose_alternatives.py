@@ -79,8 +79,8 @@ def set_errors(points: list, truths: list, tie: float, rounds: int) -> dict[str,
 
 
 def main(argv=None) -> int:
+    from lap_model.data.evalset import group_by_identity as _group_by_identity
     from lap_model.data.evalset import read_evalset
-    from lap_model.evaluate import _group_by_identity
     from lap_model.landmarker import find_landmarks
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

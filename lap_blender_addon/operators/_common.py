@@ -7,6 +7,8 @@ from pathlib import Path
 
 import bpy
 
+from lap_model.config import ReconstructOptions
+
 from .. import keys
 from .. import scene as scene_mod
 from ..api import DEFAULT_NAME, Request
@@ -73,16 +75,13 @@ def request_from_settings(context, scene=None) -> Request:
     return Request(
         photos=tuple(paths),
         target=s.target_index,
-        resolution=int(s.resolution),
-        detect=s.detect,
-        refine_steps=s.refine_steps,
-        collection_fit=s.collection_fit,
-        texture=s.texture_source.lower(),
-        texture_size=int(s.texture_size),
-        texture_denoise=float(s.texture_denoise),
+        options=ReconstructOptions(
+            resolution=int(s.resolution), detect=s.detect, refine_steps=s.refine_steps,
+            collection_fit=s.collection_fit, texture=s.texture_source.lower(),
+            texture_size=int(s.texture_size), texture_denoise=float(s.texture_denoise), device=device,
+        ),
         step=DENSITY_STEPS[s.mesh_density],
         depth_scale=s.depth_scale,
-        device=device,
         weights_path=prefs.weights_path,
         normal_map=s.normal_map,
         set_camera=s.set_camera,

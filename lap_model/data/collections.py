@@ -37,9 +37,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .. import face_mesh as lm
 from ..errors import LapError, NoFaceError, PhotoError
 from ..landmarker import find_landmarks, mediapipe_available
-from . import landmarks as lm
 from .texture import REGION_BACKGROUND, REGION_BROWS, REGION_EYES, REGION_MOUTH, REGION_SKIN
 
 PHOTO_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".webp")
@@ -158,9 +158,8 @@ def regions_from_landmarks(points: np.ndarray, size: int) -> np.ndarray:
 @cache
 def template_landmarks() -> np.ndarray:
     """(468, 2) the template face's landmarks in the canonical framing, in [0, 1] crop coordinates."""
-    from ..camera import project
+    from ..camera import frame_identity, project
     from .head import head_template, template_to_camera
-    from .synthetic import frame_identity
 
     positions = head_template().positions
     scale, offset = frame_identity(positions)

@@ -16,7 +16,7 @@ from functools import cache
 
 import numpy as np
 
-from . import landmarks as lm
+from .. import face_mesh as lm
 from .head import HeadTemplate, head_template
 from .noise import smoothstep
 

@@ -169,3 +169,11 @@ def _read_mask(path: Path, shape) -> np.ndarray:
     if mask.shape != tuple(shape):
         raise LapError(f"{path}: mask of shape {mask.shape} does not match the photo {tuple(shape)}")
     return mask
+
+
+def group_by_identity(samples) -> dict[str, list]:
+    """{identity: its samples, in order} of an evaluation set's samples."""
+    groups: dict[str, list] = {}
+    for s in samples:
+        groups.setdefault(s.identity, []).append(s)
+    return groups

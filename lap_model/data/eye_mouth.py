@@ -6,14 +6,10 @@ Eye: u across the eye opening, v from the upper to the lower lid.  Mouth: v = 0 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
+from .appearance import Appearance
 from .noise import smoothstep, value_noise
-
-if TYPE_CHECKING:
-    from .texture import Appearance
 
 
 def eye_texture(app: Appearance, rng: np.random.Generator, size: int):

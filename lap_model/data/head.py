@@ -28,16 +28,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
-from pathlib import Path
 
 import numpy as np
 
-from ..errors import LapError
-from . import landmarks as lm
+from .. import face_mesh as lm
+from ..face_mesh import load_canonical_mesh
 from .ear import EAR_CENTRE, ear_points, ear_triangles
 from .noise import smoothstep
-
-ASSET = Path(__file__).parent / "assets" / "canonical_face_mesh.npz"
 
 MATERIAL_SKIN, MATERIAL_EYE, MATERIAL_MOUTH = 0, 1, 2
 NUM_MATERIALS = 3
@@ -90,23 +87,6 @@ class HeadTemplate:
     @property
     def num_geometry(self) -> int:
         return len(self.positions)
-
-
-def load_canonical_mesh(path: Path = ASSET) -> dict[str, np.ndarray]:
-    """MediaPipe's canonical face mesh: vertices (468, 3), uvs (468, 2), triangles (898, 3)."""
-    try:
-        with np.load(path) as data:
-            mesh = {k: data[k] for k in ("vertices", "uvs", "triangles")}
-    except FileNotFoundError:
-        raise LapError(
-            f"{path}: the canonical face mesh asset is missing; "
-            "run python -m lap_model.data.extract_canonical_mesh"
-        ) from None
-    except (KeyError, ValueError) as exc:
-        raise LapError(f"{path}: not a canonical face mesh asset ({exc})") from None
-    if mesh["vertices"].shape != (lm.NUM_VERTICES, 3):
-        raise LapError(f"{path}: expected 468 vertices, found {mesh['vertices'].shape}")
-    return mesh
 
 
 @cache

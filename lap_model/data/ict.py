@@ -33,9 +33,10 @@ from functools import cache
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .. import face_mesh as lm
+from ..camera import frame_identity
 from ..head.correspondence import apply_similarity, similarity
 from ..head.template import load_template
-from . import landmarks as lm
 from .head import HEAD_CHART_V, head_chart_uv, head_template, load_canonical_mesh, neck_chart_uv
 from .render import Topology, eye_pixels, render_head, vertex_normals
 from .synthetic import (
@@ -43,7 +44,6 @@ from .synthetic import (
     Identity,
     PhotoParams,
     SyntheticFaces,
-    frame_identity,
     sample_photo_params,
 )
 from .texture import atlas_geometry, hair_coverage

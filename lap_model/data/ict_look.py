@@ -11,6 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ..raster import interpolate, rasterize
 from .ict import (
     MATERIAL_EYEBALL,
     MATERIAL_INSIDE,
@@ -21,7 +22,6 @@ from .ict import (
     warp_to_canonical,
 )
 from .noise import fractal_noise
-from .raster import interpolate, rasterize
 from .render import SurfaceLook, Topology, ambient_occlusion
 from .texture import REGION_EYES, REGION_MOUTH, build_textures
 

@@ -16,10 +16,10 @@ from functools import cache
 import cv2
 import numpy as np
 
+from .. import face_mesh as lm
 from ..camera import pixels_to_points, project
-from . import landmarks as lm
+from ..raster import Fragments, box_downsample, rasterize
 from .head import MATERIAL_EYE, head_template
-from .raster import Fragments, box_downsample, rasterize
 from .texture import REGION_BACKGROUND
 
 SHADOW_MAP_SIZE = 48

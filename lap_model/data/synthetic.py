@@ -26,17 +26,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..camera import FRAMING_EYE_HEIGHT, FRAMING_OVAL_WIDTH, tan_half_fov, view_transform
+from ..camera import frame_identity, tan_half_fov, view_transform
 from ..config import SyntheticConfig
 from ..errors import ConfigError
-from . import landmarks as lm
 from .deform import NEUTRAL, Expression, apply_expression, sample_identity_shape
 from .head import MATERIAL_SKIN, head_template, template_to_camera
 from .render import Lighting, SurfaceLook, ambient_occlusion, eye_pixels, render_head, vertex_normals
 from .scene import background, camera_effects, occluders
 from .texture import REGION_BACKGROUND, Appearance, build_textures, hair_coverage
 
-FACE_DEPTH = 1.0  # depth of the template's z = 0 plane (through the cheeks, just in front of the ears)
 SUPPORTED_SIZES = (64, 128)
 TEXTURE_SCALE = 4  # texture side = TEXTURE_SCALE x image size
 
@@ -110,24 +108,6 @@ class Collection:
 
     def __len__(self) -> int:
         return len(self.images)
-
-
-def frame_identity(positions: np.ndarray) -> tuple[float, np.ndarray]:
-    """Scale and offset that put a neutral head into the canonical framing (module docstring)."""
-    half_tan = tan_half_fov()
-    width_target = FRAMING_OVAL_WIDTH * 2 * half_tan  # in tan units: u_n = x / z
-    eye_target = (FRAMING_EYE_HEIGHT - 0.5) * 2 * half_tan
-    a, b = positions[lm.RIGHT_CHEEK_EDGE], positions[lm.LEFT_CHEEK_EDGE]
-    eyes = positions[list(lm.RIGHT_EYE) + list(lm.LEFT_EYE)].mean(axis=0)
-    scale, x_off, y_off = 0.0087, 0.0, 0.0
-    for _ in range(6):  # fixed point: perspective makes the projected width depend on the scale
-        za, zb = FACE_DEPTH - scale * a[2], FACE_DEPTH - scale * b[2]
-        width = (scale * b[0] + x_off) / zb - (scale * a[0] + x_off) / za
-        scale *= width_target / width
-        za, zb = FACE_DEPTH - scale * a[2], FACE_DEPTH - scale * b[2]
-        x_off = -(scale * a[0] / za + scale * b[0] / zb) / (1 / za + 1 / zb)
-        y_off = eye_target * (FACE_DEPTH - scale * eyes[2]) + scale * eyes[1]
-    return float(scale), np.array([x_off, y_off, FACE_DEPTH])
 
 
 def _grow_hair(positions: np.ndarray, app: Appearance) -> np.ndarray:

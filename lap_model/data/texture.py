@@ -22,11 +22,12 @@ from functools import cache
 import cv2
 import numpy as np
 
-from . import landmarks as lm
+from .. import face_mesh as lm
+from ..raster import interpolate, rasterize
+from .appearance import Appearance
 from .eye_mouth import eye_texture, mouth_texture
 from .head import MATERIAL_EYE, MATERIAL_MOUTH, MATERIAL_SKIN, NUM_MATERIALS, head_template
 from .noise import fractal_noise, smoothstep, value_noise
-from .raster import interpolate, rasterize
 
 REGION_BACKGROUND, REGION_SKIN, REGION_EYES, REGION_BROWS, REGION_MOUTH = 0, 1, 2, 3, 4
 
@@ -67,23 +68,6 @@ IRIS_WEIGHTS = np.array([0.4, 0.25, 0.1, 0.08, 0.12, 0.05])
 SMALL_TEXTURE = 32  # eye and mouth textures are drawn at this size (they cover a few pixels)
 # Prefilter blur (sigma_x, sigma_y) per material, as a fraction of the texture side (see _prefilter).
 TEXTURE_BLUR = {MATERIAL_SKIN: (0.0035, 0.0035), MATERIAL_EYE: (0.045, 0.16), MATERIAL_MOUTH: (0.03, 0.1)}
-
-
-@dataclass(frozen=True)
-class Appearance:
-    """The colours and style choices of one identity (reported in contact sheets and docs)."""
-
-    skin: np.ndarray  # (3,)
-    hair: np.ndarray
-    brow: np.ndarray
-    iris: np.ndarray
-    lip: np.ndarray
-    hairline_y: float  # template cm; lower = more hair on the forehead
-    bald: bool
-    long_hair: bool
-    beard: float  # 0 none .. 1 full beard
-    freckles: bool
-    hair_volume: float  # cm the hair stands off the scalp
 
 
 @dataclass(frozen=True)

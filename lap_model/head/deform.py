@@ -120,7 +120,7 @@ class DeformOptions:
 
 
 @cache
-def _factor(opts: DeformOptions):
+def laplacian_factor(opts: DeformOptions):
     """The system matrix of the template's skin, factored once: every narrow-face vertex carries a
     depth row, so the matrix does not depend on the person (only the right-hand side does)."""
     from scipy import sparse
@@ -144,7 +144,7 @@ def residual_field(template: Template, posed: np.ndarray, landmarks: np.ndarray,
     A narrow-face vertex without a depth row keeps the identity fit (its target displacement is 0);
     a feathered one's target is its weight times the way to the depth."""
     opts = opts or DeformOptions()
-    lu, m = _factor(opts)
+    lu, m = laplacian_factor(opts)
     skin = lu.shape[0]
     rhs = opts.landmark_weight * (m.T @ (landmarks - m @ posed[:skin]))
     if depth is not None and len(depth.index):

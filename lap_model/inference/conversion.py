@@ -9,7 +9,6 @@ import numpy as np
 import torch
 
 from ..config import ModelConfig
-from ..phototexture import TextureOptions, texture_fields
 from ..results import Light, Reconstruction, View
 from .loading import LoadedModel
 from .preparation import PreparedPhoto
@@ -18,7 +17,7 @@ from .preparation import PreparedPhoto
 # Output conversion
 
 
-def _image(tensor: torch.Tensor) -> np.ndarray:
+def image_of(tensor: torch.Tensor) -> np.ndarray:
     """(3, H, W) in [-1, 1] -> (H, W, 3) float32 in [0, 1]."""
     return np.ascontiguousarray(
         (tensor.detach().float().clamp(-1, 1) / 2 + 0.5).permute(1, 2, 0).cpu().numpy()
@@ -29,14 +28,14 @@ def _numpy(tensor: torch.Tensor) -> np.ndarray:
     return np.ascontiguousarray(tensor.detach().float().cpu().numpy())
 
 
-def _light(raw: torch.Tensor, config: ModelConfig) -> Light:
+def raw_to_light(raw: torch.Tensor, config: ModelConfig) -> Light:
     from ..renderer import light_from_raw
 
     ambient, diffuse, direction = light_from_raw(raw[None].float(), config.renderer)
     return Light(float(ambient[0, 0]), float(diffuse[0, 0]), tuple(float(v) for v in direction[0]))
 
 
-def _view(raw: torch.Tensor, config: ModelConfig, z_shift: float = 0.0) -> View:
+def raw_to_view(raw: torch.Tensor, config: ModelConfig, z_shift: float = 0.0) -> View:
     """The View of a raw view, plus ``z_shift`` model units of depth (a fit's, :attr:`LAPOutput.view_z`)."""
     r = config.renderer
     raw = raw.detach().float().cpu()
@@ -54,11 +53,11 @@ def photo_views(out, config: ModelConfig) -> tuple[tuple[View, ...], tuple[Light
     item 0 of a forward pass: the Reconstruction's ``views`` and ``lights``, and what the photo texture
     projects the photos with."""
     count = out.view.shape[1]
-    views = tuple(_view(out.view[0, i], config, out.depth_shift(i)) for i in range(count))
-    return views, tuple(_light(out.light[0, i], config) for i in range(count))
+    views = tuple(raw_to_view(out.view[0, i], config, out.depth_shift(i)) for i in range(count))
+    return views, tuple(raw_to_light(out.light[0, i], config) for i in range(count))
 
 
-def _face_masks(out, resolution: int, config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
+def face_masks(out, resolution: int, config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
     """The canonical face prior at R, and the same region seen from the target's predicted view."""
     from ..renderer import view_to_rt
     from ..renderer.warp import sample_canonical
@@ -73,34 +72,33 @@ def _face_masks(out, resolution: int, config: ModelConfig) -> tuple[np.ndarray, 
     return canonical.copy(), _numpy(warped[0, 0]) > 0.5
 
 
-def _to_reconstruction(
-    out, prepared: Sequence[PreparedPhoto], target: int, resolution: int, loaded: LoadedModel,
-    texture: TextureOptions | None = None,
+def to_reconstruction(
+    out, prepared: Sequence[PreparedPhoto], target: int, resolution: int, loaded: LoadedModel, textured: dict,
 ) -> Reconstruction:
+    """The numpy Reconstruction of batch item 0 of a forward pass, with its texture fields
+    (:func:`lap_model.inference.stages.texture`)."""
     mask = _numpy(out.target_mask[0]).astype(bool)
-    face_mask, face_view = _face_masks(out, resolution, loaded.config)
+    face_mask, face_view = face_masks(out, resolution, loaded.config)
     face_view &= mask
     depth_view = _numpy(out.target_view_depth[0])
     depth_view[~face_view] = np.nan
     crops = tuple(p.info for p in prepared)
     warnings = tuple(w for c in crops for w in c.warnings)
-    albedo = _image(out.target_albedo[0])
+    albedo = image_of(out.target_albedo[0])
     views, lights = photo_views(out, loaded.config)
-    textured = texture_fields(out, prepared, target, loaded.config.renderer, albedo, face_mask, texture,
-                              views, lights)  # fmt: skip
     return Reconstruction(
         resolution=resolution,
         canonical_depth=_numpy(out.canon_depth[0]),
-        canonical_albedo=_image(out.canon_albedo[0]),
+        canonical_albedo=image_of(out.canon_albedo[0]),
         depth=_numpy(out.target_depth[0]),
         albedo=albedo,
         normal=_numpy(out.target_normal[0]),
         confidence=_numpy(out.target_conf[0, 0]),
-        light=_light(out.target_light[0], loaded.config),
-        view=_view(out.target_view[0], loaded.config),
+        light=raw_to_light(out.target_light[0], loaded.config),
+        view=raw_to_view(out.target_view[0], loaded.config),
         depth_view=depth_view.astype(np.float32),
         mask_view=mask,
-        rerender=_image(out.target_recon[0]),
+        rerender=image_of(out.target_recon[0]),
         shading=_numpy(out.target_shading[0, 0]),
         image=prepared[target].crop,
         photo_weights=_numpy(out.photo_weights[0]),
@@ -119,7 +117,7 @@ def _to_reconstruction(
     )
 
 
-def _with_prior(rec: Reconstruction, landmark_prior) -> Reconstruction:
+def with_prior(rec: Reconstruction, landmark_prior) -> Reconstruction:
     """The landmark prior the model stood on, for showing beside its result (None without one)."""
     if landmark_prior is None:
         return rec

@@ -5,7 +5,7 @@
 The model predicts depth for the whole canonical grid (hair, wall and all); the canonical frame is
 fixed by the training framing (docs/data.md), so the face occupies the same region of it for every
 person.  The asset is the mean face mask of synthetic identities' canonical views (frontal, neutral),
-made by :func:`build_face_prior` and shipped as ``assets/canonical_face_prior.npy``.
+made by ``python -m lap_model.data.face_prior`` and shipped as ``assets/canonical_face_prior.npy``.
 """
 
 from __future__ import annotations
@@ -18,15 +18,6 @@ import numpy as np
 ASSET = Path(__file__).parents[1] / "data" / "assets" / "canonical_face_prior.npy"
 
 
-def build_face_prior(identities: int = 200, seed: int = 0) -> np.ndarray:
-    """Mean canonical face mask (64, 64) float32 in [0, 1] over ``identities`` synthetic people."""
-    from ..data.synthetic import SyntheticFaces
-
-    faces = SyntheticFaces(seed=seed)
-    masks = [faces.identity(i).canonical_mask.astype(np.float32) for i in range(identities)]
-    return np.mean(masks, axis=0).astype(np.float32)
-
-
 @lru_cache(maxsize=4)
 def canonical_face_mask(size: int = 64, threshold: float = 0.5) -> np.ndarray:
     """(size, size) bool: pixels of the canonical frame that are face for most people."""
@@ -37,7 +28,3 @@ def canonical_face_mask(size: int = 64, threshold: float = 0.5) -> np.ndarray:
         prior = np.asarray(Image.fromarray(prior).resize((size, size), Image.BILINEAR))
     return prior >= threshold
 
-
-if __name__ == "__main__":
-    np.save(ASSET, build_face_prior())
-    print(f"wrote {ASSET}")

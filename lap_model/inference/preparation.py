@@ -55,7 +55,8 @@ def prepare_photo(
     return PreparedPhoto(crop, info, image)
 
 
-def _as_list(photos) -> list:
+def as_list(photos) -> list:
+    """One photo (path, array, PreparedPhoto) or a non-empty sequence of them, as a list."""
     if isinstance(photos, (str, Path, np.ndarray, PreparedPhoto)):
         return [photos]
     photos = list(photos)
@@ -64,7 +65,7 @@ def _as_list(photos) -> list:
     return photos
 
 
-def _photo_tensor(prepared: Sequence[PreparedPhoto], size: int, device) -> torch.Tensor:
+def photo_tensor(prepared: Sequence[PreparedPhoto], size: int, device) -> torch.Tensor:
     """(1, N, 3, size, size) in [-1, 1]: every crop resized to the networks' input the way training
     and evaluation resize (torch bilinear with antialiasing), so inference sees what training saw."""
     crops = torch.from_numpy(np.ascontiguousarray(np.stack([p.crop for p in prepared]).transpose(0, 3, 1, 2)))
@@ -75,7 +76,7 @@ def _photo_tensor(prepared: Sequence[PreparedPhoto], size: int, device) -> torch
     return crops[None].to(device) * 2 - 1
 
 
-def _set_prior(prepared: Sequence[PreparedPhoto], config: ModelConfig):
+def landmark_prior(prepared: Sequence[PreparedPhoto], config: ModelConfig):
     """The landmark prior of the collection (:mod:`lap_model.prior`), or None for a model without it.
 
     A photo without landmarks (Haar fallback, or none found on a pre-cropped photo) takes the mean face.
@@ -88,7 +89,8 @@ def _set_prior(prepared: Sequence[PreparedPhoto], config: ModelConfig):
     return set_prior([photo_prior(p.info.landmarks_crop, p.crop.shape[0], cfg) for p in prepared], cfg)
 
 
-def _prior_tensors(set_prior, device):
+def prior_inputs(set_prior, device):
+    """The collection's landmark prior as the model's tensors (None without a prior)."""
     if set_prior is None:
         return None
     from ..prior import prior_tensors
@@ -96,15 +98,16 @@ def _prior_tensors(set_prior, device):
     return prior_tensors([set_prior], device)
 
 
-def _target_tensor(prepared: PreparedPhoto, device) -> torch.Tensor:
+def target_tensor(prepared: PreparedPhoto, device) -> torch.Tensor:
     """(1, 3, R, R) in [-1, 1]."""
     return torch.from_numpy(np.ascontiguousarray(prepared.crop.transpose(2, 0, 1)))[None].to(device) * 2 - 1
 
 
 
-def _prepare_all(
+def prepare_all(
     sources: list, resolution: int, detect: bool, steps: _Steps, span: float, clock: StageClock
 ) -> list[PreparedPhoto]:
+    """Every photo prepared in turn, ``steps`` told of each over the first ``span`` of the progress."""
     prepared = []
     for i, source in enumerate(sources):
         steps.report(span * i / len(sources), f"finding the face in photo {i + 1}/{len(sources)}")
@@ -112,7 +115,7 @@ def _prepare_all(
     return prepared
 
 
-def _valid(targets: Sequence[int], count: int) -> Sequence[int]:
+def valid_targets(targets: Sequence[int], count: int) -> Sequence[int]:
     """``targets`` when each is an index into a collection of ``count`` photos; else ConfigError."""
     for t in targets:
         if isinstance(t, bool) or not isinstance(t, (int, np.integer)) or not 0 <= t < count:

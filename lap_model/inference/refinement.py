@@ -1,4 +1,5 @@
-"""Per-subject refinement: a copy of the model fine-tuned on the photos with training's own objective."""
+"""Per-subject refinement: a copy of the model fine-tuned on the photos with training's own objective
+(:mod:`lap_model.objective`)."""
 
 from __future__ import annotations
 
@@ -8,19 +9,20 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from ..config import ModelConfig
+from .. import objective
+from ..config import ModelConfig, ReconstructOptions
 from ..errors import LapError
 from .loading import LoadedModel
 from .progress import Steps as _Steps
 
-DEFAULT_REFINE_LR = 1e-4  # the training learning rate: larger steps wreck the prior in a few steps
+DEFAULT_REFINE_LR = ReconstructOptions.refine_lr  # the training learning rate
 
 
 # ---------------------------------------------------------------------------------------------------
 # Per-subject refinement
 
 
-def _prior_labels(out, config: ModelConfig, resolution: int):
+def prior_labels(out, config: ModelConfig, resolution: int):
     """Face labels for unlabelled photos: the canonical face prior seen from each photo's predicted view.
 
     Returns (regions (B, N, 64, 64) uint8 in {0, 1}, target face (B, R, R) bool); no gradient.
@@ -52,13 +54,11 @@ def refine_model(
     prior=None,
 ) -> LoadedModel:
     """A copy of the model fine-tuned on these photos for ``steps`` Adam steps of training's joint-stage
-    objective (:mod:`lap_model.training.objective`), the face labels taken from the face prior.
+    objective (:mod:`lap_model.objective`), the face labels taken from the face prior.
 
     Step k takes photo k mod N as the target, so every photo is personalised against.  The
     original model is left untouched.
     """
-    from ..training.objective import stage_forward, stage_objective
-
     model = copy.deepcopy(loaded.model).train()
     optimiser = torch.optim.Adam(model.parameters(), lr=lr)
     count = photos.shape[1]
@@ -69,9 +69,9 @@ def refine_model(
             steps_report.report(fraction, f"refining on the photos: step {step + 1}/{steps}")
         index = step % count
         batch = {"photos": photos, "set_mask": set_mask, "target": targets[index], "prior": prior}
-        out = stage_forward(model, batch, "joint", resolution, target_index=index)
-        batch["regions"], batch["target_face"] = _prior_labels(out, loaded.config, resolution)
-        loss, _ = stage_objective(out, batch, "joint", loaded.config)
+        out = objective.stage_forward(model, batch, "joint", resolution, target_index=index)
+        batch["regions"], batch["target_face"] = prior_labels(out, loaded.config, resolution)
+        loss, _ = objective.stage_objective(out, batch, "joint", loaded.config)
         if not torch.isfinite(loss):
             raise LapError(f"per-subject refinement diverged at step {step + 1} (loss {float(loss)})")
         optimiser.zero_grad(set_to_none=True)

@@ -30,14 +30,14 @@ import cv2
 import numpy as np
 import torch
 
-from ..config import RendererConfig
+from ..config import ReconstructOptions, RendererConfig
 from ..results import Light, View
 from ..surface import face_oval, point_normals, relaxed_grid, surface_depth, texel_points
 from . import blend
 from .project import Surface, coarse_albedo, photo_geometry, sample_geometry, shift_geometry
 
 TEXTURE_SOURCES = ("photos", "model")
-DEFAULT_TEXTURE_SIZE = 512
+DEFAULT_TEXTURE_SIZE = ReconstructOptions.texture_size
 MAX_TEXTURE_SIZE = 2048
 TARGET_BOOST = 2.0  # the target photo's weight factor: the asset should look most like the target (4 before
 # 0.4; with the consensus vote 2 is as like the target and closer to the true albedo: docs/texture.md)

@@ -189,7 +189,7 @@ def sampled_window(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.nd
     still samples the edge (``BORDER_REPLICATE``), as in the whole image."""
     h, w = image.shape[:2]
     flat = xy.reshape(-1, 2)
-    low, high = _extent(xy)
+    low, high = finite_extent(xy)
     if not (np.isfinite(low).all() and np.isfinite(high).all()):  # (only then the slower masked search)
         reached = flat[np.isfinite(flat).all(-1)]
         if reached.size == 0:
@@ -203,7 +203,7 @@ def sampled_window(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.nd
     return window, xy - np.float32([x0, y0])
 
 
-def _extent(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def finite_extent(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(min, max) of (N, N, 2) coordinates per axis; cv2.minMaxLoc is 20 times numpy's axis-0 reduction.
     A NaN anywhere makes both NaN, as numpy's would."""
     if not np.isfinite(xy).all():

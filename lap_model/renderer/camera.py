@@ -126,3 +126,13 @@ def inverse_transform_points(points: Tensor, R: Tensor, T: Tensor, rot_center_de
     # Row vectors times R equal R^T applied to column vectors.
     moved = (flat - T.unsqueeze(1) - centre) @ R + centre
     return moved.reshape(shape)
+
+
+def rescale_depth(normalised: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
+    """[-1, 1] -> [min_depth, max_depth]: the networks' depth range (the model and the prior share it)."""
+    return (1 + normalised) / 2 * cfg.max_depth + (1 - normalised) / 2 * cfg.min_depth
+
+
+def normalise_depth(depth: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
+    """[min_depth, max_depth] -> [-1, 1]; the inverse of :func:`rescale_depth`."""
+    return (2 * depth - cfg.max_depth - cfg.min_depth) / (cfg.max_depth - cfg.min_depth)

@@ -227,7 +227,7 @@ def _expand_counts(counts: Tensor) -> tuple[Tensor, Tensor]:
     return owner, torch.arange(owner.numel(), device=counts.device) - first.index_select(0, owner)
 
 
-def _chunk_bounds(counts: Tensor, budget: int) -> list[tuple[int, int]]:
+def chunk_bounds(counts: Tensor, budget: int) -> list[tuple[int, int]]:
     """Consecutive ranges [lo, hi) of trapezoids holding about ``budget`` spans each (at most ``budget`` plus
     one trapezoid's rows).  counts: [2N] rows per trapezoid."""
     if counts.numel() == 0:
@@ -299,7 +299,7 @@ def _zbuffer_winners(
     """
     zbuffer = torch.zeros(batch * size * size, dtype=torch.int64, device=counts.device)
     budget = SPANS_PER_CHUNK_CPU if counts.is_cpu else SPANS_PER_CHUNK_ACCELERATOR
-    for lo, hi in _chunk_bounds(counts, budget):
+    for lo, hi in chunk_bounds(counts, budget):
         _draw_trapezoids(traps, lo, starts[lo:hi], counts[lo:hi], trap_batch, size, zbuffer)
     return torch.where(zbuffer == 0, -1, _TIE_BASE - (zbuffer & 0xFFFFFFFF))
 

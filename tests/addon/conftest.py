@@ -78,8 +78,7 @@ def clean_file(request):
     bpy.ops.wm.read_homefile(use_empty=True)
     from lap_blender_addon import jobs
 
-    jobs._current = None
-    jobs._last = None
+    jobs.reset()
     yield
 
 

@@ -101,9 +101,9 @@ def test_shape_keys_survive_the_round_trip(addon, reconstruction, tmp_path, fmt)
 def test_batch_and_panel_settings_choose_the_asset(addon):
     from lap_blender_addon import batch
 
-    args = batch._parser().parse_args(["in", "out", "--asset", "both"])
-    assert batch._settings(args, ("GLB",)).request.asset == "both"
-    assert batch._parser().parse_args(["in", "out"]).asset == "face"
+    args = batch.parser().parse_args(["in", "out", "--asset", "both"])
+    assert batch.settings_of(args, ("GLB",)).request.asset == "both"
+    assert batch.parser().parse_args(["in", "out"]).asset == "face"
     settings = bpy.context.scene.lap
     assert settings.asset == "FACE" and settings.head_expression == "PHOTO"
     names = [item.identifier for item in settings.bl_rna.properties["asset"].enum_items]
@@ -156,7 +156,7 @@ def test_the_render_check_gives_the_eyes_their_own_colours(addon, reconstruction
     head = coll[keys.FACE_OBJECT]
     temp: list = []
     try:
-        check_scene = render_check._check_scene(coll, 0.0, temp)
+        check_scene = render_check.check_scene(coll, 0.0, temp)
         copy = next(o for o in check_scene.collection.objects if o.type == "MESH")
         assert check_scene.view_layers[0].material_override is None
         assert [s.link for s in copy.material_slots] == ["OBJECT"] * len(head.material_slots)

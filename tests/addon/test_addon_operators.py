@@ -135,11 +135,11 @@ def test_worker_thread_path_and_cancel_operator(prefs, astronaut_png):
     jobs.start(job)
     assert jobs.current() is job and not job.finished
     assert bpy.ops.lap.reconstruct.poll() is False  # one job at a time
-    jobs._tick()
+    jobs.tick()
     assert datablock_names()["collections"] == set()  # nothing built while it runs
     gate.set()
     deadline = time.time() + 60
-    while jobs._tick() is not None and time.time() < deadline:
+    while jobs.tick() is not None and time.time() < deadline:
         time.sleep(0.05)
     assert jobs.current() is None and jobs.last() is job and job.state == jobs.DONE, job.message
     assert "LAP Face astronaut" in bpy.data.collections
@@ -154,7 +154,7 @@ def test_worker_thread_path_and_cancel_operator(prefs, astronaut_png):
     assert bpy.ops.lap.cancel() == {"FINISHED"}
     gate.set()
     deadline = time.time() + 60
-    while jobs._tick() is not None and time.time() < deadline:
+    while jobs.tick() is not None and time.time() < deadline:
         time.sleep(0.05)
     assert job2.state == jobs.CANCELLED
     assert datablock_names() == before
@@ -232,12 +232,13 @@ def test_the_collection_fit_setting_reaches_the_request_and_the_batch(prefs, ast
     from lap_blender_addon.operators._common import request_from_settings
 
     add_photo(astronaut_png)
-    assert request_from_settings(bpy.context).collection_fit is True
+    assert request_from_settings(bpy.context).options.collection_fit is True
     bpy.context.scene.lap.collection_fit = False
-    assert request_from_settings(bpy.context).collection_fit is False
-    args = batch._parser().parse_args(["in", "out", "--no-collection-fit"])
-    assert batch._settings(args, ("blend",)).request.collection_fit is False
-    assert batch._settings(batch._parser().parse_args(["in", "out"]), ("blend",)).request.collection_fit
+    assert request_from_settings(bpy.context).options.collection_fit is False
+    args = batch.parser().parse_args(["in", "out", "--no-collection-fit"])
+    assert batch.settings_of(args, ("blend",)).request.options.collection_fit is False
+    default = batch.settings_of(batch.parser().parse_args(["in", "out"]), ("blend",))
+    assert default.request.options.collection_fit
 
 
 def test_the_texture_settings_reach_the_request_and_the_batch(prefs, astronaut_png, tmp_path):
@@ -250,18 +251,18 @@ def test_the_texture_settings_reach_the_request_and_the_batch(prefs, astronaut_p
     assert properties.DEFAULT_TEXTURE_DENOISE == project.DENOISE_STRENGTH
     assert properties.MAX_TEXTURE_DENOISE == phototexture.MAX_DENOISE
     add_photo(astronaut_png)
-    request = request_from_settings(bpy.context)
+    request = request_from_settings(bpy.context).options
     assert (request.texture, request.texture_size, request.texture_denoise) == ("photos", 512, 2.0)
     s = bpy.context.scene.lap
     s.texture_source, s.texture_size, s.texture_denoise = "MODEL", "2048", 0.0
-    request = request_from_settings(bpy.context)
+    request = request_from_settings(bpy.context).options
     assert (request.texture, request.texture_size, request.texture_denoise) == ("model", 2048, 0.0)
 
-    parse = batch._parser().parse_args
-    default = batch._settings(parse(["in", "out"]), ("blend",)).request
+    parse = batch.parser().parse_args
+    default = batch.settings_of(parse(["in", "out"]), ("blend",)).request.options
     assert (default.texture, default.texture_size, default.texture_denoise) == ("photos", 512, None)
     args = parse(["in", "out", "--texture", "model", "--texture-size", "1024", "--texture-denoise", "0"])
-    chosen = batch._settings(args, ("blend",)).request
+    chosen = batch.settings_of(args, ("blend",)).request.options
     assert (chosen.texture, chosen.texture_size, chosen.texture_denoise) == ("model", 1024, 0.0)
 
     # bad values are usage errors found before anything is written

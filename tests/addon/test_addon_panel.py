@@ -112,11 +112,11 @@ def test_panel_after_a_reconstruction(prefs, astronaut_png):
 def test_panel_while_running_shows_progress_and_cancel(addon):
     job = jobs.Job("Reconstruction", lambda p, c: None, lambda v: "")
     job.fraction, job.status = 0.4, "Running the model"
-    jobs._current = job
+    jobs.reset(running=job)
     try:
         layout = draw(panels.LAP_PT_reconstruct)
     finally:
-        jobs._current = None
+        jobs.reset()
     (progress,) = layout.of("progress")
     assert progress[2]["factor"] == 0.4 and progress[2]["text"] == "Running the model"
     assert "lap.cancel" in layout.operators() and "lap.reconstruct" not in layout.operators()

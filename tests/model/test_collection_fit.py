@@ -136,12 +136,12 @@ def test_an_occluder_in_one_photo_barely_moves_the_robust_fit(model):
 
 def _forward(model, photos, target: int):
     """(LAPOutput, photos (1, N, 3, 64, 64) in [-1, 1]) of the networks alone."""
-    from lap_model.reconstruct import _predict
+    from lap_model.reconstruct import predict
 
     stacked = np.stack([p.transpose(2, 0, 1) for p in photos]).astype(np.float32)
     tensor = torch.from_numpy(stacked)[None] * 2 - 1
     with torch.inference_mode():
-        return _predict(model, tensor, target, 64), tensor
+        return predict(model, tensor, target, 64), tensor
 
 
 def test_lap_eval_runs_the_collection_fit_when_asked(tmp_path, model):

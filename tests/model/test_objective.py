@@ -1,14 +1,15 @@
-"""Training and per-subject refinement optimise one objective (lap_model.training.objective)."""
+"""Training and per-subject refinement optimise one objective (lap_model.objective)."""
 
 import copy
 
 import pytest
 import torch
 
-from lap_model import reconstruct
+from lap_model import objective, reconstruct
 from lap_model.config import Config, ModelConfig, StageConfig, from_dict
+from lap_model.inference.refinement import prior_labels
 from lap_model.model import LAPModel
-from lap_model.training import objective
+from lap_model.training.objective import stage_losses
 
 
 def _model(prior: str) -> LAPModel:
@@ -41,7 +42,7 @@ def test_refinement_loss_is_the_training_joint_stage_loss(prior, monkeypatch):
     batch = {"photos": photos, "set_mask": torch.ones(1, 3, dtype=torch.bool), "target": targets[0]}
     with torch.no_grad():
         out = model(photos, resolution=64)
-        batch["regions"], batch["target_face"] = reconstruct._prior_labels(out, model.cfg, 64)
+        batch["regions"], batch["target_face"] = prior_labels(out, model.cfg, 64)
     cfg = Config(model=model.cfg)
-    total, logs, _ = objective.stage_losses(model, batch, StageConfig(name="joint", target_size=64), cfg, 0.0)
+    total, logs, _ = stage_losses(model, batch, StageConfig(name="joint", target_size=64), cfg, 0.0)
     assert seen == [float(total.detach())] and set(logs) >= {"agg_photo", "per_photo", "total"}

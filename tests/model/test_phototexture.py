@@ -269,7 +269,7 @@ def test_a_photos_depth_shift_moves_it_as_the_renderers_z_translation_does():
     import dataclasses
 
     from lap_model.config import ModelConfig, RendererConfig
-    from lap_model.inference.conversion import _view
+    from lap_model.inference.conversion import raw_to_view
     from lap_model.phototexture import make_surface
     from lap_model.phototexture.project import photo_weight, rotation_translation
     from lap_model.renderer import view_to_rt
@@ -280,14 +280,14 @@ def test_a_photos_depth_shift_moves_it_as_the_renderers_z_translation_does():
     raw = torch.tensor([0.05, -0.1, 0.02, 0.1, -0.2, 0.7])  # the raw z counts for nothing: range 0
     sigma = np.ones((64, 64), np.float32)
     model_cfg = dataclasses.replace(ModelConfig(), renderer=cfg)
-    view = _view(raw, model_cfg, 0.05)
+    view = raw_to_view(raw, model_cfg, 0.05)
     assert view.translation[2] == pytest.approx(0.05)
     shifted = photo_weight(surf, *rotation_translation(view), cfg, sigma)[0]
     in_units = dataclasses.replace(cfg, z_translation_range=1.0)
     rot, trans = view_to_rt(torch.cat([raw[:5], torch.tensor([0.05])])[None].double(), in_units)
     renderer = photo_weight(surf, rot[0].numpy(), trans[0].numpy(), cfg, sigma)[0]
     assert np.allclose(shifted, renderer, atol=1e-4)
-    near = photo_weight(surf, *rotation_translation(_view(raw, model_cfg)), cfg, sigma)[0]
+    near = photo_weight(surf, *rotation_translation(raw_to_view(raw, model_cfg)), cfg, sigma)[0]
     spread = lambda uv: uv[16:48, 16:48].reshape(-1, 2).std(0).mean()  # noqa: E731
     assert spread(shifted) < 0.97 * spread(near)
 
@@ -374,7 +374,7 @@ def test_the_fast_median_projection_and_extent_give_numpys_results():
     np.testing.assert_allclose(uv, points[..., :2] * (f / points[..., 2:]) + c, atol=1e-4)
     assert uv.shape == (50, 40, 2) and np.array_equal(z, points[..., 2])
     xy = rng.uniform(-5, 300, (32, 32, 2)).astype(np.float32)
-    low, high = project._extent(xy)
+    low, high = project.finite_extent(xy)
     assert np.array_equal(low, xy.reshape(-1, 2).min(0)) and np.array_equal(high, xy.reshape(-1, 2).max(0))
     xy[3, 4, 1] = np.inf
-    assert np.isnan(project._extent(xy)[0]).all()
+    assert np.isnan(project.finite_extent(xy)[0]).all()

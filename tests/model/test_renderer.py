@@ -232,7 +232,7 @@ def test_rasteriser_chunks_give_the_same_z_buffer(monkeypatch):
     points = transform_points(depth_to_points(depth, FOV), R, T, CFG.rot_center_depth)
     whole_depth, whole_mask = rasterize_depth(points, FOV, 20)
     monkeypatch.setattr(rasterize_module, "SPANS_PER_CHUNK_CPU", 7)  # dozens of chunks
-    bounds = rasterize_module._chunk_bounds(torch.full((100,), 3), 7)
+    bounds = rasterize_module.chunk_bounds(torch.full((100,), 3), 7)
     assert len(bounds) > 10 and bounds[0][0] == 0 and bounds[-1][1] == 100
     assert all(a[1] == b[0] for a, b in zip(bounds[:-1], bounds[1:], strict=True))
     assert all(3 * (hi - lo) <= 7 + 3 for lo, hi in bounds)

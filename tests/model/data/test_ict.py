@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from lap_model import face_mesh as lm
 from lap_model.camera import FRAMING_EYE_HEIGHT, FRAMING_OVAL_WIDTH, focal_length, project
 from lap_model.config import SyntheticConfig
-from lap_model.data import landmarks as lm
 from lap_model.data.ict import (
     IctFaces,
     MixedFaces,

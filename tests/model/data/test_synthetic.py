@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from lap_model import face_mesh as lm
 from lap_model.camera import FRAMING_EYE_HEIGHT, FRAMING_OVAL_WIDTH, focal_length, project, rotation_matrix
 from lap_model.config import SyntheticConfig
-from lap_model.data import landmarks as lm
 from lap_model.data.pool import SyntheticPool
 from lap_model.data.synthetic import SyntheticFaces, sample_photo_params
 from lap_model.data.texture import REGION_BROWS, REGION_EYES, REGION_MOUTH, REGION_SKIN

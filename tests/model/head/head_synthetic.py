@@ -12,12 +12,12 @@ import numpy as np
 
 from lap_model import camera
 from lap_model.config import RendererConfig
-from lap_model.data.raster import rasterize
 from lap_model.head.build import canonical_to_camera
 from lap_model.head.correspondence import sample
 from lap_model.head.fit import vertices
 from lap_model.head.template import NARROW_FACE_VERTICES, SKIN_PARTS, load_template
 from lap_model.prior import PRIOR_SIZE, frame_landmarks
+from lap_model.raster import rasterize
 from lap_model.results import Crop, Light, Reconstruction, View
 
 FOV, ROT_CENTER = 10.0, 1.0

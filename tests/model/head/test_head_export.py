@@ -5,7 +5,7 @@ import pytest
 import trimesh
 from head_synthetic import random_person, synthetic_reconstruction
 
-from lap_model.cli import _reconstruct_parser
+from lap_model.cli import reconstruct_parser
 from lap_model.errors import LapError
 from lap_model.head.build import build_head
 from lap_model.head.export import HEAD_FILES, write_head
@@ -28,6 +28,6 @@ def test_the_head_files_read_back(tmp_path):
 
 
 def test_lap_reconstruct_takes_the_asset():
-    parser = _reconstruct_parser()
+    parser = reconstruct_parser()
     assert parser.parse_args(["a.png", "-o", "out"]).asset == "face"
     assert parser.parse_args(["a.png", "-o", "out", "--asset", "both"]).asset == "both"

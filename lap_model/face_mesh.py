@@ -1,15 +1,22 @@
-"""Named vertex groups of MediaPipe's 468-vertex canonical face mesh.
+"""MediaPipe's 468-vertex canonical face mesh: the asset's loader and the mesh's named vertex groups.
 
-The contours are MediaPipe's own (``face_mesh_connections.py``, Apache-2.0, The MediaPipe Authors),
-written as ordered loops.  "Right" and "left" are the subject's: the subject's right eye appears on
-the image left.  The same indices address the landmarks MediaPipe FaceMesh detects in a photo, which
-is what ``collections.py`` uses to cut region masks from real photos.
+The asset (``data/assets/canonical_face_mesh.npz``; its source and licence in ``data/assets/SOURCES.md``)
+is read here, by the runtime (the landmark prior) and the synthetic generator alike.  The contours are
+MediaPipe's own (``face_mesh_connections.py``, Apache-2.0, The MediaPipe Authors), written as ordered
+loops.  "Right" and "left" are the subject's: the subject's right eye appears on the image left.  The
+same indices address the landmarks MediaPipe FaceMesh detects in a photo, which is what
+``data/collections.py`` uses to cut region masks from real photos.
 """
 
 from __future__ import annotations
 
-from ..camera import FRAMING_OVAL_LANDMARKS
+from pathlib import Path
 
+import numpy as np
+
+from .errors import LapError
+
+ASSET = Path(__file__).parent / "data" / "assets" / "canonical_face_mesh.npz"
 NUM_VERTICES = 468
 
 # Eye openings, ordered around the loop: upper lid from the outer to the inner corner, then the
@@ -41,7 +48,7 @@ NOSE_BRIDGE_TOP = 168
 NOSE_BASE = 2
 CHIN = 152
 FOREHEAD_TOP = 10
-RIGHT_CHEEK_EDGE, LEFT_CHEEK_EDGE = FRAMING_OVAL_LANDMARKS  # the widest points: they define the framing width
+RIGHT_CHEEK_EDGE, LEFT_CHEEK_EDGE = 234, 454  # the widest points, before the ears: the framing width
 MOUTH_RIGHT_CORNER = 61
 MOUTH_LEFT_CORNER = 291
 
@@ -57,3 +64,20 @@ RIGHT_BROW = tuple(RIGHT_BROW_UPPER) + tuple(reversed(RIGHT_BROW_LOWER))
 LEFT_BROW = tuple(LEFT_BROW_UPPER) + tuple(reversed(LEFT_BROW_LOWER))
 LIPS_OUTER = loop(LIPS_OUTER_UPPER, LIPS_OUTER_LOWER)
 LIPS_INNER = loop(LIPS_INNER_UPPER, LIPS_INNER_LOWER)
+
+
+def load_canonical_mesh(path: Path = ASSET) -> dict[str, np.ndarray]:
+    """MediaPipe's canonical face mesh: vertices (468, 3), uvs (468, 2), triangles (898, 3)."""
+    try:
+        with np.load(path) as data:
+            mesh = {k: data[k] for k in ("vertices", "uvs", "triangles")}
+    except FileNotFoundError:
+        raise LapError(
+            f"{path}: the canonical face mesh asset is missing; "
+            "run python -m lap_model.data.extract_canonical_mesh"
+        ) from None
+    except (KeyError, ValueError) as exc:
+        raise LapError(f"{path}: not a canonical face mesh asset ({exc})") from None
+    if mesh["vertices"].shape != (NUM_VERTICES, 3):
+        raise LapError(f"{path}: expected 468 vertices, found {mesh['vertices'].shape}")
+    return mesh

@@ -1,7 +1,8 @@
-"""A small vectorised numpy z-buffer rasteriser for the synthetic ground truth.
+"""A small vectorised numpy z-buffer rasteriser: the synthetic ground truth and the landmark prior's depth.
 
 Deliberately independent of ``lap_model.renderer`` (the model's differentiable renderer): the ground
-truth the model is scored against must not share its bugs.
+truth the model is scored against must not share its bugs; and torch-free, so that the synthetic
+generator imports no torch.
 
 Pixel convention (``lap_model.results``): pixel (u, v) is sampled at its centre, u = column, v = row.
 With ``subsamples = n > 1`` each pixel is sampled on an n x n grid at offsets (k + 0.5) / n - 0.5

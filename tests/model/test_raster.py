@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from lap_model.data.raster import box_downsample, interpolate, rasterize
+from lap_model.raster import box_downsample, interpolate, rasterize
 
 
 def _inside(points, tri, px, py):
