@@ -1,10 +1,15 @@
-"""House rules that hold for both packages: short functions, short modules, one pinhole.
+"""House rules that hold for both packages: short functions, short modules, one pinhole, no import
+loop, a runtime apart from training and research, no use of another module's private name.
 
-The length rules reuse ``scripts/check_house.py`` (which prints the same lists for a developer).
+The length rules reuse ``scripts/check_house.py`` and the import rules ``scripts/check_imports.py``
+(which print the same lists for a developer).
 """
 
 import ast
 import importlib.util
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,3 +63,79 @@ def test_the_tan_rule_sees_a_copy(tmp_path):
     prose = '"""f = (S - 1) / (2 tan(fov / 2))"""\n'
     sample.write_text(prose + "f = (s - 1) / (2.0 * np.tan(np.radians(fov) / 2.0))\n")
     assert _tan_calls(sample) == [2]
+
+
+# ---------------------------------------------------------------------------------------------------
+# The import graph (scripts/check_imports.py): read from the source, imports inside functions included
+
+# The one loop left: the ICT generator and its appearance (lap_model/data/ict.py, ict_look.py) are
+# being reworked on main; breaking it moves the ICT topology out of ict.py.
+KNOWN_LOOPS = [["lap_model.data.ict", "lap_model.data.ict_look"]]
+
+
+def _check_imports():
+    spec = importlib.util.spec_from_file_location("check_imports", ROOT / "scripts" / "check_imports.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_packages_have_no_import_loop():
+    assert _check_imports().import_loops() == KNOWN_LOOPS
+
+
+def test_the_loop_finder_sees_a_loop_made_inside_a_function(tmp_path, monkeypatch):
+    # a lazy import (inside a function) closes a loop just as a top-level one does
+    checker = _check_imports()
+    package = tmp_path / "lap_model"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "a.py").write_text("from . import b\n")
+    (package / "b.py").write_text("def f():\n    from .a import g\n")
+    (package / "c.py").write_text("from .b import f\n")
+    monkeypatch.setattr(checker, "ROOT", tmp_path)
+    monkeypatch.setattr(checker, "PACKAGES", ("lap_model",))
+    checker.package_modules.cache_clear()
+    checker.import_graph.cache_clear()
+    assert checker.import_loops() == [["lap_model.a", "lap_model.b"]]
+
+
+def test_the_runtime_reaches_no_training_data_generation_or_evaluation():
+    # the shipped path, followed through every import (inside functions too)
+    assert _check_imports().runtime_leaks() == []
+
+
+def test_importing_the_runtime_loads_no_training_data_generation_or_evaluation():
+    # and at run time: what importing the API, the command line and the add-on's model side loads
+    code = (
+        "import sys, lap_model.reconstruct, lap_model.cli, lap_model.export, lap_model.head.build, "
+        "lap_model.head.export, lap_model.flags, lap_model.inference.stages; "
+        "print(sorted(m for m in sys.modules if m.startswith(('lap_model.data', 'lap_model.training', "
+        "'lap_model.train', 'lap_model.evaluate', 'lap_model.compare', 'research'))))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    assert out.stdout.strip() == "[]"
+
+
+def test_no_module_uses_another_modules_private_name():
+    assert _check_imports().private_uses_everywhere() == []
+
+
+def test_the_private_name_rule_sees_both_forms(tmp_path, monkeypatch):
+    checker = _check_imports()
+    checker.package_modules()  # the real packages' modules: ``from lap_model import reconstruct`` is one
+    sample = tmp_path / "tests" / "test_x.py"
+    sample.parent.mkdir()
+    sample.write_text(
+        "from lap_model.reconstruct import _predict, load_model\n"
+        "from lap_model import reconstruct\n"
+        "import lap_model.inference.conversion as conv\n"
+        "reconstruct._prior_labels(1)\nconv._view(2)\nreconstruct.__all__\n"
+    )
+    monkeypatch.setattr(checker, "ROOT", tmp_path)
+    assert checker.private_uses(sample) == [
+        "tests/test_x.py:1 lap_model.reconstruct._predict",
+        "tests/test_x.py:4 lap_model.reconstruct._prior_labels",
+        "tests/test_x.py:5 lap_model.inference.conversion._view",
+    ]
