@@ -20,7 +20,7 @@ from bpy.props import (
     StringProperty,
 )
 
-from lap_model.config import ReconstructOptions  # plain dataclasses: no PyTorch
+from lap_model.config import SUPPORTED_TARGET_SIZES, ReconstructOptions  # plain dataclasses: no PyTorch
 
 from .preferences import DEVICE_ITEMS
 
@@ -43,7 +43,7 @@ _RESOLUTION_NOTES = {64: "fastest", 256: "most detail, slowest"}
 RESOLUTION_ITEMS = tuple(
     (str(size), f"{size} px", f"{size} x {size} maps: "
      + ("the default" if size == DEFAULTS.resolution else _RESOLUTION_NOTES.get(size, "")))
-    for size in (64, 128, 256)
+    for size in SUPPORTED_TARGET_SIZES
 )  # fmt: skip
 
 # Every n-th row and column of the depth map becomes a vertex row / column.

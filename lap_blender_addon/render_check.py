@@ -214,7 +214,9 @@ def render_collection(
 
     ``size``: the render's side S (default the reconstruction's R); ``yaw_deg`` turns the camera about
     the face (the identity check's side views)."""
-    size = int(size or coll.get(keys.RESOLUTION, 128))
+    from lap_model.config import ReconstructOptions
+
+    size = int(size or coll.get(keys.RESOLUTION, ReconstructOptions.resolution))
     out_path = out_path or os.path.join(user_dir("render_check"), f"{bpy.path.clean_name(coll.name)}.png")
     temp: list = []
     try:

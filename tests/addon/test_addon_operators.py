@@ -297,3 +297,21 @@ def test_the_texture_settings_reach_the_material(prefs, astronaut_png):
                                           name="api denoised")  # fmt: skip
     # the default denoising changes the texture: the setting really reached the model
     assert np.abs(grainless.reconstruction.texture - rec.texture).max() > 0.01
+
+
+def test_the_batch_and_lap_reconstruct_share_their_flags(addon):
+    # defined once (lap_model.flags): the same names, the same defaults, the same choices
+    from lap_blender_addon import batch
+    from lap_model.cli import reconstruct_parser
+    from lap_model.config import ReconstructOptions
+
+    def flags(parser):
+        return {o: (a.default, a.choices) for a in parser._actions for o in a.option_strings}
+
+    shared = ["--resolution", "-r", "--no-detect", "--refine-steps", "--no-collection-fit", "--texture",
+              "--texture-size", "--texture-denoise", "--asset", "--weights", "--device"]  # fmt: skip
+    cli, headless = flags(reconstruct_parser()), flags(batch.parser())
+    assert {f: cli[f] for f in shared} == {f: headless[f] for f in shared}
+    argv = ["in", "out", "-r", "64", "--refine-steps", "2", "--texture-size", "256"]
+    request = batch.settings_of(batch.parser().parse_args(argv), ("blend",)).request
+    assert request.options == ReconstructOptions(resolution=64, refine_steps=2, texture_size=256)
