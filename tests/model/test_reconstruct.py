@@ -265,3 +265,23 @@ def test_a_given_model_runs_where_it_is_and_is_not_moved(model):
     before = [p.device for p in model.model.parameters()]
     rec = reconstruct(data.astronaut(), resolution=64, model=model, device="cuda", texture="model")
     assert rec.depth.shape == (64, 64) and [p.device for p in model.model.parameters()] == before
+
+
+def test_the_public_stages_compose_to_reconstruct(model):
+    # prepare -> predict -> fit -> texture -> convert, called one by one, is reconstruct itself
+    from lap_model.inference.stages import fit_config
+    from lap_model.phototexture import TextureOptions
+    from lap_model.reconstruct import ReconstructOptions, convert, fit, predict, prepare, texture
+
+    photos = [data.astronaut()] * 3
+    whole = reconstruct(photos, target=1, resolution=64, model=model, texture_size=64)
+    collection = prepare(photos, model, ReconstructOptions(resolution=64))
+    out = predict(model, collection.tensor, 1, 64, collection.prior)
+    out, error = fit(model, out, collection.tensor, fit_config(True))
+    textured = texture(out, collection.photos, 1, 64, model, TextureOptions(size=64))
+    staged = convert(out, collection.photos, 1, 64, model, textured, collection.landmark_prior, error)
+    assert staged.fit_error == whole.fit_error and staged.fit_error is not None  # 3 photos: the fit ran
+    for name in ("depth", "depth_view", "albedo", "texture", "photo_weights"):
+        assert np.array_equal(getattr(staged, name), getattr(whole, name), equal_nan=True), name
+    assert np.array_equal(staged.face_mask_view, whole.face_mask_view)
+    assert staged.views == whole.views and staged.lights == whole.lights
