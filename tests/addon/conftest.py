@@ -108,4 +108,4 @@ def computed(addon, weights_path, astronaut_png):
     """One real reconstruction of the astronaut at 128 px (model run once per session)."""
     from lap_blender_addon import api
 
-    return api.compute(api.Request(photos=(astronaut_png,), resolution=128, weights_path=weights_path))
+    return api.compute(api.request_of((astronaut_png,), resolution=128, weights_path=weights_path))
