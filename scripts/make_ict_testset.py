@@ -26,7 +26,8 @@ import numpy as np
 
 from lap_model.config import SyntheticConfig
 from lap_model.data.evalset import write_synthetic_evalset
-from lap_model.data.ict import IctFaces, ict_topology
+from lap_model.data.ict import IctFaces
+from lap_model.data.ict_topology import ict_topology
 from lap_model.raster import box_downsample
 
 SUPERSAMPLE = 2  # Cycles renders at twice the photo size; the photo is its 2 x 2 box average

@@ -68,9 +68,7 @@ def test_the_tan_rule_sees_a_copy(tmp_path):
 # ---------------------------------------------------------------------------------------------------
 # The import graph (scripts/check_imports.py): read from the source, imports inside functions included
 
-# The one loop left: the ICT generator and its appearance (lap_model/data/ict.py, ict_look.py) are
-# being reworked on main; breaking it moves the ICT topology out of ict.py.
-KNOWN_LOOPS = [["lap_model.data.ict", "lap_model.data.ict_look"]]
+KNOWN_LOOPS: list = []  # none: a loop that appears must be broken, not listed
 
 
 def _check_imports():

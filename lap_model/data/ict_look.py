@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from ..raster import interpolate, rasterize
-from .ict import (
+from .ict_topology import (
     MATERIAL_EYEBALL,
     MATERIAL_INSIDE,
     chart_uv,

@@ -8,15 +8,8 @@ import pytest
 from lap_model import face_mesh as lm
 from lap_model.camera import FRAMING_EYE_HEIGHT, FRAMING_OVAL_WIDTH, focal_length, project
 from lap_model.config import SyntheticConfig
-from lap_model.data.ict import (
-    IctFaces,
-    MixedFaces,
-    expression_weights,
-    ict_basis,
-    ict_topology,
-    landmarks,
-    make_faces,
-)
+from lap_model.data.ict import IctFaces, MixedFaces, expression_weights, make_faces
+from lap_model.data.ict_topology import ict_basis, ict_topology, landmarks
 from lap_model.data.synthetic import SyntheticFaces
 from lap_model.data.texture import REGION_BROWS, REGION_EYES, REGION_MOUTH, REGION_SKIN
 from lap_model.errors import ConfigError
