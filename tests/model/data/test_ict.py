@@ -4,9 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from ground_truth import normal_angles_to_the_depth
 
 from lap_model import face_mesh as lm
-from lap_model.camera import FRAMING_EYE_HEIGHT, FRAMING_OVAL_WIDTH, focal_length, project
+from lap_model.camera import FRAMING_EYE_HEIGHT, FRAMING_OVAL_WIDTH, project
 from lap_model.config import SyntheticConfig
 from lap_model.data.ict import IctFaces, MixedFaces, expression_weights, make_faces
 from lap_model.data.ict_topology import ict_basis, ict_topology, landmarks
@@ -71,17 +72,7 @@ def test_normals_are_unit_and_match_the_depth(faces):
     n = photo.normals[photo.mask]
     assert np.allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-5)
     assert np.mean(n[:, 2] < 0) > 0.97
-    f, c = focal_length(S), (S - 1) / 2
-    v, u = np.mgrid[0:S, 0:S].astype(float)
-    z = photo.depth_view
-    pts = np.stack([(u - c) / f * z, (v - c) / f * z, z], axis=-1)
-    dx, dy = pts[1:-1, 2:] - pts[1:-1, :-2], pts[2:, 1:-1] - pts[:-2, 1:-1]
-    from_depth = np.cross(dy, dx)
-    from_depth /= np.linalg.norm(from_depth, axis=-1, keepdims=True)
-    inner = photo.normals[1:-1, 1:-1]
-    ok = np.all(np.isfinite(from_depth), axis=-1)
-    angle = np.degrees(np.arccos(np.clip(np.sum(from_depth[ok] * inner[ok], axis=-1), -1, 1)))
-    assert np.median(angle) < 8
+    assert np.median(normal_angles_to_the_depth(photo)) < 8
 
 
 def test_regions_lie_where_a_face_has_them(faces):
