@@ -11,8 +11,8 @@ For every target (one photo, its own MediaPipe landmarks), on the pixels every r
 * the model's d_t in the target view (the product's one-photo depth);
 * ablations of the residual on the prior, blended in the canonical frame and seen from the model's
   view: d = P + w (d_t - P), with w = 0.5 everywhere, and w from the confidence map
-  (w = clip(2 - sigma / median(sigma), 0, 1): the whole residual where sigma is below its median
-  over the face, none where it is twice that).
+  (w = clip(2 - sigma / median(sigma), 0, 1), the median over the canonical map: the whole residual
+  where sigma is below its median, none where it is twice that).
 
 Regions come from the target's landmarks (the canonical mesh's triangles rasterised in the photo,
 each triangle labelled by where its centroid lies on MediaPipe's canonical face): forehead, eyes,
@@ -80,9 +80,7 @@ def model_rows(model, target: Target):
     d_t, cover = target_face_depth(out, cfg, target.gt_depth.shape[0])
     p, dt = prior.depth, out.target_depth
     sigma = out.target_conf[:, 0]
-    face = torch.from_numpy(cover)  # only used for the median: any face-ish pixels will do
-    med = sigma[0][torch.isfinite(sigma[0])].median() if not face.any() else sigma.median()
-    w_conf = (2 - sigma / med).clamp(0, 1)
+    w_conf = (2 - sigma / sigma.median()).clamp(0, 1)
     rows = [(d_t, cover)]
     for w in (0.5, w_conf):
         blend = p + w * (dt - p)

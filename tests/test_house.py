@@ -19,11 +19,16 @@ MODULE_LINES = 400
 PINHOLE_MODULES = {"lap_model/camera.py"}
 
 
-def _check_house():
-    spec = importlib.util.spec_from_file_location("check_house", ROOT / "scripts" / "check_house.py")
+def _script(name: str):
+    """A module of ``scripts/`` (not a package), loaded from its file."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _check_house():
+    return _script("check_house")
 
 
 def test_no_function_is_over_the_limit():
@@ -72,10 +77,7 @@ KNOWN_LOOPS: list = []  # none: a loop that appears must be broken, not listed
 
 
 def _check_imports():
-    spec = importlib.util.spec_from_file_location("check_imports", ROOT / "scripts" / "check_imports.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return _script("check_imports")
 
 
 def test_the_packages_have_no_import_loop():

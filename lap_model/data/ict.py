@@ -121,7 +121,6 @@ class IctFaces(SyntheticFaces):
     ``render_collection``, ``sample_batch``, ``heldout_index``)."""
 
     IDENTITY_CACHE = 64  # an ICT identity holds ~3 MB of textures plus its 24k-vertex geometry
-    generator = "ict"
 
     def _make_identity(self, index: int) -> Identity:
         seq = np.random.SeedSequence([self.seed, 0x1C7, index])
