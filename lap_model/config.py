@@ -195,9 +195,14 @@ class CollectionFitConfig:
     # Each pixel's error is Cauchy-weighted at this many times its photo's median error (0: a plain
     # absolute error).  4 was chosen on held-out collections 10-19 (3, 4, 6, 8: docs/texture.md).
     robust: float = 4.0
+    # Steps between redraws of the z-buffer (which triangle each photo pixel sees); the depth is still
+    # interpolated anew each step.  5 cost 0.7-0.8 % of the six-photo SIDE on 12 identities of each
+    # held-out set, 10 cost 1.8-3.4 % (research/README.md, "Faster collection fits").
+    zbuffer_every: int = 5
 
     def __post_init__(self):
-        invalid = self.steps < 0 or self.coarse < 3 or self.smooth < 0 or self.lr <= 0 or self.robust < 0
+        invalid = self.steps < 0 or self.zbuffer_every < 1 or self.coarse < 3 or self.smooth < 0
+        invalid = invalid or self.lr <= 0 or self.robust < 0
         if self.min_photos < 2 or invalid:
             raise ConfigError(f"collection fit: invalid settings {self}")
 

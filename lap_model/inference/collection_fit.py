@@ -40,22 +40,15 @@ import torch.nn.functional as F
 
 from ..config import CollectionFitConfig, RendererConfig
 from ..renderer import depth_to_normals, light_from_raw
-from ..renderer.photometric import descend, face_region, rebuild_error, tint_gains
-
-# One Adam unit of each raw parameter: 1 degree of the view's angles, 0.01 model units of its x, y
-# translation, 0.1 of ambient and diffuse, 0.3 of the light's slopes, 10 % (log) of a tint, 0.01
-# model units of depth (the face's relief is about 0.1).
-_VIEW_STEP_DEG, _VIEW_STEP_XY, _VIEW_STEP_Z = 1.0, 0.01, 0.01
-_LIGHT_STEP = (0.2, 0.2, 0.3, 0.3)  # raw: ambient = raw / 2 + 0.5
-_TINT_STEP = 0.1
-_DEPTH_STEP = 0.01
+from ..renderer.photometric import FIT_STEPS, descend, face_region, rebuild_error, tint_gains
+from ..renderer.warp import view_winners
 
 
 @dataclass(frozen=True)
 class CollectionFit:
     """What the fit found, for batch item 0; raw units are the model's (tanh) ones."""
 
-    residual: torch.Tensor  # (1, 1, C, C) the shared depth residual's grid, model units / _DEPTH_STEP
+    residual: torch.Tensor  # (1, 1, C, C) the shared depth residual's grid, in FIT_STEPS.depth
     view: torch.Tensor  # (N, 6) raw views (their z is the networks')
     view_z: torch.Tensor  # (N,) each photo's depth shift on top of it, model units (the target's is 0)
     light: torch.Tensor  # (N, 4) raw lights
@@ -69,7 +62,7 @@ class CollectionFit:
 
 def _residual_at(grid: torch.Tensor, size: int) -> torch.Tensor:
     """(1, size, size) in model units: the residual grid (1, 1, C, C) in steps, bicubic."""
-    return _DEPTH_STEP * F.interpolate(grid, size=(size, size), mode="bicubic", align_corners=True)[:, 0]
+    return FIT_STEPS.depth * F.interpolate(grid, size=(size, size), mode="bicubic", align_corners=True)[:, 0]
 
 
 @dataclass(frozen=True)
@@ -119,9 +112,13 @@ def _descend(problem: _Problem, albedo: torch.Tensor, deltas: list[torch.Tensor]
     """The free ``albedo`` (1, 3, S, S) and the shared ``deltas`` (moved in place) by ``cfg.steps``
     steps of :func:`~lap_model.renderer.photometric.descend`.  Returns the albedo found."""
     albedo = albedo.detach().clone().requires_grad_(True)
+    winners, step = [None], [0]
 
     def loss() -> torch.Tensor:
-        errors = _photo_error(problem, albedo, *deltas, robust=cfg.robust)
+        if step[0] % cfg.zbuffer_every == 0:
+            winners[0] = _winners(problem, *deltas)
+        step[0] += 1
+        errors = _photo_error(problem, albedo, *deltas, robust=cfg.robust, winners=winners[0])
         return sum(errors) + cfg.smooth * _bending(deltas[0])
 
     clamp = lambda: albedo.clamp_(0.0, 1.0)  # noqa: E731
@@ -151,20 +148,30 @@ def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConf
 def _views(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
     """(N, 6) raw views in ``problem.cfg``: the predicted ones moved by ``delta`` (N, 6) (angles, x, y,
     z; the target's z stays the networks')."""
-    cfg = problem.cfg
-    steps = [_VIEW_STEP_DEG / cfg.xyz_rotation_range_deg] * 3 + [_VIEW_STEP_XY / cfg.xy_translation_range] * 2
-    steps = torch.tensor([*steps, _VIEW_STEP_Z])
     delta = torch.cat([delta[:, :5], delta[:, 5:] * problem.z_free[:, None]], 1)
-    return problem.view + delta * steps
+    return problem.view + delta * FIT_STEPS.view(problem.cfg)
 
 
 def _lights(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
-    light = problem.light + delta * torch.tensor(_LIGHT_STEP)
+    light = problem.light + delta * FIT_STEPS.raw_light(problem.cfg)
     return torch.cat([light[:, :2].clamp(-1.0, 1.0), light[:, 2:]], 1)
 
 
+def _winners(problem: _Problem, residual, view_delta, light_delta, tint_delta) -> list:
+    """[shaping, placed]: the z-buffer winners of each group's render at the current depth and views."""
+    with torch.no_grad():
+        depth = problem.depth + _residual_at(residual, problem.depth.shape[-1])
+        views = _views(problem, view_delta)
+        return [view_winners(depth.expand(len(views[g]), *depth.shape[1:]), views[g], problem.cfg)
+                if len(views[g]) else None for g in _groups(problem)]  # fmt: skip
+
+
+def _groups(problem: _Problem) -> list[slice]:
+    return [slice(0, problem.shaping), slice(problem.shaping, None)]
+
+
 def _photo_error(problem: _Problem, albedo, residual, view_delta, light_delta, tint_delta,
-                 robust: float = 0.0) -> list:  # fmt: skip
+                 robust: float = 0.0, winners: list | None = None) -> list:  # fmt: skip
     """[shaping, placed (when there are)]: the mean absolute error per channel of the shaping photos
     rebuilt from the shared albedo and depth under their own view, light and tint, over their face
     regions (Cauchy-weighted with ``robust`` > 0: :func:`~lap_model.renderer.photometric.rebuild_error`);
@@ -173,12 +180,12 @@ def _photo_error(problem: _Problem, albedo, residual, view_delta, light_delta, t
     depth = problem.depth + _residual_at(residual, problem.depth.shape[-1])
     normals = depth_to_normals(depth, problem.cfg.fov_deg)
     ambient, diffuse, direction = light_from_raw(_lights(problem, light_delta), problem.cfg)
-    tint, views = tint_gains(tint_delta, _TINT_STEP), _views(problem, view_delta)
+    tint, views = tint_gains(tint_delta, FIT_STEPS.tint), _views(problem, view_delta)
     surfaces = [(albedo, normals, depth), (albedo.detach(), normals.detach(), depth.detach())]
-    groups = [slice(0, problem.shaping), slice(problem.shaping, None)]
+    winners = winners or [None, None]
     return [rebuild_error(*surface, (ambient[g], diffuse[g], direction[g]), tint[g], views[g], problem.cfg,
-                          problem.photos[g], problem.region[g], robust)  # fmt: skip
-            for surface, g in zip(surfaces, groups, strict=True) if len(views[g])]
+                          problem.photos[g], problem.region[g], robust, zbuffer)  # fmt: skip
+            for surface, g, zbuffer in zip(surfaces, _groups(problem), winners, strict=True) if len(views[g])]
 
 
 def _bending(residual: torch.Tensor) -> torch.Tensor:

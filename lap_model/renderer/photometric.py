@@ -4,13 +4,50 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor
 
 from ..config import RendererConfig
+from .camera import pixels_to_grid_sample_coords, project
+from .rasterize import Winners
 from .shading import lambertian_shading
-from .warp import warp_canonical
+from .warp import points_in_view, unwrap_visibility, warp_canonical
+
+
+@dataclass(frozen=True)
+class FitSteps:
+    """One Adam unit of each parameter of a test-time fit, the same in the collection fit and in a
+    registration: the parameters are offsets counted in these steps, so that one learning rate moves
+    an angle, a translation and a light by comparable amounts."""
+
+    angle_deg: float = 1.0  # a view's angles
+    translation: float = 0.01  # model units of a view's translation, x, y and z (the face spans about 0.2)
+    shading: float = 0.1  # ambient and diffuse
+    slope: float = 0.3  # the light direction's x and y slopes
+    tint: float = 0.1  # the log of a colour channel's factor (10 %)
+    depth: float = 0.01  # model units of the depth residual (the face's relief is about 0.1)
+
+    def view(self, cfg: RendererConfig) -> Tensor:
+        """(6,) the step of each raw view value in ``cfg``'s units (its ranges; a range of 0 counts as 1)."""
+        ranges = [cfg.xyz_rotation_range_deg] * 3 + [cfg.xy_translation_range] * 2 + [cfg.z_translation_range]
+        steps = [self.angle_deg] * 3 + [self.translation] * 3
+        return torch.tensor([step / (scale or 1.0) for step, scale in zip(steps, ranges, strict=True)])
+
+    def raw_light(self, cfg: RendererConfig) -> Tensor:
+        """(4,) the step of each raw light value (:func:`~.shading.light_from_raw`: ambient is raw / 2
+        + 0.5)."""
+        slope = self.slope / cfg.light_xy_range
+        return torch.tensor([2 * self.shading, 2 * self.shading, slope, slope])
+
+    def light(self) -> Tensor:
+        """(4,) the step of ambient, diffuse and the two slopes, in their own units."""
+        return torch.tensor([self.shading, self.shading, self.slope, self.slope])
+
+
+FIT_STEPS = FitSteps()
 
 
 def face_region(face: Tensor, depth: Tensor, views: Tensor, cfg: RendererConfig) -> Tensor:
@@ -33,6 +70,7 @@ def tint_gains(delta: Tensor, step: float) -> Tensor:
 def rebuild_error(
     albedo: Tensor, normals: Tensor, depth: Tensor, light: tuple[Tensor, Tensor, Tensor], tint: Tensor,
     views: Tensor, cfg: RendererConfig, photos: Tensor, region: Tensor, robust: float = 0.0,
+    winners: Winners | None = None,
 ) -> Tensor:
     """The mean absolute error per channel, over ``region``, of each photo rebuilt from the shared
     albedo and surface under its own light, tint and view; with ``robust`` > 0, each pixel's error
@@ -40,14 +78,48 @@ def rebuild_error(
 
     albedo (1, 3, S, S) in [0, 1]; normals (1, S, S, 3) of the surface; depth (1, S, S); light
     (ambient (N, 1), diffuse (N, 1), direction (N, 3)) as :func:`~.shading.light_from_raw` gives them;
-    tint (N, 3); views (N, 6) raw in ``cfg``'s units; photos (N, 3, S, S) in [0, 1]; region (N, 1, S, S).
+    tint (N, 3); views (N, 6) raw in ``cfg``'s units; photos (N, 3, S, S) in [0, 1]; region (N, 1, S, S);
+    winners: the z-buffer to reuse (:func:`~.warp.view_winners`), default drawn anew.
     """
     n, size = photos.shape[0], photos.shape[-1]
     shading = lambertian_shading(normals.expand(n, size, size, 3), *light)
     image = albedo * shading * tint[:, :, None, None]
-    recon, covered, _ = warp_canonical(image, depth.expand(n, size, size), views, cfg)
+    recon, covered, _ = warp_canonical(image, depth.expand(n, size, size), views, cfg, winners=winners)
     weight = region * covered[:, None].float()
     error = (recon - photos).abs().mean(1, keepdim=True)  # (N, 1, S, S)
+    total = weight.sum().clamp(min=1.0)
+    if robust > 0:
+        weight = weight * cauchy_weights(error, weight, robust)
+    return (error * weight).sum() / total
+
+
+def canonical_weight(face: Tensor, depth: Tensor, views: Tensor, cfg: RendererConfig, size: int) -> Tensor:
+    """(N, 1, S, S) 0 / 1: where :func:`unwrap_error` compares, the canonical ``face`` (1, 1, S, S) in
+    [0, 1] where each view (N, 6) sees the surface ``depth`` (1, S, S) inside its photo of side ``size``.
+    Not differentiated: a fit re-estimates it every few steps, as the views and the depth move."""
+    n = views.shape[0]
+    with torch.no_grad():
+        visible = unwrap_visibility(depth.expand(n, *depth.shape[1:]), views, cfg, size)
+    return (face > 0.5).float() * visible[:, None]
+
+
+
+def unwrap_error(
+    albedo: Tensor, normals: Tensor, depth: Tensor, light: tuple[Tensor, Tensor, Tensor], tint: Tensor,
+    views: Tensor, cfg: RendererConfig, photos: Tensor, weight: Tensor, robust: float = 0.0,
+) -> Tensor:
+    """:func:`rebuild_error` compared in the canonical frame: each photo is sampled where the surface's
+    points land in it (bilinear) and set against the shaded, tinted albedo, over ``weight`` (N, 1, S, S)
+    (:func:`canonical_weight`).  No z-buffer is drawn, so a step costs a fraction of one through the
+    rasteriser; the gradient reaches the views and the depth through where the points land (parallax)
+    and the normals (shading).  Shapes as :func:`rebuild_error`'s; photos (N, 3, P, P), any side P."""
+    n, size = photos.shape[0], photos.shape[-1]
+    shading = lambertian_shading(normals.expand(n, *normals.shape[1:]), *light)
+    image = albedo * shading * tint[:, :, None, None]
+    uv, _ = project(points_in_view(depth.expand(n, *depth.shape[1:]), views, cfg), cfg.fov_deg, size)
+    grid = pixels_to_grid_sample_coords(uv, size)
+    seen = F.grid_sample(photos, grid, mode="bilinear", padding_mode="border", align_corners=True)
+    error = (image - seen).abs().mean(1, keepdim=True)  # (N, 1, S, S)
     total = weight.sum().clamp(min=1.0)
     if robust > 0:
         weight = weight * cauchy_weights(error, weight, robust)

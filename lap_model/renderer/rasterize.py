@@ -304,6 +304,69 @@ def _zbuffer_winners(
     return torch.where(zbuffer == 0, -1, _TIE_BASE - (zbuffer & 0xFFFFFFFF))
 
 
+class Winners(NamedTuple):
+    """The z-buffer's answer for each output pixel: which triangle is nearest (:func:`zbuffer_winners`)."""
+
+    pixels: Tensor  # [P] flat indices (into B x So x So) of the covered pixels
+    corners: Corners  # [P] each the winning triangle's vertex ids, top to bottom
+    upper: Tensor  # [P] bool: the winner is the triangle's upper trapezoid
+    hit: Tensor  # [B, So, So] bool
+
+
+def zbuffer_winners(points_view: Tensor, fov_deg: float, out_size: int) -> Winners:
+    """The nearest triangle at each pixel of the grid mesh of ``points_view`` [B, H, W, 3] (no grad).
+
+    A test-time fit can keep these for a few steps while its vertices move a little, and interpolate the
+    depth anew each step (:func:`depth_at_winners`): the z-buffer is most of a render's cost."""
+    batch, height, width, _ = points_view.shape
+    if out_size < 2 or height < 2 or width < 2:
+        raise ValueError(f"need at least 2 x 2 vertices and pixels, got {height} x {width} -> {out_size}")
+    with torch.no_grad():
+        uv, z = project(points_view, fov_deg, out_size)
+        u_all, v_all, w_all = uv[..., 0].reshape(-1), uv[..., 1].reshape(-1), 1.0 / z.reshape(-1)
+        vertex_ids = _mesh_vertex_ids(batch, height, width, points_view.device)
+        ids = _sorted_corner_ids(v_all, vertex_ids)
+        u, v, w = (_gather_corners(x, ids) for x in (u_all, v_all, w_all))
+        valid_vertex = (
+            torch.isfinite(u_all) & torch.isfinite(v_all) & (w_all > 0) & (w_all < 1.0 / NEAR_DEPTH)
+        )
+        starts, counts = _trapezoid_rows(v, _drawable(u, v, valid_vertex, ids), out_size)
+        n_tri = vertex_ids.shape[0]
+        trap_batch = (torch.arange(2 * n_tri, device=points_view.device) % n_tri) // (n_tri // batch)
+        winner = _zbuffer_winners(_trapezoids(u, v, w), starts, counts, trap_batch, out_size, batch)
+        hit = winner >= 0
+        hit_pixels = torch.nonzero(hit).squeeze(1)
+        win_trap = winner.index_select(0, hit_pixels)
+        win_ids = ids.take(win_trap % n_tri)
+    return Winners(hit_pixels, win_ids, win_trap < n_tri, hit.view(batch, out_size, out_size))
+
+
+def _mesh_vertex_ids(batch: int, height: int, width: int, device) -> Tensor:
+    """[B * F, 3] global vertex indices of every triangle of every image."""
+    faces = grid_faces(height, width, device)
+    image_offsets = torch.arange(batch, device=device).view(-1, 1, 1) * (height * width)
+    return (faces.unsqueeze(0) + image_offsets).reshape(-1, 3)
+
+
+def depth_at_winners(points_view: Tensor, fov_deg: float, winners: Winners,
+                     background: float = DEFAULT_BACKGROUND) -> Tensor:  # fmt: skip
+    """[B, So, So] the depth of each covered pixel on its winning triangle (differentiable w.r.t. the
+    vertices ``points_view`` [B, H, W, 3]), ``background`` elsewhere; So is the winners' side."""
+    batch, out_size = winners.hit.shape[0], winners.hit.shape[-1]
+    uv, z = project(points_view, fov_deg, out_size)
+    u_all, v_all, w_all = uv[..., 0].reshape(-1), uv[..., 1].reshape(-1), 1.0 / z.reshape(-1)  # [V], autograd
+    # The z-buffer's formulas again, now with autograd, for one trapezoid per covered pixel.
+    traps = _trapezoids(*(_gather_corners(x, winners.corners) for x in (u_all, v_all, w_all)))  # 2P
+    hit_pixels = winners.pixels
+    n_hit = hit_pixels.shape[0]
+    traps = traps.take(torch.arange(n_hit, device=hit_pixels.device) + n_hit * (~winners.upper).long())
+    dtype = points_view.dtype
+    col, row = (hit_pixels % out_size).to(dtype), ((hit_pixels // out_size) % out_size).to(dtype)
+    hit_depth = 1.0 / _inverse_depth_at(traps, row, col)
+    depth = torch.full((batch * out_size * out_size,), background, dtype=dtype, device=points_view.device)
+    return depth.index_put((hit_pixels,), hit_depth).view(batch, out_size, out_size)
+
+
 def rasterize_depth(
     points_view: Tensor, fov_deg: float, out_size: int, background: float = DEFAULT_BACKGROUND
 ) -> tuple[Tensor, Tensor]:
@@ -314,38 +377,5 @@ def rasterize_depth(
     the nearest triangle, differentiable w.r.t. its three vertices; uncovered ones get ``background`` (default
     1.2 = max_depth + (max_depth - min_depth) / 2, the value Unsup3D's clamp gives them) and mask False.
     """
-    batch, height, width, _ = points_view.shape
-    if out_size < 2 or height < 2 or width < 2:
-        raise ValueError(f"need at least 2 x 2 vertices and pixels, got {height} x {width} -> {out_size}")
-    dtype = points_view.dtype
-    uv, z = project(points_view, fov_deg, out_size)
-    u_all, v_all, w_all = uv[..., 0].reshape(-1), uv[..., 1].reshape(-1), 1.0 / z.reshape(-1)  # [V], autograd
-    faces = grid_faces(height, width, points_view.device)  # [F, 3]
-    # Global vertex indices of every triangle of every image: [B * F, 3].
-    image_offsets = torch.arange(batch, device=faces.device).view(-1, 1, 1) * (height * width)
-    vertex_ids = (faces.unsqueeze(0) + image_offsets).reshape(-1, 3)
-
-    with torch.no_grad():
-        ids = _sorted_corner_ids(v_all, vertex_ids)  # reused for the winners below
-        u, v, w = (_gather_corners(x, ids) for x in (u_all, v_all, w_all))
-        valid_vertex = (
-            torch.isfinite(u_all) & torch.isfinite(v_all) & (w_all > 0) & (w_all < 1.0 / NEAR_DEPTH)
-        )
-        starts, counts = _trapezoid_rows(v, _drawable(u, v, valid_vertex, ids), out_size)
-        n_tri = vertex_ids.shape[0]
-        trap_batch = (torch.arange(2 * n_tri, device=faces.device) % n_tri) // faces.shape[0]
-        winner = _zbuffer_winners(_trapezoids(u, v, w), starts, counts, trap_batch, out_size, batch)
-        hit = winner >= 0
-        hit_pixels = torch.nonzero(hit).squeeze(1)
-        win_trap = winner.index_select(0, hit_pixels)
-        win_ids, win_upper = ids.take(win_trap % n_tri), win_trap < n_tri
-
-    # The same formulas again, now with autograd, for one trapezoid per covered pixel.
-    traps = _trapezoids(*(_gather_corners(x, win_ids) for x in (u_all, v_all, w_all)))  # 2P: upper, lower
-    n_hit = hit_pixels.shape[0]
-    traps = traps.take(torch.arange(n_hit, device=hit_pixels.device) + n_hit * (~win_upper).long())
-    col, row = (hit_pixels % out_size).to(dtype), ((hit_pixels // out_size) % out_size).to(dtype)
-    hit_depth = 1.0 / _inverse_depth_at(traps, row, col)
-    depth = torch.full((batch * out_size * out_size,), background, dtype=dtype, device=points_view.device)
-    depth = depth.index_put((hit_pixels,), hit_depth)
-    return depth.view(batch, out_size, out_size), hit.view(batch, out_size, out_size)
+    winners = zbuffer_winners(points_view, fov_deg, out_size)
+    return depth_at_winners(points_view, fov_deg, winners, background), winners.hit

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor
 
@@ -14,7 +15,7 @@ from .camera import (
     transform_points,
     view_to_rt,
 )
-from .rasterize import background_depth, rasterize_depth
+from .rasterize import Winners, background_depth, depth_at_winners, rasterize_depth, zbuffer_winners
 
 INSIDE_TOLERANCE_PX = 1e-2  # canonical grid border pixels land on its edge up to rounding; keep them
 
@@ -23,6 +24,19 @@ def _points_in_view(canon_depth: Tensor, view: Tensor, cfg: RendererConfig) -> t
     """(R [B, 3, 3], T [B, 3], the canonical depth's points moved into the view [B, H, W, 3])."""
     R, T = view_to_rt(view, cfg)
     return R, T, transform_points(depth_to_points(canon_depth, cfg.fov_deg), R, T, cfg.rot_center_depth)
+
+
+def view_winners(canon_depth: Tensor, view: Tensor, cfg: RendererConfig,
+                 out_size: int | None = None) -> Winners:  # fmt: skip
+    """The z-buffer winners of :func:`warp_canonical`'s render (no grad), to reuse for a few steps."""
+    out_size = canon_depth.shape[-1] if out_size is None else out_size
+    with torch.no_grad():
+        return zbuffer_winners(points_in_view(canon_depth, view, cfg), cfg.fov_deg, out_size)
+
+
+def points_in_view(canon_depth: Tensor, view: Tensor, cfg: RendererConfig) -> Tensor:
+    """[B, H, W, 3]: the points of the canonical depth [B, H, W] moved into the views [B, 6]."""
+    return _points_in_view(canon_depth, view, cfg)[2]
 
 
 def clamp_view_depth(depth: Tensor, cfg: RendererConfig) -> Tensor:
@@ -42,7 +56,8 @@ def canonical_sampling_grid(view_depth: Tensor, R: Tensor, T: Tensor, cfg: Rende
 
 
 def warp_canonical(
-    canon_image: Tensor, canon_depth: Tensor, view: Tensor, cfg: RendererConfig, out_size: int | None = None
+    canon_image: Tensor, canon_depth: Tensor, view: Tensor, cfg: RendererConfig, out_size: int | None = None,
+    winners: Winners | None = None,
 ) -> tuple[Tensor, Tensor, Tensor]:
     """Render the canonical image from the viewpoint ``view`` (Unsup3D's Pi, eq. 1 of the paper).
 
@@ -55,6 +70,8 @@ def warp_canonical(
     canonical camera, where the image is sampled (bilinear, align_corners=True).  ``mask`` is True where the
     mesh covers the pixel and the sample lies inside the canonical image; ``recon`` is 0 elsewhere.
     ``view_depth`` is clamped like Unsup3D's and is 1.2 (``background_depth``) where nothing is hit.
+    ``winners``: the z-buffer of an earlier, nearby surface and view (:func:`view_winners`), kept by a
+    test-time fit between its steps; the depth is still interpolated anew (default: drawn here).
     """
     batch, _, height, width = canon_image.shape
     if canon_depth.shape != (batch, height, width):
@@ -63,8 +80,10 @@ def warp_canonical(
         )
     out_size = height if out_size is None else out_size
     R, T, points_view = _points_in_view(canon_depth, view, cfg)
-    view_depth, hit = rasterize_depth(points_view, cfg.fov_deg, out_size, background=background_depth(cfg))
-    view_depth = clamp_view_depth(view_depth, cfg)
+    if winners is None:
+        winners = zbuffer_winners(points_view, cfg.fov_deg, out_size)
+    view_depth = depth_at_winners(points_view, cfg.fov_deg, winners, background=background_depth(cfg))
+    view_depth, hit = clamp_view_depth(view_depth, cfg), winners.hit
 
     recon, mask = sample_canonical(canon_image, view_depth, hit, R, T, cfg)
     return recon, mask, view_depth
@@ -106,13 +125,24 @@ def unwrap_photo(
     away, or the cheek behind it, gets 0 and its colour is zeroed.
     """
     size = photo.shape[-1]
-    _, _, points_view = _points_in_view(canon_depth, view, cfg)
+    points_view = points_in_view(canon_depth, view, cfg)
+    grid, visible = _visible_grid(points_view, cfg, size)
+    visible = visible.to(photo.dtype)
+    image = F.grid_sample(photo, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+    return image * visible[:, None], visible
+
+
+def unwrap_visibility(canon_depth: Tensor, view: Tensor, cfg: RendererConfig, size: int) -> Tensor:
+    """[B, S, S] bool: where :func:`unwrap_photo` sees each canonical pixel in a photo of side ``size``."""
+    return _visible_grid(points_in_view(canon_depth, view, cfg), cfg, size)[1]
+
+
+def _visible_grid(points_view: Tensor, cfg: RendererConfig, size: int) -> tuple[Tensor, Tensor]:
+    """(grid_sample coordinates [B, S, S, 2] of the points in the photo, visible [B, S, S] bool)."""
     zbuffer, _ = rasterize_depth(points_view, cfg.fov_deg, size, background=background_depth(cfg))
     uv, z = project(points_view, cfg.fov_deg, size)
     grid = pixels_to_grid_sample_coords(uv, size)
     seen_depth = F.grid_sample(zbuffer[:, None], grid, mode="bilinear", padding_mode="border",
                                align_corners=True)[:, 0]  # fmt: skip
     inside = (grid.abs() <= 1.0).all(dim=-1)
-    visible = (inside & (z <= seen_depth + VISIBILITY_TOLERANCE)).to(photo.dtype)
-    image = F.grid_sample(photo, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
-    return image * visible[:, None], visible
+    return grid, inside & (z <= seen_depth + VISIBILITY_TOLERANCE)
