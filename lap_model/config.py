@@ -80,9 +80,7 @@ class LossConfig:
     """Loss weights (paper eqs. 3 and 5, Unsup3D's perceptual term)."""
 
     flip_weight: float = 0.5  # weight of the flipped branch (eq. 2 -> eq. 3 with sigma')
-    perceptual_weight: float = 1.0
-    perceptual: str = "structural"  # "structural" (multi-scale SSIM features, no weights) | "vgg16"
-    vgg16_path: str = ""  # a user-supplied torchvision VGG16 state dict (safetensors) for perceptual="vgg16"
+    perceptual_weight: float = 1.0  # the structural term (losses.structural_term: SSIM, no weights)
     relaxed_region_weight: float = 0.3  # M_re on eyes, brows and mouth (eq. 5)
     use_relaxed: bool = True
     # Documented deviation (see docs/training.md): on synthetic collections the ground-truth depth
@@ -93,10 +91,6 @@ class LossConfig:
     # of the depth plus (1 - cos) of the normals, against the photo's ground truth.
     view_depth_supervision: float = 0.0
     view_normal_supervision: float = 0.0
-    # The same, for the aggregated canonical depth d_c seen through every photo's predicted view
-    # (losses.set_view_depth_supervision: one shared depth must explain the whole set).
-    set_view_depth_supervision: float = 0.0
-    set_view_normal_supervision: float = 0.0
     # The same deviation for the viewpoint: each photo's view against its true pose
     # (losses.view_supervision: angle errors in tens of degrees plus shifts in 1 % of the frame).
     view_supervision: float = 0.0
@@ -157,10 +151,6 @@ class PriorConfig:
     depth_residual: float = 0.05  # tanh residual range on the prior depth, model units
     view: bool = True  # the view net refines the landmark pose (False: it predicts the view alone)
     view_residual: float = 0.25  # of the raw (tanh) view range: 0.25 x 60 deg = +-15 deg
-    # Personalisation sees the target's own landmark depth against the aggregated prior (its
-    # expression and pose-specific shape, which the set's median smooths away): one guide channel
-    # of the depth refiners.
-    target_guide: bool = False  # tried as a continuation of the shipped run: no gain (docs/training.md)
     # A pixel-aligned residual: each photo unwrapped into the canonical frame through its own prior
     # depth and (detached) predicted view, aggregated per pixel, decoded by a small U-Net
     # (networks.PixelAlignedResidual); it adds to the depth decoder's raw residual.
@@ -268,16 +258,45 @@ def from_dict(data: dict, cls=Config):
     return _build(cls, data, "")
 
 
+# Options this version no longer has, by section of a stored model config, with the value that meant
+# "off".  Weights files written before they went still carry them at that value; one switched on
+# needs a network or loss this version does not build (the last commit with them: a58ad5d).
+RETIRED_OPTIONS = {
+    "landmark_prior": {"target_guide": False},
+    "loss": {
+        "perceptual": "structural",
+        "vgg16_path": "",
+        "set_view_depth_supervision": 0.0,
+        "set_view_normal_supervision": 0.0,
+    },
+}
+
+
+def drop_retired_options(stored: dict) -> dict:
+    """A copy of a stored model config without the :data:`RETIRED_OPTIONS` it holds at their "off"
+    value; :class:`ConfigError` naming the option for one switched on."""
+    data = json.loads(json.dumps(stored))
+    for section, retired in RETIRED_OPTIONS.items():
+        values = data.get(section, {})
+        for key, off in retired.items():
+            value = values.pop(key, off)
+            if value != off:
+                raise ConfigError(
+                    f"stored config sets {section}.{key} = {value!r}, an option this version no longer "
+                    f"has (only {off!r} loads); load it with lap_model at commit a58ad5d"
+                )
+    return data
+
+
 def model_config_from_stored(stored: dict) -> ModelConfig:
     """The :class:`ModelConfig` a weights file was written with.  Keys it predates take the values its
     architecture had: no ``prior`` means paper-pure LAP (v0.1.0), and a landmark prior without
-    ``target_guide`` had no guide channel, and one without ``pixel_residual`` no pixel-aligned residual."""
-    data = json.loads(json.dumps(stored))
+    ``pixel_residual`` had no pixel-aligned residual.  Retired options are dropped where they are off
+    (:func:`drop_retired_options`)."""
+    data = drop_retired_options(stored)
     data.setdefault("prior", "none")
     if data["prior"] == "landmarks":
-        stored_prior = data.setdefault("landmark_prior", {})
-        stored_prior.setdefault("target_guide", False)
-        stored_prior.setdefault("pixel_residual", False)
+        data.setdefault("landmark_prior", {}).setdefault("pixel_residual", False)
     return from_dict(data, ModelConfig)
 
 

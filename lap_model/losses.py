@@ -2,23 +2,19 @@
 consistency loss), and a structural term standing in for Unsup3D's VGG perceptual loss.
 
 Why a structural term: no VGG weights can be downloaded here, and a VGG16-to-relu3_3 pass costs
-about 0.76 GMAC per 64 px image (several seconds a training step on a 2-core CPU).  The default
-``perceptual="structural"`` uses a per-pixel SSIM dissimilarity map (no weights, ~1 % of a step),
-calibrated by the structural confidence map exactly as Unsup3D calibrates its perceptual term.
-``perceptual="vgg16"`` loads a user-supplied torchvision VGG16 state dict (safetensors) instead.
+about 0.76 GMAC per 64 px image (several seconds a training step on a 2-core CPU).  The structural
+term uses a per-pixel SSIM dissimilarity map (no weights, ~1 % of a step), calibrated by the
+structural confidence map exactly as Unsup3D calibrates its perceptual term.
 """
 
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 
 import torch
 import torch.nn.functional as F
-from torch import nn
 
 from .config import LossConfig
-from .errors import ConfigError
 
 SQRT2 = math.sqrt(2.0)
 
@@ -82,61 +78,13 @@ def dssim_map(a: torch.Tensor, b: torch.Tensor, window: int = 7, sigma: float = 
     return ((1 - ssim) / 2).mean(1, keepdim=True)
 
 
-class VGG16Features(nn.Module):
-    """torchvision's VGG16 ``features`` up to relu3_3 (keys ``features.N.weight``), weights supplied by the user."""  # noqa: E501
-
-    def __init__(self):
-        super().__init__()
-        cfg = [64, 64, "M", 128, 128, "M", 256, 256, 256]
-        layers: list[nn.Module] = []
-        cin = 3
-        for v in cfg:
-            if v == "M":
-                layers.append(nn.MaxPool2d(2))
-            else:
-                layers += [nn.Conv2d(cin, v, 3, padding=1), nn.ReLU(inplace=False)]
-                cin = v
-        self.features = nn.Sequential(*layers)
-        self.register_buffer("mean", torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1))
-        self.register_buffer("std", torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1))
-
-    def forward(self, image):  # (B, 3, H, W) in [-1, 1] -> (B, 256, H/4, W/4)
-        return self.features(((image / 2 + 0.5) - self.mean) / self.std)
-
-
-@lru_cache(maxsize=2)
-def load_vgg16(path: str) -> VGG16Features:
-    from safetensors.torch import load_file
-
-    if not path:
-        raise ConfigError("loss.perceptual='vgg16' needs loss.vgg16_path, a VGG16 state dict in safetensors")
-    try:
-        state = load_file(path)
-    except Exception as exc:  # noqa: BLE001 - any failure is reported with the file name
-        raise ConfigError(f"{path}: cannot read a VGG16 safetensors file ({exc})") from exc
-    net = VGG16Features()
-    wanted = {k for k in net.state_dict() if k.startswith("features.")}
-    missing = wanted - set(state)
-    if missing:
-        raise ConfigError(f"{path}: not a torchvision VGG16 state dict (missing {sorted(missing)[:3]} ...)")
-    net.load_state_dict({k: state[k] for k in wanted}, strict=False)
-    net.eval().requires_grad_(False)
-    return net
-
-
 def structural_term(recon, image, sigma, valid, cfg: LossConfig):
     """Unsup3D's calibrated perceptual form  e / (2 sigma^2) + ln sigma  at 1/4 resolution.
 
     recon, image (B, 3, H, W); sigma (B, 1, H/4, W/4); valid (B, 1, H, W) bool.
-    e is the pooled DSSIM map ("structural") or the mean squared VGG16 relu3_3 difference ("vgg16").
+    e is the pooled DSSIM map.
     """
-    if cfg.perceptual == "structural":
-        err = F.avg_pool2d(dssim_map(recon, image), 4)
-    elif cfg.perceptual == "vgg16":
-        net = load_vgg16(cfg.vgg16_path).to(recon.device)
-        err = (net(recon) - net(image)).pow(2).mean(1, keepdim=True)
-    else:
-        raise ConfigError(f"loss.perceptual must be 'structural' or 'vgg16', not {cfg.perceptual!r}")
+    err = F.avg_pool2d(dssim_map(recon, image), 4)
     valid_small = -F.max_pool2d(-valid.to(err.dtype), 4)  # a cell counts only if all its pixels are valid
     per = err / (2 * sigma**2 + cfg.eps) + torch.log(sigma + cfg.eps)
     return (per * valid_small).sum() / valid_small.sum().clamp_min(1.0)
@@ -252,26 +200,6 @@ def view_depth_errors(pred: torch.Tensor, cover: torch.Tensor, gt_view_depth: to
     cos = (n_pred * n_gt).sum(-1)
     normal = ((1 - cos) * mask).flatten(1).sum(1) / count
     return si.mean() / 1e-2, normal.mean()
-
-
-def set_view_depth_supervision(out, gt_view_depth: torch.Tensor, set_mask: torch.Tensor, cfg):
-    """Documented deviation (docs/training.md): the *aggregated* canonical depth d_c seen through every
-    photo's predicted view against that photo's ground truth (:func:`view_depth_errors`).  One shared
-    depth has to explain every photo of the set, so the aggregation is rewarded for what each extra
-    photo tells it about the face (the bound in research/aggregation_bound.py, row f).
-
-    gt_view_depth (B, N, S, S) NaN off the face, set_mask (B, N) bool, ``cfg`` the RendererConfig.
-    Returns (scale-invariant L1 in 1e-2 units, 1 - cos of the normals), means over the valid photos.
-    """
-    from .renderer import warp_canonical
-
-    b, n = set_mask.shape
-    valid = set_mask.flatten()
-    depth = out.canon_depth[:, None].expand(b, n, *out.canon_depth.shape[1:]).flatten(0, 1)[valid]
-    views = out.view.flatten(0, 1)[valid]
-    ones = depth.new_ones(depth.shape[0], 1, *depth.shape[1:])
-    _, cover, view_depth = warp_canonical(ones, depth, views, cfg)
-    return view_depth_errors(view_depth, cover, gt_view_depth.flatten(0, 1)[valid], cfg.fov_deg)
 
 
 VIEW_ANGLE_UNIT_DEG = 10.0  # view_supervision counts an angle error in tens of degrees

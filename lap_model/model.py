@@ -114,10 +114,7 @@ class LAPModel(nn.Module):
         self.albedo_injection = InjectionEncoder(n.nf, n.zdim)
         self.depth_injection = InjectionEncoder(n.nf, n.zdim)
         self.albedo_refiners = nn.ModuleDict({str(s): AttributeRefiner(3, s, n) for s in n.target_sizes})
-        guide = int(self.uses_prior and cfg.landmark_prior.target_guide)
-        self.depth_refiners = nn.ModuleDict(
-            {str(s): AttributeRefiner(1, s, n, guide) for s in n.target_sizes}
-        )
+        self.depth_refiners = nn.ModuleDict({str(s): AttributeRefiner(1, s, n) for s in n.target_sizes})
         self.renderer = Renderer(cfg.renderer)
 
     # groups of parameters, for the training stages of section 4.3
@@ -209,23 +206,10 @@ class LAPModel(nn.Module):
             f"{sorted(s for s in SUPPORTED_TARGET_SIZES if s >= sizes[0])}"
         )
 
-    def _target_guide(self, prior: PriorInputs | None, target_index: torch.Tensor) -> torch.Tensor | None:
-        """(B, 1, S, S): the target's own prior depth against the aggregated prior, normalised (0 for a
-        set of one); None for a model without the guide."""
-        if prior is None or not self.cfg.landmark_prior.target_guide:
-            return None
-        pick = torch.arange(prior.depth.shape[0], device=prior.depth.device)
-        own = normalise_depth(prior.photo_depth[pick, target_index], self.cfg.renderer)
-        return (own - normalise_depth(prior.depth, self.cfg.renderer))[:, None]
-
-    def personalize(self, albedo_c, depth_c, target_photo, resolution: int, enabled: bool, guide=None):
-        """(a_c, d_c) at S and the target photo at S -> (a_t (B, 3, R, R), d_t (B, R, R), attention).
-
-        ``guide`` (B, 1, S, S): the depth refiner's guide channel (:meth:`_target_guide`)."""
+    def personalize(self, albedo_c, depth_c, target_photo, resolution: int, enabled: bool):
+        """(a_c, d_c) at S and the target photo at S -> (a_t (B, 3, R, R), d_t (B, R, R), attention)."""
         size = self.refine_size(resolution)
-        albedo_t, depth_t, attention = self._personalize_at(
-            albedo_c, depth_c, target_photo, size, enabled, guide
-        )
+        albedo_t, depth_t, attention = self._personalize_at(albedo_c, depth_c, target_photo, size, enabled)
         if size != resolution:  # bilinear, as the canonical maps are upsampled (no stair-steps)
             up = lambda x: F.interpolate(x, size=(resolution,) * 2, mode="bilinear", align_corners=True)  # noqa: E731
             depth_norm = up(normalise_depth(depth_t, self.cfg.renderer)[:, None])[:, 0]
@@ -233,7 +217,7 @@ class LAPModel(nn.Module):
             depth_t = apply_border(rescale_depth(depth_norm, self.cfg.renderer), self.cfg.renderer)
         return albedo_t, depth_t, attention
 
-    def _personalize_at(self, albedo_c, depth_c, target_photo, resolution: int, enabled: bool, guide=None):
+    def _personalize_at(self, albedo_c, depth_c, target_photo, resolution: int, enabled: bool):
         up = (
             (lambda x: x)
             if resolution == albedo_c.shape[-1]
@@ -251,8 +235,7 @@ class LAPModel(nn.Module):
         inj_d = self.depth_injection(target_photo) if use_injection else None
         key = str(resolution)
         albedo_t, _ = self.albedo_refiners[key](albedo_up, inj_a)
-        guide_up = None if guide is None else up(guide)
-        depth_norm_t, attention = self.depth_refiners[key](depth_norm_up, inj_d, guide_up)
+        depth_norm_t, attention = self.depth_refiners[key](depth_norm_up, inj_d)
         depth_t = apply_border(rescale_depth(depth_norm_t[:, 0], self.cfg.renderer), self.cfg.renderer)
         return albedo_t, depth_t, tuple(attention)
 
@@ -304,7 +287,6 @@ class LAPModel(nn.Module):
         nets = self._photo_nets(photos, set_mask, prior)
         albedo_c, depth_c, weights_a, weights_d = self.aggregate(photos, set_mask, prior, nets["view"])
         recon = self._render_set(albedo_c, depth_c, nets, set_mask) if render_set else (None, None, None)
-        nets["guide"] = self._target_guide(prior, target_index)
         target_out = self._target(
             photos, albedo_c, depth_c, nets, target_index, resolution, personalize, render_flip
         )
@@ -361,7 +343,7 @@ class LAPModel(nn.Module):
         b, s = photos.shape[0], photos.shape[-1]
         pick = torch.arange(b, device=photos.device)
         albedo_t, depth_t, attention = self.personalize(
-            albedo_c, depth_c, photos[pick, target_index], resolution, personalize, nets.get("guide")
+            albedo_c, depth_c, photos[pick, target_index], resolution, personalize
         )
         view_t, light_t = nets["view"][pick, target_index], nets["light"][pick, target_index]
         recon, recon_flip, mask, result = self._render_pair(

@@ -234,15 +234,12 @@ class AttributeRefiner(nn.Module):
     The head predicts a residual (zero at initialisation) on the canonical map in atanh space, so
     stage 2 starts from d_t = d_c, a_t = a_c.
 
-    canonical (B, cin, R, R) in [-1, 1], injected dict from :class:`InjectionEncoder`,
-    guide (B, guide, R, R) or None -> refined (B, cin, R, R) in [-1, 1], list of attention masks.
-    ``guide`` channels (the landmark prior's: the target's own prior depth against the aggregated
-    one) enter the encoder and the head beside the canonical map; their weights start at zero.
+    canonical (B, cin, R, R) in [-1, 1], injected dict from :class:`InjectionEncoder`
+    -> refined (B, cin, R, R) in [-1, 1], list of attention masks.
     """
 
-    def __init__(self, cin: int, size: int, cfg: NetworkConfig, guide: int = 0):
+    def __init__(self, cin: int, size: int, cfg: NetworkConfig):
         super().__init__()
-        self.guide = guide
         nf, zdim = cfg.nf, cfg.zdim
         self.size = size
         self.scale = cfg.refine_residual_scale
@@ -251,7 +248,7 @@ class AttributeRefiner(nn.Module):
         enc_ch = [min(nf * 2**i, top) for i in range(n_down)] + [top]  # last: 8 -> 4
         self.enc_sizes = [size // 2 ** (i + 1) for i in range(n_down + 1)]  # ..., 8, 4
         self.enc = nn.ModuleList()
-        c = cin + guide
+        c = cin
         for i, ch in enumerate(enc_ch):
             self.enc.append(_down(c, ch, norm=i > 0))
             c = ch
@@ -278,12 +275,9 @@ class AttributeRefiner(nn.Module):
             self.gates.append(FilteredConnection(skip_ch, c_dec) if self.filtered else nn.Identity())
             self.dec.append(_up(c_dec + skip_ch, out_ch))
             c_dec = out_ch
-        self.head = nn.Conv2d(c_dec + cin + guide, cin, 3, 1, 1)
+        self.head = nn.Conv2d(c_dec + cin, cin, 3, 1, 1)
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
-        if guide:  # a guide adds nothing until trained (and grafts onto weights trained without one)
-            with torch.no_grad():
-                self.enc[0][0].weight[:, cin:] = 0
 
     def _inject(self, size: int, own: torch.Tensor, injected: dict[int, torch.Tensor] | None) -> torch.Tensor:
         key = str(size)
@@ -291,15 +285,9 @@ class AttributeRefiner(nn.Module):
             return own
         return self.inject[key](injected[self.inject_source[size]], own)
 
-    def forward(self, canonical: torch.Tensor, injected: dict[int, torch.Tensor] | None, guide=None):
-        if self.guide:
-            if guide is None:  # no guide given: the refiner as trained without one
-                guide = torch.zeros_like(canonical[:, :1]).expand(-1, self.guide, -1, -1)
-            canonical_in = torch.cat([canonical, guide], dim=1)
-        else:
-            canonical_in = canonical
+    def forward(self, canonical: torch.Tensor, injected: dict[int, torch.Tensor] | None):
         skips = []
-        x = canonical_in
+        x = canonical
         for stage, s in zip(self.enc, self.enc_sizes, strict=True):
             x = self._inject(s, stage(x), injected)
             skips.append(x)
@@ -312,7 +300,7 @@ class AttributeRefiner(nn.Module):
                 skip, a = gate(skip, y)
                 attention.append(a)
             y = up(torch.cat([y, skip], dim=1))
-        delta = self.head(torch.cat([y, canonical_in], dim=1))
+        delta = self.head(torch.cat([y, canonical], dim=1))
         base = torch.atanh(canonical.clamp(-0.999, 0.999))
         return torch.tanh(base + self.scale * delta), attention
 

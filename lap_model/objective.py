@@ -17,7 +17,6 @@ from .losses import (
     aggregation_loss,
     depth_supervision,
     personalization_loss,
-    set_view_depth_supervision,
     view_depth_supervision,
     view_supervision,
 )
@@ -98,11 +97,6 @@ def _supervision(total, out, batch: dict, model_cfg: ModelConfig, ds_weight: flo
         si, normal = view_depth_supervision(out, batch["depth_view"][:, 0], r.fov_deg)
         total = total + lcfg.view_depth_supervision * si + lcfg.view_normal_supervision * normal
         logs["view_si"], logs["view_normal"] = float(si.detach()), float(normal.detach())
-    set_sup = lcfg.set_view_depth_supervision or lcfg.set_view_normal_supervision
-    if set_sup and "depth_view" in batch:
-        si, normal = set_view_depth_supervision(out, batch["depth_view"], batch["set_mask"], r)
-        total = total + lcfg.set_view_depth_supervision * si + lcfg.set_view_normal_supervision * normal
-        logs["set_si"], logs["set_normal"] = float(si.detach()), float(normal.detach())
     if lcfg.view_supervision and "poses" in batch:
         pose = view_supervision(out, batch["poses"], batch["translations"], batch["set_mask"],
                                 r.xyz_rotation_range_deg, r.xy_translation_range)  # fmt: skip

@@ -7,9 +7,9 @@ The source is a run folder (its checkpoint) or a weights file (``.safetensors``,
 as the shipped ``lap_model/weights/lap_default.safetensors``.
 
 Every tensor of the source checkpoint that the new model has is copied; where the new tensor is
-larger (an input channel added, such as the depth refiners' guide), the source fills its leading
-part and the rest keeps the new model's initialisation (zero for the guide, so the grafted model
-computes exactly what the source did).  Tensors the new model lacks (refiners of dropped sizes) are
+larger (an input channel added), the source fills its leading part and the rest keeps the new
+model's initialisation (a zero-initialised channel, so the grafted model computes exactly what the
+source did).  Tensors the new model lacks (refiners of dropped sizes) are
 left out.  Writes ``<out>/checkpoint.safetensors`` at step 0 of the new config's stages.
 """
 

@@ -112,7 +112,7 @@ def _shipped_lineage() -> list[dict]:
 
 
 def test_build_default_model_follows_the_recipe_stored_in_the_shipped_weights(tmp_path):
-    from lap_model.config import load_config, to_dict
+    from lap_model.config import drop_retired_options, load_config, to_dict
 
     build = _script("build_default_model")
     lineage = _shipped_lineage()
@@ -121,8 +121,9 @@ def test_build_default_model_follows_the_recipe_stored_in_the_shipped_weights(tm
         resolved = to_dict(load_config(ROOT / run.config))
         for key, value in stored["run_config"].items():  # keys added to TrainConfig later keep defaults
             assert resolved["train"][key] == value, (run.config, key)
-        if "loss" in stored:
-            assert {k: resolved["model"]["loss"][k] for k in stored["loss"]} == stored["loss"], run.config
+        if "loss" in stored:  # retired options, off in every run, are no config key now
+            loss = drop_retired_options({"loss": stored["loss"]})["loss"]
+            assert {k: resolved["model"]["loss"][k] for k in loss} == loss, run.config
         planned = sum(stage["steps"] for stage in stored["run_config"]["stages"])
         trained = stored["progress"]["global_step"]
         assert run.stop_at_step == (trained if trained < planned else None), run.config

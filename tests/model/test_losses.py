@@ -101,31 +101,3 @@ def test_view_supervision_is_zero_at_the_true_pose_and_ignores_padding():
     assert math.isclose(float(value), 1.0 / 3.0 + 1.0 / 2.0, rel_tol=1e-5)
     value.backward()
     assert wrong.grad[0, 0].abs().sum() > 0 and wrong.grad[0, 1].abs().sum() == 0
-
-
-def test_set_view_depth_supervision_is_small_for_the_true_shape_and_views_and_trains_the_depth():
-    from types import SimpleNamespace
-
-    import numpy as np
-
-    from lap_model.config import RendererConfig
-    from lap_model.data.synthetic import SyntheticFaces
-    from lap_model.losses import set_view_depth_supervision
-
-    faces = SyntheticFaces()
-    coll = faces.render_collection(faces.heldout_index(0), 3, 0.3, rng_or_seed=0)
-    cfg = RendererConfig().in_view_units()  # raw views in degrees and model units
-    views = torch.from_numpy(np.concatenate([coll.poses, coll.translations], 1).astype(np.float32))
-    views = torch.cat([views, torch.zeros(1, 6)])[None]  # a padded fourth photo
-    truth = torch.from_numpy(np.nan_to_num(coll.canonical_depth, nan=1.05).astype(np.float32))[None]
-    gt = torch.from_numpy(np.concatenate([coll.depth_view, coll.depth_view[:1]]))[None]
-    mask = torch.tensor([[True, True, True, False]])
-    exact_si, exact_normal = set_view_depth_supervision(SimpleNamespace(canon_depth=truth, view=views), gt,
-                                                        mask, cfg)
-    flat = (0.3 * truth + 0.7 * truth.mean()).requires_grad_()
-    flat_si, flat_normal = set_view_depth_supervision(SimpleNamespace(canon_depth=flat, view=views), gt,
-                                                      mask, cfg)
-    assert float(exact_si) < 0.15 and float(flat_si) > 3 * float(exact_si), (exact_si, flat_si)
-    assert float(flat_normal) > 2 * float(exact_normal)
-    (flat_si + flat_normal).backward()
-    assert flat.grad.abs().sum() > 0

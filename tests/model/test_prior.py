@@ -124,26 +124,6 @@ def test_view_residual_is_bounded_and_can_be_switched_off():
         ModelConfig(prior="bfm")
 
 
-def test_the_target_guide_starts_at_zero_and_grafts_onto_a_model_without_it():
-    plain = LAPModel(ModelConfig()).eval()
-    guided = LAPModel(ModelConfig(landmark_prior=PriorConfig(target_guide=True))).eval()
-    assert guided.depth_refiners["64"].enc[0][0].in_channels == 2
-    state = plain.state_dict()
-    own = guided.state_dict()
-    for key, value in state.items():  # what scripts/graft_run.py does
-        own[key][tuple(slice(0, n) for n in value.shape)] = value
-    guided.load_state_dict(own)
-    faces = SyntheticFaces(seed=0)
-    images = faces.render_collection(faces.heldout_index(4), 2, 0.5).images
-    priors = [P.photo_prior(find_landmarks(im)[0], 64, CFG) for im in images]
-    inputs = P.prior_tensors([P.set_prior(priors, CFG)])
-    photos = torch.from_numpy(images.transpose(0, 3, 1, 2))[None] * 2 - 1
-    with torch.no_grad():
-        a = plain(photos, prior=inputs, render_set=False)
-        b = guided(photos, prior=inputs, render_set=False)
-    assert torch.allclose(a.target_depth, b.target_depth, atol=1e-6)
-
-
 def test_lap_eval_gives_a_prior_model_its_photos_landmarks(tmp_path, monkeypatch):
     from lap_model import evaluate as E
     from lap_model.data.evalset import write_synthetic_evalset

@@ -109,17 +109,3 @@ def test_torchrun_with_two_gloo_processes(tmp_path):
     assert "finished at stage 2" in out.stderr
     _, _, progress, _ = CheckpointIO.load(tmp_path / "run" / CHECKPOINT_NAME)
     assert progress.global_step == 3
-
-
-def test_the_set_view_depth_supervision_is_logged_and_counted(tmp_path):
-    data = json.loads(json.dumps(TINY))
-    data["model"]["loss"] = {"set_view_depth_supervision": 1.0, "set_view_normal_supervision": 10.0}
-    data["train"]["stages"] = [{"name": "joint", "steps": 1}]
-    train(from_dict(data), tmp_path / "with", quiet=True)
-    data["model"]["loss"] = {}
-    train(from_dict(data), tmp_path / "without", quiet=True)
-    (row,) = csv.DictReader(open(tmp_path / "with" / "losses.csv"))
-    (plain,) = csv.DictReader(open(tmp_path / "without" / "losses.csv"))
-    assert float(row["set_si"]) > 0 and float(row["set_normal"]) > 0 and "set_si" not in plain
-    extra = float(row["set_si"]) + 10.0 * float(row["set_normal"])
-    assert abs(float(row["total"]) - float(plain["total"]) - extra) < 1e-3 * max(1.0, extra)

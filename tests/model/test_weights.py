@@ -221,3 +221,48 @@ def test_registered_ids_lists_the_registry_and_nothing_without_one(tmp_path):
 
     assert {"lap-default", "lap-noprior", "lap-prior-0.2.0"} <= set(registered_ids())
     assert registered_ids(tmp_path / "registry.json") == []
+
+
+def test_every_shipped_file_loads_with_its_retired_options_dropped():
+    from lap_model.config import RETIRED_OPTIONS, model_config_from_stored
+    from lap_model.reconstruct import load_model
+
+    carried = set()
+    for model_id in W.registered_ids():
+        entry = W.registry_entry(model_id)
+        _, meta = W.load_model_file(entry.path, expected_sha256=entry.sha256)  # the files are untouched
+        for section, retired in RETIRED_OPTIONS.items():
+            for key, off in retired.items():
+                if key in meta.config.get(section, {}):
+                    assert meta.config[section][key] == off, (model_id, key)
+                    carried.add(key)
+        config = model_config_from_stored(meta.config)
+        assert not hasattr(config.loss, "perceptual") and not hasattr(config.landmark_prior, "target_guide")
+        assert load_model(entry.path).model_id == meta.model_id
+    assert carried == {key for retired in RETIRED_OPTIONS.values() for key in retired}
+
+
+@pytest.mark.parametrize(
+    "section, key, value",
+    [
+        ("landmark_prior", "target_guide", True),
+        ("loss", "perceptual", "vgg16"),
+        ("loss", "vgg16_path", "vgg16.safetensors"),
+        ("loss", "set_view_depth_supervision", 10.0),
+        ("loss", "set_view_normal_supervision", 100.0),
+    ],
+)
+def test_a_stored_config_with_a_retired_option_switched_on_is_refused_by_name(tmp_path, section, key, value):
+    from lap_model.config import model_config_from_stored
+    from lap_model.errors import ConfigError
+    from lap_model.reconstruct import load_model
+
+    state, meta = W.load_registered("lap-default")
+    stored = json.loads(json.dumps(meta.config))
+    stored[section][key] = value
+    with pytest.raises(ConfigError, match=rf"{section}\.{key} = {value!r}.*no longer has"):
+        model_config_from_stored(stored)
+    path = tmp_path / "old.safetensors"
+    W.save_model_file(path, state, stored, meta.recipe, model_id="old-model")
+    with pytest.raises(WeightsError, match=rf"old\.safetensors: .*{section}\.{key} = "):
+        load_model(path)
