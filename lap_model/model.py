@@ -7,66 +7,25 @@ aggregation, view, light and confidence nets see), R = the target size (64, 128 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from .config import SUPPORTED_TARGET_SIZES, ModelConfig, RendererConfig
 from .errors import ConfigError
+from .model_output import LAPOutput
 from .networks import (
-    AttributeRefiner,
     CodeDecoder,
     ConfidenceNet,
-    InjectionEncoder,
     MultiLevelEncoder,
     PixelAlignedResidual,
     VectorEncoder,
     aggregate,
 )
 from .prior import PIXEL_RESIDUAL_INPUTS, PriorInputs, mean_face_prior, pixel_residual_inputs  # noqa: F401
+from .refiners import AttributeRefiner, InjectionEncoder
 from .renderer import Renderer
 from .renderer.camera import normalise_depth, rescale_depth
-
-
-@dataclass
-class LAPOutput:
-    """What one forward pass says.  Images are in [-1, 1]; depth in model units."""
-
-    canon_depth: torch.Tensor  # (B, S, S) d_c
-    canon_albedo: torch.Tensor  # (B, 3, S, S) a_c
-    weights_albedo: torch.Tensor  # (B, N, c) normalised channel weights of eq. 4 (0 for padding)
-    weights_depth: torch.Tensor  # (B, N, c)
-    photo_weights: torch.Tensor  # (B, N) mean channel weight per photo, sums to 1 over the set
-    view: torch.Tensor  # (B, N, 6) raw viewpoint (tanh) of every photo
-    light: torch.Tensor  # (B, N, 4) raw light (tanh) of every photo
-    conf: torch.Tensor  # (B, N, 2, S, S) sigma, sigma' for eq. 3 / eq. 5
-    conf_struct: torch.Tensor  # (B, N, 2, S/4, S/4) for the structural term
-    recon: torch.Tensor | None  # (B, N, 3, S, S) each photo rebuilt from (a_c, d_c) - eq. 1
-    recon_flip: torch.Tensor | None  # (B, N, 3, S, S) the same from the flipped (a_c', d_c') - eq. 2
-    recon_mask: torch.Tensor | None  # (B, N, S, S) bool, valid pixels of both
-    target_index: torch.Tensor  # (B,) long
-    target_depth: torch.Tensor  # (B, R, R) d_t
-    target_albedo: torch.Tensor  # (B, 3, R, R) a_t
-    target_normal: torch.Tensor  # (B, R, R, 3)
-    target_shading: torch.Tensor  # (B, 1, R, R) in the canonical frame
-    target_view: torch.Tensor  # (B, 6)
-    target_light: torch.Tensor  # (B, 4)
-    target_conf: torch.Tensor  # (B, 2, R, R)
-    target_conf_struct: torch.Tensor  # (B, 2, R/4, R/4)
-    target_recon: torch.Tensor  # (B, 3, R, R)
-    target_recon_flip: torch.Tensor | None  # (B, 3, R, R); None when forward(render_flip=False)
-    target_mask: torch.Tensor  # (B, R, R) bool
-    target_view_depth: torch.Tensor  # (B, R, R) depth in the target photo's view (fill outside the mask)
-    attention: tuple[torch.Tensor, ...]  # filtered-connection masks A of the depth refiner, (B, 1, h, w)
-    # (B, N) model units: each photo's depth shift, added to its view's z translation.  The networks
-    # predict none (the model's z range is 0); the collection fit finds one (the target's stays 0).
-    view_z: torch.Tensor | None = None
-
-    def depth_shift(self, index: int) -> float:
-        """Photo ``index``'s depth shift of batch item 0 (:attr:`view_z`), model units; 0 without one."""
-        return 0.0 if self.view_z is None else float(self.view_z[0, index])
 
 
 def apply_border(depth: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
@@ -147,6 +106,12 @@ class LAPModel(nn.Module):
         self.refine_size(resolution)  # ConfigError for a size no refiner serves
         if set_mask is not None and bool((set_mask.sum(1) == 0).any()):
             raise ConfigError("every set needs at least one valid photo (set_mask has an empty row)")
+
+    def _prior_or_mean_face(self, photos: torch.Tensor, prior: PriorInputs | None) -> PriorInputs | None:
+        """The prior the networks see: None without the landmark prior, the mean face when none is given."""
+        if not self.uses_prior:
+            return None
+        return mean_face_prior(*photos.shape[:2], photos, self.cfg.renderer) if prior is None else prior
 
     def _encoder_input(self, photos: torch.Tensor, prior: PriorInputs | None) -> torch.Tensor:
         """(B, N, 3, S, S) -> (B, N, cin, S, S): with the prior, each photo gains its prior depth and mask."""
@@ -280,10 +245,7 @@ class LAPModel(nn.Module):
             set_mask = torch.ones(b, n, dtype=torch.bool, device=photos.device)
         if isinstance(target_index, int):
             target_index = torch.full((b,), target_index, dtype=torch.long, device=photos.device)
-        if not self.uses_prior:
-            prior = None
-        elif prior is None:
-            prior = mean_face_prior(b, n, photos, self.cfg.renderer)
+        prior = self._prior_or_mean_face(photos, prior)
         nets = self._photo_nets(photos, set_mask, prior)
         albedo_c, depth_c, weights_a, weights_d = self.aggregate(photos, set_mask, prior, nets["view"])
         recon = self._render_set(albedo_c, depth_c, nets, set_mask) if render_set else (None, None, None)

@@ -6,7 +6,7 @@ The model's depth ``d_t`` (R x R) is turned into the surface both the texture an
    they ring through any smooth upsampling at the rim.  Outside the (dilated) face prior they are
    replaced by a push-pull extension of the face's own depth.
 2. **Destripe.**  The aggregation decoder upsamples by nearest neighbour before each 3x3 conv
-   (``networks._up``), so the 64 px canonical depth carries a period-2 pattern, strongest across
+   (``networks.up_block``), so the 64 px canonical depth carries a period-2 pattern, strongest across
    columns (vertical stripes on a shaded mesh).  A binomial filter matched to the 64 px grid, box(2k)
    * [1/2, 1/2] with k = R / 64, has a zero exactly at that period and removes it.
 3. **Upsample** bicubically to the texture or mesh size.

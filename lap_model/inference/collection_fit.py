@@ -196,7 +196,7 @@ def _bending(residual: torch.Tensor) -> torch.Tensor:
 
 
 def apply_fit(model, out, fit: CollectionFit):
-    """``out`` (a :class:`~lap_model.model.LAPOutput`) with the fitted depth, views and lights, the
+    """``out`` (a :class:`~lap_model.model_output.LAPOutput`) with the fitted depth, views and lights, the
     target re-rendered through the model's own renderer (batch item 0 only)."""
     resolution = out.target_depth.shape[-1]
     depth = out.target_depth[:1] + fit.depth_residual(resolution).to(out.target_depth)
