@@ -19,10 +19,8 @@ where ``sha256`` is the digest of the whole file and ``file`` is relative to the
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import json
 import os
-import struct
 import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -30,12 +28,12 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
 import lap_model
 
 from .errors import WeightsError
+from .safetensors_file import FIX_HINT, check_header, file_sha256, read_safetensors, tensors_sha256
 
 FORMAT_VERSION = 1
 WEIGHTS_DIR = Path(lap_model.__file__).parent / "weights"
@@ -43,9 +41,7 @@ DEFAULT_WEIGHTS_PATH = WEIGHTS_DIR / "lap_default.safetensors"
 REGISTRY_PATH = WEIGHTS_DIR / "registry.json"
 DEFAULT_MODEL_ID = "lap-default"
 
-_HEADER_LIMIT = 100 * 1024 * 1024  # safetensors' own limit on the JSON header
 _REQUIRED_META = ("format_version", "package_version", "model_id", "config", "recipe", "tensors_sha256")
-_FIX_HINT = "re-download it, re-export it with lap_model.weights.save_model_file, or retrain"
 
 
 @dataclass(frozen=True)
@@ -71,32 +67,6 @@ class RegistryEntry:
     path: Path  # ``file`` resolved against the registry's folder
     sha256: str  # of the whole file
     description: str
-
-
-# ---------------------------------------------------------------------------------------------------
-# Digests
-
-
-def tensors_sha256(state_dict: Mapping[str, torch.Tensor]) -> str:
-    """sha256 over tensors: for each key in sorted order, its name, dtype, shape and raw bytes.
-
-    Each field is length-prefixed so that no two different state dicts give the same byte stream.
-    Tensors may live on any device and have any layout; their values are what is hashed.
-    """
-    h = hashlib.sha256()
-    for name in sorted(state_dict):
-        t = state_dict[name].detach().to("cpu").contiguous()
-        raw = t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b""
-        for field in (name.encode("utf-8"), str(t.dtype).encode(), json.dumps(list(t.shape)).encode(), raw):
-            h.update(struct.pack("<Q", len(field)))
-            h.update(field)
-    return h.hexdigest()
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """sha256 of a whole file (read in chunks by ``hashlib.file_digest``)."""
-    with open(path, "rb") as f:
-        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -184,46 +154,6 @@ def save_model_file(
 # Loading
 
 
-def _check_header(path: Path) -> None:
-    """Refuse a file that cannot be a safetensors file, before the parser sees it.
-
-    A safetensors file starts with a little-endian u64 ``n``, then ``n`` bytes of JSON (an object).
-    """
-    size = path.stat().st_size
-    with open(path, "rb") as f:
-        head = f.read(8)
-        if len(head) < 8:
-            raise WeightsError(
-                f"{path}: not a safetensors file ({size} bytes, shorter than its header); {_FIX_HINT}"
-            )
-        (n,) = struct.unpack("<Q", head)
-        if n == 0 or n > _HEADER_LIMIT or n > size - 8:
-            raise WeightsError(
-                f"{path}: not a safetensors file (header length {n} does not fit a {size}-byte file); "
-                f"LAP Face reads only .safetensors weights, never pickles; {_FIX_HINT}"
-            )
-        raw = f.read(n)
-    try:
-        header = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError) as e:
-        raise WeightsError(
-            f"{path}: not a safetensors file (its header is not JSON: {e}); {_FIX_HINT}"
-        ) from e
-    if not isinstance(header, dict):
-        raise WeightsError(f"{path}: not a safetensors file (its header is not a JSON object); {_FIX_HINT}")
-
-
-def _read_safetensors(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
-    """Tensors and metadata through ``safetensors.safe_open`` (no pickle anywhere)."""
-    try:
-        with safe_open(str(path), framework="pt", device="cpu") as f:
-            meta = dict(f.metadata() or {})
-            tensors = {k: f.get_tensor(k) for k in f.keys()}
-    except (SafetensorError, OSError, ValueError, RuntimeError) as e:
-        raise WeightsError(f"{path}: corrupt or truncated safetensors file ({e}); {_FIX_HINT}") from e
-    return tensors, meta
-
-
 def _parse_format_version(path: Path, meta: dict[str, str]) -> int:
     """The file's format version, or a WeightsError when it is missing or not the one read here."""
     if "format_version" not in meta:
@@ -235,7 +165,7 @@ def _parse_format_version(path: Path, meta: dict[str, str]) -> int:
         version = int(meta["format_version"])
     except ValueError:
         raise WeightsError(
-            f"{path}: format_version {meta['format_version']!r} is not an integer; {_FIX_HINT}"
+            f"{path}: format_version {meta['format_version']!r} is not an integer; {FIX_HINT}"
         ) from None
     if version != FORMAT_VERSION:
         raise WeightsError(
@@ -250,9 +180,9 @@ def _parse_json(path: Path, meta: dict[str, str], key: str) -> dict[str, Any]:
     try:
         value = json.loads(meta[key])
     except ValueError as e:
-        raise WeightsError(f"{path}: its metadata field {key!r} is not valid JSON ({e}); {_FIX_HINT}") from e
+        raise WeightsError(f"{path}: its metadata field {key!r} is not valid JSON ({e}); {FIX_HINT}") from e
     if not isinstance(value, dict):
-        raise WeightsError(f"{path}: its metadata field {key!r} is not a JSON object; {_FIX_HINT}")
+        raise WeightsError(f"{path}: its metadata field {key!r} is not a JSON object; {FIX_HINT}")
     return value
 
 
@@ -271,23 +201,23 @@ def load_model_file(
         raise WeightsError(
             f"{path}: weights file not found; check the path, or train and export weights with lap-train"
         )
-    _check_header(path)
+    check_header(path)
     digest = file_sha256(path)
     if expected_sha256 is not None and digest != expected_sha256.lower():
         raise WeightsError(
             f"{path}: sha256 is {digest}, expected {expected_sha256}; the file is not the one registered "
-            f"(damaged, replaced or a different release); {_FIX_HINT}"
+            f"(damaged, replaced or a different release); {FIX_HINT}"
         )
-    tensors, meta = _read_safetensors(path)
+    tensors, meta = read_safetensors(path)
     version = _parse_format_version(path, meta)
     missing = [k for k in _REQUIRED_META if k not in meta]
     if missing:
-        raise WeightsError(f"{path}: metadata lacks {', '.join(missing)}; {_FIX_HINT}")
+        raise WeightsError(f"{path}: metadata lacks {', '.join(missing)}; {FIX_HINT}")
     actual = tensors_sha256(tensors)
     if actual != meta["tensors_sha256"]:
         raise WeightsError(
             f"{path}: its tensors do not match their tensors_sha256 stamp ({actual} != "
-            f"{meta['tensors_sha256']}); the file was altered or damaged; {_FIX_HINT}"
+            f"{meta['tensors_sha256']}); the file was altered or damaged; {FIX_HINT}"
         )
     return tensors, WeightsMeta(
         format_version=version,
