@@ -63,6 +63,23 @@ def _grid_quads(rows: int, cols: int) -> np.ndarray:
     return np.stack([top_left, bottom_left, bottom_right, top_right], axis=-1).reshape(-1, 4)
 
 
+def _mesh_pixels(depth: np.ndarray, mask: np.ndarray | None, step: int) -> np.ndarray:
+    """(R, R) bool: the pixels of ``depth`` that may make a vertex (finite, positive, inside ``mask``);
+    ValueError for a map that is not square, a bad ``step`` or mask, LapError when no pixel is left."""
+    if depth.ndim != 2 or depth.shape[0] != depth.shape[1] or depth.shape[0] < 2:
+        raise ValueError(f"depth must be a square (R, R) map with R >= 2, not {depth.shape}")
+    if step < 1:
+        raise ValueError(f"step must be >= 1, not {step}")
+    valid = np.isfinite(depth) & (depth > 0)
+    if mask is not None:
+        if mask.shape != depth.shape:
+            raise ValueError(f"mask shape {mask.shape} differs from depth shape {depth.shape}")
+        valid &= mask.astype(bool)
+    if not valid.any():
+        raise LapError("the depth map has no valid pixel to build a mesh from")
+    return valid
+
+
 def depth_to_mesh(
     depth: np.ndarray,
     fov_deg: float,
@@ -78,19 +95,8 @@ def depth_to_mesh(
     ``grid_index`` is each vertex's index in the flattened R x R pixel grid (``grid_shape``).
     """
     depth = np.asarray(depth)
-    if depth.ndim != 2 or depth.shape[0] != depth.shape[1] or depth.shape[0] < 2:
-        raise ValueError(f"depth must be a square (R, R) map with R >= 2, not {depth.shape}")
-    if step < 1:
-        raise ValueError(f"step must be >= 1, not {step}")
+    valid = _mesh_pixels(depth, mask, step)
     size = depth.shape[0]
-    valid = np.isfinite(depth) & (depth > 0)
-    if mask is not None:
-        if mask.shape != depth.shape:
-            raise ValueError(f"mask shape {mask.shape} differs from depth shape {depth.shape}")
-        valid &= mask.astype(bool)
-    if not valid.any():
-        raise LapError("the depth map has no valid pixel to build a mesh from")
-
     lines = _grid_lines(size, step)
     rows_grid, cols_grid = np.meshgrid(lines, lines, indexing="ij")
     pixel_index = (rows_grid * size + cols_grid).ravel()

@@ -33,7 +33,8 @@ from .deform import NEUTRAL, Expression, apply_expression, sample_identity_shape
 from .head import MATERIAL_SKIN, head_template, template_to_camera
 from .render import Lighting, SurfaceLook, ambient_occlusion, eye_pixels, render_head, vertex_normals
 from .scene import background, camera_effects, occluders
-from .texture import REGION_BACKGROUND, Appearance, build_textures, hair_coverage
+from .skin_features import hair_coverage
+from .texture import REGION_BACKGROUND, Appearance, build_textures
 
 SUPPORTED_SIZES = (64, 128)
 TEXTURE_SCALE = 4  # texture side = TEXTURE_SCALE x image size

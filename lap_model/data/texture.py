@@ -28,6 +28,17 @@ from .appearance import Appearance
 from .eye_mouth import eye_texture, mouth_texture
 from .head import MATERIAL_EYE, MATERIAL_MOUTH, MATERIAL_SKIN, NUM_MATERIALS, head_template
 from .noise import fractal_noise, smoothstep, value_noise
+from .skin_features import (
+    brow_density,
+    eye_bottom,
+    eyelash_lines,
+    gauss_at,
+    hair_mask,
+    polygon_mask,
+    with_beard,
+    with_freckles,
+    with_moles,
+)
 
 REGION_BACKGROUND, REGION_SKIN, REGION_EYES, REGION_BROWS, REGION_MOUTH = 0, 1, 2, 3, 4
 
@@ -202,21 +213,26 @@ def _prefilter(texture: np.ndarray, material: int, size: int, subsamples: int) -
 # The skin atlas
 
 
-def _polygon_mask(size: int, points_px: np.ndarray, blur: float = 0.0) -> np.ndarray:
-    canvas = np.zeros((size, size), np.uint8)
-    cv2.fillPoly(canvas, [np.round(points_px * 4).astype(np.int32)], 255, lineType=cv2.LINE_AA, shift=2)
-    mask = canvas.astype(np.float32) / 255
-    if blur > 0:
-        mask = cv2.GaussianBlur(mask, (0, 0), blur)
-    return mask
-
-
-def _gauss_at(size: int, centre_px, sigma_px: float) -> np.ndarray:
-    """A round Gaussian spot, built as the outer product of two 1-D Gaussians (cheap)."""
-    axis = np.arange(size, dtype=np.float32)
-    gx = np.exp(-((axis - centre_px[0]) ** 2) / (2 * sigma_px**2))
-    gy = np.exp(-((axis - centre_px[1]) ** 2) / (2 * sigma_px**2))
-    return gy[:, None] * gx[None, :]
+def _skin_tone(app: Appearance, rng: np.random.Generator, geo: AtlasGeometry, texel: float):
+    """Skin: tone, blotches, pores, redness on cheeks and nose, shading-free darker neck, freckles and
+    moles.  Returns (skin (T, T, 3), pores (T, T)), the pores for the lips' grain."""
+    size, lmuv = geo.positions.shape[0], geo.landmark_uv
+    blotch = fractal_noise(rng, size, 6, 3)
+    pores = value_noise(rng, size, size // 3)
+    skin = app.skin[None, None, :] * (1 + 0.07 * blotch[..., None] + 0.012 * pores[..., None])
+    redness = rng.uniform(0.3, 1.0)
+    red = sum(gauss_at(size, lmuv[i], 9 * texel) for i in (50, 280)) * 0.8 + gauss_at(
+        size, lmuv[4], 4 * texel
+    )
+    skin += (redness * red)[..., None] * np.array([0.05, -0.02, -0.015], np.float32)
+    skin *= (
+        1
+        - 0.06 * sum(gauss_at(size, eye_bottom(lmuv, e), 3.5 * texel) for e in (lm.RIGHT_EYE, lm.LEFT_EYE))
+    )[..., None]
+    skin[geo.on_neck] *= 0.9
+    if app.freckles:
+        skin = with_freckles(skin, rng, lmuv, size, app)
+    return with_moles(skin, rng, lmuv, size), pores
 
 
 def _skin_atlas(app: Appearance, rng: np.random.Generator, size: int):
@@ -226,23 +242,7 @@ def _skin_atlas(app: Appearance, rng: np.random.Generator, size: int):
     lmuv = geo.landmark_uv
     texel = size / 256.0  # feature sizes below are in texels of a 256 atlas
 
-    # Skin: tone, blotches, pores, redness on cheeks and nose, shading-free darker neck.
-    blotch = fractal_noise(rng, size, 6, 3)
-    pores = value_noise(rng, size, size // 3)
-    skin = app.skin[None, None, :] * (1 + 0.07 * blotch[..., None] + 0.012 * pores[..., None])
-    redness = rng.uniform(0.3, 1.0)
-    red = sum(_gauss_at(size, lmuv[i], 9 * texel) for i in (50, 280)) * 0.8 + _gauss_at(
-        size, lmuv[4], 4 * texel
-    )
-    skin += (redness * red)[..., None] * np.array([0.05, -0.02, -0.015], np.float32)
-    skin *= (
-        1
-        - 0.06 * sum(_gauss_at(size, _eye_bottom(lmuv, e), 3.5 * texel) for e in (lm.RIGHT_EYE, lm.LEFT_EYE))
-    )[..., None]
-    skin[geo.on_neck] *= 0.9
-    if app.freckles:
-        skin = _freckles(skin, rng, lmuv, size, app)
-    skin = _moles(skin, rng, lmuv, size)
+    skin, pores = _skin_tone(app, rng, geo, texel)
     labels = np.where(geo.on_face, REGION_SKIN, REGION_BACKGROUND).astype(np.uint8)
     gloss = (
         0.25
@@ -251,19 +251,19 @@ def _skin_atlas(app: Appearance, rng: np.random.Generator, size: int):
     )
 
     if app.beard > 0:
-        skin = _beard(skin, rng, p, app, size, ~geo.on_neck)
-    lips = _polygon_mask(size, lmuv[list(lm.LIPS_OUTER)], blur=0.8 * texel)
+        skin = with_beard(skin, rng, p, app, size, ~geo.on_neck)
+    lips = polygon_mask(size, lmuv[list(lm.LIPS_OUTER)], blur=0.8 * texel)
     skin = skin * (1 - lips[..., None]) + lips[..., None] * (app.lip * (1 + 0.04 * pores[..., None]))
     labels[lips > 0.5] = REGION_MOUTH
     gloss = gloss + 0.25 * lips
 
-    lashes = _eyelash_lines(size, lmuv, texel)
+    lashes = eyelash_lines(size, lmuv, texel)
     skin *= (1 - 0.75 * lashes)[..., None]
-    brows, brow_label = _brows(size, lmuv, rng, texel)
+    brows, brow_label = brow_density(size, lmuv, rng, texel)
     skin = skin * (1 - brows[..., None]) + brows[..., None] * app.brow
     labels[brow_label & geo.on_face] = REGION_BROWS
 
-    hair = _hair_mask(p, app, rng, size)
+    hair = hair_mask(p, app, rng, size)
     strands = fractal_noise(rng, size, 3, 3, aspect=10.0)
     hair_colour = (
         app.hair * (1 + 0.3 * strands[..., None]) * (0.85 + 0.15 * smoothstep((y + 10) / 20))[..., None]
@@ -274,96 +274,3 @@ def _skin_atlas(app: Appearance, rng: np.random.Generator, size: int):
     return np.clip(skin, 0, 1), labels, np.clip(gloss, 0, 1).astype(np.float32)
 
 
-def _eye_bottom(lmuv: np.ndarray, loop_ids) -> np.ndarray:
-    pts = lmuv[list(loop_ids)]
-    return np.array([pts[:, 0].mean(), pts[:, 1].max() + 3.0])
-
-
-def _eyelash_lines(size: int, lmuv: np.ndarray, texel: float) -> np.ndarray:
-    canvas = np.zeros((size, size), np.uint8)
-    for upper in (lm.RIGHT_EYE_UPPER, lm.LEFT_EYE_UPPER):
-        pts = np.round(lmuv[list(upper)] * 4).astype(np.int32)
-        cv2.polylines(canvas, [pts], False, 255, max(1, int(round(1.5 * texel))), cv2.LINE_AA, shift=2)
-    return cv2.GaussianBlur(canvas.astype(np.float32) / 255, (0, 0), 0.6 * texel)
-
-
-def _brows(size: int, lmuv: np.ndarray, rng: np.random.Generator, texel: float):
-    """Brow density (0..1) and the brow label mask: polygons between the upper and lower brow lines."""
-    thickness = rng.uniform(0.7, 1.2)
-    density = rng.uniform(0.65, 0.95)
-    total = np.zeros((size, size), np.float32)
-    for upper, lower in (
-        (lm.RIGHT_BROW_UPPER, lm.RIGHT_BROW_LOWER),
-        (lm.LEFT_BROW_UPPER, lm.LEFT_BROW_LOWER),
-    ):
-        up, low = lmuv[list(upper)], lmuv[list(lower)]
-        mid = (up + low) / 2
-        up, low = mid + (up - mid) * thickness, mid + (low - mid) * thickness
-        # Thinner toward the temple end (the first point of each line).
-        taper = np.linspace(0.55, 1.0, len(up))[:, None]
-        up, low = mid + (up - mid) * taper, mid + (low - mid) * taper
-        total = np.maximum(total, _polygon_mask(size, np.concatenate([up, low[::-1]]), blur=0.7 * texel))
-    hairs = 0.75 + 0.25 * value_noise(rng, size, size // 4)
-    return np.clip(total * density * hairs, 0, 1), total > 0.5
-
-
-def hair_coverage(p: np.ndarray, app: Appearance, edge_noise: np.ndarray | float = 0.0) -> np.ndarray:
-    """Where the scalp carries hair (0..1) at template points ``p`` (..., 3).
-
-    Above a hairline that runs from ``app.hairline_y`` on the forehead over the temples (just above
-    the ears) to the nape; long hair also covers the sides of the head down past the jaw.
-    """
-    x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    azimuth = np.abs(np.arctan2(x, z + 4.5))  # 0 = front, pi = back
-    front_line = app.hairline_y + 0.6 * (np.abs(x) / 4.0) ** 2  # recedes a little at the temples
-    side_line = 1.5 if not app.long_hair else -12.0
-    back_line = -7.0 if not app.long_hair else -16.0
-    to_side = smoothstep((azimuth - 0.9) / 0.5)
-    to_back = smoothstep((azimuth - 1.8) / 0.6)
-    line = front_line * (1 - to_side) + side_line * to_side
-    line = line * (1 - to_back) + back_line * to_back
-    mask = smoothstep((y - (line + edge_noise)) / 0.6 + 0.5)
-    if app.bald:
-        mask = mask * smoothstep((azimuth - 1.2) / 0.4) * smoothstep((6.0 - y) / 2.0)
-    return mask
-
-
-def _hair_mask(p: np.ndarray, app: Appearance, rng: np.random.Generator, size: int) -> np.ndarray:
-    return hair_coverage(p, app, 0.5 * fractal_noise(rng, size, 16, 2)).astype(np.float32)
-
-
-def _beard(skin, rng, p, app: Appearance, size: int, on_head: np.ndarray):
-    """Stubble or a beard: moustache, chin and jaw, thinning up the cheeks toward the ears."""
-    x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    moustache = np.exp(-0.5 * ((x / 2.3) ** 2 + ((y + 3.2) / 0.55) ** 2)) * (z > 2.0)
-    chin = smoothstep((-4.0 - y) / 1.6) * smoothstep((7.4 - np.abs(x)) / 1.2)
-    jaw_height = -4.0 + 4.5 * smoothstep((np.abs(x) - 3.5) / 3.5)  # the beard line rises to the ears
-    jaw = smoothstep((jaw_height - y) / 1.5) * smoothstep((np.abs(x) - 2.5) / 2.0) * 0.8
-    region = np.maximum(np.maximum(moustache, chin), jaw) * smoothstep((z + 3.5) / 2.0)
-    region *= on_head * smoothstep((y + 11.0) / 1.5)
-    grain = 0.8 + 0.2 * value_noise(rng, size, size // 6)
-    amount = (app.beard * region * grain)[..., None]
-    stubble = app.hair * 0.6 + skin * 0.25
-    return skin * (1 - 0.85 * amount) + 0.85 * amount * stubble
-
-
-def _freckles(skin, rng, lmuv, size, app: Appearance):
-    """Small brown spots over the nose and cheeks."""
-    dots = np.zeros((size, size), np.float32)
-    centre = lmuv[4]
-    for _ in range(rng.integers(20, 60)):
-        at = centre + rng.normal(0, size * 0.06, 2) * np.array([1.4, 0.7])
-        radius = max(1, int(round(rng.uniform(0.5, 1.3) * size / 256)))
-        cv2.circle(dots, (int(at[0]), int(at[1])), radius, 1.0, -1, cv2.LINE_AA)
-    spots = 0.3 * cv2.GaussianBlur(dots, (0, 0), 0.6 * size / 256)[..., None]
-    return skin * (1 - spots) + spots * app.skin * np.array([0.75, 0.55, 0.4], np.float32)
-
-
-def _moles(skin, rng, lmuv, size):
-    face = lmuv[list(lm.FACE_OVAL)]
-    lo, hi = face.min(axis=0), face.max(axis=0)
-    for _ in range(rng.integers(0, 3)):
-        at = rng.uniform(lo + 0.15 * (hi - lo), hi - 0.15 * (hi - lo))
-        spot = _gauss_at(size, at, rng.uniform(0.7, 1.4) * size / 256)
-        skin = skin * (1 - 0.6 * spot[..., None])
-    return skin

@@ -6,7 +6,8 @@ The mesh is the H x W grid of vertices, two triangles per cell with Unsup3D's di
 How it works, all without Python loops over triangles or pixels:
 
 1. Project the vertices into the output camera; sort each triangle's vertices from top to bottom and cut it
-   at the middle vertex into an upper and a lower trapezoid, each bounded left and right by one edge.
+   at the middle vertex into an upper and a lower trapezoid, each bounded left and right by one edge
+   (:mod:`.trapezoids`).
 2. (no grad) Enumerate each trapezoid's candidate pixel centres *row by row*: on each of its rows, the
    columns between the two edges.  The work is proportional to the rows and pixels a triangle really
    covers; a bounding box would explode on the long thin triangles of a rough depth map.  Spans are widened
@@ -38,6 +39,15 @@ from torch import Tensor
 
 from ..config import RendererConfig
 from .camera import project
+from .trapezoids import (
+    Corners,
+    Trapezoids,
+    cut_trapezoids,
+    gather_corners,
+    inverse_depth_at,
+    safe_reciprocal,
+    sorted_corner_ids,
+)
 
 EDGE_MARGIN_PX = 1e-3  # spans are widened by this much, in pixels, so that on-edge pixel centres count
 NEAR_DEPTH = 0.1  # triangles with a vertex nearer than this are dropped (neural_renderer's near plane)
@@ -47,7 +57,6 @@ _TIE_BASE = 2**31 - 1  # the z-buffer key's low word holds (this - trapezoid ind
 # rough depth than one big pass; on an accelerator bigger chunks mean fewer kernel launches.
 SPANS_PER_CHUNK_CPU = 1 << 17
 SPANS_PER_CHUNK_ACCELERATOR = 1 << 22
-_TINY = 1e-12  # pixels; a flat trapezoid or a one-point span, where a fraction along it is taken as 0
 
 
 def background_depth(cfg: RendererConfig) -> float:
@@ -70,129 +79,12 @@ def grid_faces(height: int, width: int, device=None) -> Tensor:
     return torch.cat([upper, lower], dim=0)
 
 
-class Corners(NamedTuple):
-    """One quantity at the three corners of N triangles, from top to bottom (by v); each [N]."""
-
-    top: Tensor
-    mid: Tensor
-    bottom: Tensor
-
-    def take(self, index: Tensor) -> Corners:
-        return Corners(*(c.index_select(0, index) for c in self))
-
-
-def _sorted_corner_ids(v: Tensor, vertex_ids: Tensor) -> Corners:
-    """Each triangle's vertex indices ordered from top to bottom (stably, by v).
-
-    v: [V] vertex rows; vertex_ids: [N, 3].  A three-element bubble sort of compare-and-swaps.
-    """
-    ids = [vertex_ids[:, k].contiguous() for k in range(3)]
-    rows = [v.index_select(0, i) for i in ids]
-    for i, j in ((0, 1), (1, 2), (0, 1)):
-        swap = rows[i] > rows[j]
-        rows[i], rows[j] = torch.where(swap, rows[j], rows[i]), torch.where(swap, rows[i], rows[j])
-        ids[i], ids[j] = torch.where(swap, ids[j], ids[i]), torch.where(swap, ids[i], ids[j])
-    return Corners(*ids)
-
-
-def _gather_corners(values: Tensor, ids: Corners) -> Corners:
-    """values [V] at the corners ids (each [N]) -> Corners of [N]."""
-    return Corners(*(values.index_select(0, i) for i in ids))
-
-
 def _drawable(u: Corners, v: Corners, valid_vertex: Tensor, ids: Corners) -> Tensor:
     """Mask [N] of triangles that can be hit: all corners valid (finite, in front of the near plane) and
     not seen edge-on (zero projected area).  valid_vertex: [V] bool."""
     area = (u.mid - u.top) * (v.bottom - v.top) - (v.mid - v.top) * (u.bottom - u.top)
-    corners_valid = _gather_corners(valid_vertex, ids)
+    corners_valid = gather_corners(valid_vertex, ids)
     return corners_valid.top & corners_valid.mid & corners_valid.bottom & (area.abs() > MIN_AREA_PX2)
-
-
-def _safe_reciprocal(x: Tensor) -> Tensor:
-    """1 / x, and 0 where |x| <= _TINY, so that a fraction along a flat or one-point range is 0.
-
-    The masked denominator keeps the backward pass finite: a clamped near-zero denominator would give
-    0 * inf = NaN gradients in float32 even where the result is unused.
-    """
-    wide = x.abs() > _TINY
-    return torch.where(wide, 1.0 / torch.where(wide, x, torch.ones_like(x)), torch.zeros_like(x))
-
-
-class Trapezoids(NamedTuple):
-    """Trapezoids as columns, each [2N]: the upper parts of N triangles (cut at their middle vertex), then
-    the lower parts, so trapezoid k belongs to triangle k % N.
-
-    Each has a first row ``y0`` and ``inv_height`` (0 if flat), and is bounded by edge A (the long edge
-    top-bottom) and edge B (the short one), given as x (``xa``, ``xb``) and 1/z (``wa``, ``wb``) at the first
-    row and their change down to the last row (``dxa``, ``dxb``, ``dwa``, ``dwb``).
-    """
-
-    y0: Tensor
-    inv_height: Tensor
-    xa: Tensor
-    dxa: Tensor
-    xb: Tensor
-    dxb: Tensor
-    wa: Tensor
-    dwa: Tensor
-    wb: Tensor
-    dwb: Tensor
-
-    def take(self, index: Tensor) -> Trapezoids:
-        return Trapezoids(*(c.index_select(0, index) for c in self))
-
-
-def _trapezoids(u: Corners, v: Corners, w: Corners) -> Trapezoids:
-    """Cut N triangles (u, v pixel coordinates and w = 1/z at their sorted corners) into 2N trapezoids."""
-    t_cut = ((v.mid - v.top) * _safe_reciprocal(v.bottom - v.top)).clamp(0.0, 1.0)
-    u_cut = u.top + (u.bottom - u.top) * t_cut  # the long edge at the middle vertex's row
-    w_cut = w.top + (w.bottom - w.top) * t_cut
-    upper = (
-        v.top,
-        v.mid - v.top,
-        u.top,
-        u_cut - u.top,
-        u.top,
-        u.mid - u.top,
-        w.top,
-        w_cut - w.top,
-        w.top,
-        w.mid - w.top,
-    )
-    lower = (
-        v.mid,
-        v.bottom - v.mid,
-        u_cut,
-        u.bottom - u_cut,
-        u.mid,
-        u.bottom - u.mid,
-        w_cut,
-        w.bottom - w_cut,
-        w.mid,
-        w.bottom - w.mid,
-    )
-    y0, height, *rest = (torch.cat(pair) for pair in zip(upper, lower, strict=True))
-    return Trapezoids(y0, _safe_reciprocal(height), *rest)
-
-
-def _row_fraction(traps: Trapezoids, row: Tensor) -> Tensor:
-    """How far down its trapezoid each row is, in [0, 1]; rows beyond it (inside the margin) are clamped.
-
-    traps: columns of [N]; row: [N] (float).  Returns [N].
-    """
-    return ((row - traps.y0) * traps.inv_height).clamp(0.0, 1.0)
-
-
-def _inverse_depth_at(traps: Trapezoids, row: Tensor, col: Tensor) -> Tensor:
-    """1/z of the trapezoids' planes at pixel centres, clamped into each row's span.
-
-    traps: columns of [N]; row, col: [N] (float).  Returns [N].
-    """
-    s = _row_fraction(traps, row)
-    xa, xb = traps.xa + traps.dxa * s, traps.xb + traps.dxb * s
-    wa, wb = traps.wa + traps.dwa * s, traps.wb + traps.dwb * s
-    # Interpolate from edge A towards edge B; the fraction is clamped so margin pixels get an end value.
-    return wa + (wb - wa) * ((col - xa) * _safe_reciprocal(xb - xa)).clamp(0.0, 1.0)
 
 
 def _ceil_index(x: Tensor, size: int) -> Tensor:
@@ -249,7 +141,7 @@ def _draw_trapezoids(
 
     starts, counts: the first row and row count of these trapezoids; traps, trap_batch: of all of them.
     This is the hot loop on rough depth (millions of spans and candidates), so the per-candidate step uses
-    precomputed per-span values; it computes :func:`_inverse_depth_at` up to rounding.
+    precomputed per-span values; it computes :func:`inverse_depth_at` up to rounding.
     """
     dtype = traps.y0.dtype
     owner, row_rank = _expand_counts(counts)
@@ -258,7 +150,7 @@ def _draw_trapezoids(
     # Spans: where both edges cross each row.  Count their columns first: on rough depth most rows of a long
     # sliver hold no pixel centre, and only the spans that do are carried on.
     y0, inv_height, xa, dxa, xb, dxb = (c.index_select(0, trap) for c in traps[:6])
-    s = ((row.to(dtype) - y0) * inv_height).clamp(0.0, 1.0)  # _row_fraction
+    s = ((row.to(dtype) - y0) * inv_height).clamp(0.0, 1.0)  # row_fraction
     xa, xb = xa + dxa * s, xb + dxb * s
     first_col = _ceil_index(torch.minimum(xa, xb) - EDGE_MARGIN_PX, size).clamp(min=0)
     last_col = _floor_index(torch.maximum(xa, xb) + EDGE_MARGIN_PX, size).clamp(max=size - 1)
@@ -272,7 +164,7 @@ def _draw_trapezoids(
     # flat index of its first pixel.
     wa = traps.wa.index_select(0, trap) + traps.dwa.index_select(0, trap) * s
     wb = traps.wb.index_select(0, trap) + traps.dwb.index_select(0, trap) * s
-    span_values = (first_col.to(dtype) - xa, _safe_reciprocal(xb - xa), wa, wb - wa)
+    span_values = (first_col.to(dtype) - xa, safe_reciprocal(xb - xa), wa, wb - wa)
     pixel0 = (trap_batch.index_select(0, trap) * size + row) * size + first_col
 
     # Candidates: one per (span, column).
@@ -325,15 +217,15 @@ def zbuffer_winners(points_view: Tensor, fov_deg: float, out_size: int) -> Winne
         uv, z = project(points_view, fov_deg, out_size)
         u_all, v_all, w_all = uv[..., 0].reshape(-1), uv[..., 1].reshape(-1), 1.0 / z.reshape(-1)
         vertex_ids = _mesh_vertex_ids(batch, height, width, points_view.device)
-        ids = _sorted_corner_ids(v_all, vertex_ids)
-        u, v, w = (_gather_corners(x, ids) for x in (u_all, v_all, w_all))
+        ids = sorted_corner_ids(v_all, vertex_ids)
+        u, v, w = (gather_corners(x, ids) for x in (u_all, v_all, w_all))
         valid_vertex = (
             torch.isfinite(u_all) & torch.isfinite(v_all) & (w_all > 0) & (w_all < 1.0 / NEAR_DEPTH)
         )
         starts, counts = _trapezoid_rows(v, _drawable(u, v, valid_vertex, ids), out_size)
         n_tri = vertex_ids.shape[0]
         trap_batch = (torch.arange(2 * n_tri, device=points_view.device) % n_tri) // (n_tri // batch)
-        winner = _zbuffer_winners(_trapezoids(u, v, w), starts, counts, trap_batch, out_size, batch)
+        winner = _zbuffer_winners(cut_trapezoids(u, v, w), starts, counts, trap_batch, out_size, batch)
         hit = winner >= 0
         hit_pixels = torch.nonzero(hit).squeeze(1)
         win_trap = winner.index_select(0, hit_pixels)
@@ -356,13 +248,13 @@ def depth_at_winners(points_view: Tensor, fov_deg: float, winners: Winners,
     uv, z = project(points_view, fov_deg, out_size)
     u_all, v_all, w_all = uv[..., 0].reshape(-1), uv[..., 1].reshape(-1), 1.0 / z.reshape(-1)  # [V], autograd
     # The z-buffer's formulas again, now with autograd, for one trapezoid per covered pixel.
-    traps = _trapezoids(*(_gather_corners(x, winners.corners) for x in (u_all, v_all, w_all)))  # 2P
+    traps = cut_trapezoids(*(gather_corners(x, winners.corners) for x in (u_all, v_all, w_all)))  # 2P
     hit_pixels = winners.pixels
     n_hit = hit_pixels.shape[0]
     traps = traps.take(torch.arange(n_hit, device=hit_pixels.device) + n_hit * (~winners.upper).long())
     dtype = points_view.dtype
     col, row = (hit_pixels % out_size).to(dtype), ((hit_pixels // out_size) % out_size).to(dtype)
-    hit_depth = 1.0 / _inverse_depth_at(traps, row, col)
+    hit_depth = 1.0 / inverse_depth_at(traps, row, col)
     depth = torch.full((batch * out_size * out_size,), background, dtype=dtype, device=points_view.device)
     return depth.index_put((hit_pixels,), hit_depth).view(batch, out_size, out_size)
 
