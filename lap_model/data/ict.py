@@ -36,7 +36,7 @@ from ..camera import frame_identity
 from ..head.template import load_template
 from .ict_look import ict_look
 from .ict_topology import ict_basis, ict_topology, landmarks, warp_to_canonical
-from .render import eye_pixels, render_head, vertex_normals
+from .render import eye_pixels, render_head
 from .skin_features import hair_coverage
 from .synthetic import (
     TEXTURE_SCALE,
@@ -45,6 +45,7 @@ from .synthetic import (
     SyntheticFaces,
     sample_photo_params,
 )
+from .topology import vertex_normals
 
 IDENTITY_CLIP = 2.5
 HAIR_FADE = 1.5  # cm from the face region over which the hair cap rises to its full height

@@ -22,8 +22,9 @@ from .ict_topology import (
     warp_to_canonical,
 )
 from .noise import fractal_noise
-from .render import SurfaceLook, Topology, ambient_occlusion
+from .render import SurfaceLook
 from .texture import REGION_EYES, REGION_MOUTH, build_textures
+from .topology import Topology, ambient_occlusion
 
 
 def ict_look(positions: np.ndarray, rng: np.random.Generator, size: int, supersample: int):

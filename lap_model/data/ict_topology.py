@@ -18,8 +18,8 @@ from .. import face_mesh as lm
 from ..head.correspondence import apply_similarity, similarity
 from ..head.template import load_template
 from .head import HEAD_CHART_V, head_chart_uv, head_template, load_canonical_mesh, neck_chart_uv
-from .render import Topology
 from .texture import atlas_geometry
+from .topology import Topology
 
 WARP_SIGMA = 1.5  # cm: how far a landmark's offset reaches in the appearance warp
 MATERIAL_EYEBALL, MATERIAL_INSIDE = 1, 2

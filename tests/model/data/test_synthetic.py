@@ -54,7 +54,7 @@ def test_depth_agrees_with_the_projected_mesh_vertices(faces):
     cols, rows = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
     inside = (cols >= 0) & (cols < S) & (rows >= 0) & (rows < S)
     # Independent normals from the face mesh itself, to find vertices facing the camera.
-    from lap_model.data.render import vertex_normals
+    from lap_model.data.topology import vertex_normals
 
     normals = vertex_normals(photo.vertices)[: lm.NUM_VERTICES]
     view = vertices / np.linalg.norm(vertices, axis=1, keepdims=True)
