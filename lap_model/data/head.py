@@ -12,7 +12,7 @@ it is extended here with
 * a mouth: the lips' inner contours are closed onto one seam, and a fan of triangles from a point
   inside the mouth (mouth material: cavity, teeth) appears when the jaw opens.
 
-The skin is textured through a two-chart atlas (:func:`head_chart_uv`, :func:`neck_chart_uv`).
+The skin is textured through a two-chart atlas (:mod:`head_charts`: `head_chart_uv`, `neck_chart_uv`).
 
 Template units are MediaPipe's: centimetres, x to the viewer's right, y up, z toward the viewer.
 :func:`template_to_camera` maps them into the camera frame of ``lap_model.results``.
@@ -34,34 +34,30 @@ import numpy as np
 from .. import face_mesh as lm
 from ..face_mesh import load_canonical_mesh
 from .ear import EAR_CENTRE, ear_points, ear_triangles
+from .head_charts import (
+    NECK_AXIS_Z,
+    NECK_BOTTOM,
+    NECK_CHART_V,
+    NECK_RADII,
+    NECK_TOP,
+    SKULL_CENTRE,
+    SKULL_RADII,
+    head_chart_uv,
+    neck_chart_uv,
+    on_skull,
+)
 from .noise import smoothstep
 
 MATERIAL_SKIN, MATERIAL_EYE, MATERIAL_MOUTH = 0, 1, 2
 NUM_MATERIALS = 3
 
-# The skull ellipsoid (template units).  Chosen so that the forehead and the sides of the face
-# continue smoothly into it and the head is ~20 cm long, ~16 cm wide, like an adult head.
-SKULL_CENTRE = np.array([0.0, 1.0, -4.5])
-SKULL_RADII = np.array([8.0, 11.0, 10.5])
 # Where along the great circle from a face-oval vertex to the back of the head each ring sits.
 RING_FRACTIONS = (0.05, 0.12, 0.2, 0.3, 0.42, 0.55, 0.7, 0.85)
 RING_BLEND_END = 0.25  # the offset between the oval and the ellipsoid fades out by this fraction
 
-NECK_AXIS_Z = -4.0
-NECK_RADII = (5.8, 5.5)  # x, z
-NECK_TOP, NECK_BOTTOM = -5.0, -26.0
 NECK_SEGMENTS, NECK_RINGS = 24, 6
 
 MOUTH_CAVITY_DEPTH = 1.5  # the mouth fan's centre lies this far behind the closed lips
-
-# The skin atlas has two charts.  The head (face and skull) is star-shaped about the skull centre,
-# so its spherical coordinates about that centre are one-to-one: u = azimuth (0.5 faces the camera,
-# the seam u = 0 / 1 is at the back), v = polar angle (0 at the crown) in [0, HEAD_CHART_V].  The
-# neck pokes out of the head and would overlap it, so it gets its own cylindrical chart below, and
-# each ear a small spherical chart in the last strip.
-HEAD_CHART_V = 0.78
-NECK_CHART_V = 0.94
-
 
 
 @dataclass(frozen=True)
@@ -160,27 +156,6 @@ def _eye_uv(face: np.ndarray, loop_ids) -> np.ndarray:
     return np.stack([u, v], axis=1)
 
 
-def head_chart_uv(points: np.ndarray) -> np.ndarray:
-    """Skin-atlas coordinates (u, v) of template points on the face or skull."""
-    d = points - SKULL_CENTRE
-    azimuth = np.arctan2(d[:, 0], d[:, 2])
-    polar = np.arctan2(np.hypot(d[:, 0], d[:, 2]), d[:, 1])
-    return np.stack([0.5 + azimuth / (2 * np.pi), HEAD_CHART_V * polar / np.pi], axis=1)
-
-
-def neck_chart_uv(points: np.ndarray) -> np.ndarray:
-    """Skin-atlas coordinates (u, v) of template points on the neck cylinder."""
-    azimuth = np.arctan2(points[:, 0], points[:, 2] - NECK_AXIS_Z)
-    height = (NECK_TOP - points[:, 1]) / (NECK_TOP - NECK_BOTTOM)
-    return np.stack(
-        [0.5 + azimuth / (2 * np.pi), HEAD_CHART_V + (NECK_CHART_V - HEAD_CHART_V) * height], axis=1
-    )
-
-
-def _on_skull(directions: np.ndarray) -> np.ndarray:
-    return SKULL_CENTRE + directions * SKULL_RADII
-
-
 def _slerp(a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
     """Spherical interpolation between rows of unit vectors ``a`` and the unit vector ``b``."""
     cos = np.clip(a @ b, -1.0, 1.0)
@@ -195,11 +170,11 @@ def _add_skull_rings(builder: _Builder, face: np.ndarray):
     start = (face[oval] - SKULL_CENTRE) / SKULL_RADII
     start /= np.linalg.norm(start, axis=1, keepdims=True)
     back = np.array([0.0, 0.0, -1.0])
-    offset = face[oval] - _on_skull(start)
+    offset = face[oval] - on_skull(start)
     previous = oval
     ring_ids, fractions, roots = [], [], []
     for t in RING_FRACTIONS:
-        ring = _on_skull(_slerp(start, back, t)) + offset * (1 - smoothstep(t / RING_BLEND_END))
+        ring = on_skull(_slerp(start, back, t)) + offset * (1 - smoothstep(t / RING_BLEND_END))
         ids = builder.add_points(ring)
         builder.add_band(previous, ids, outward_from=SKULL_CENTRE)
         ring_ids.append(ids)

@@ -17,7 +17,8 @@ from scipy.spatial import cKDTree
 from .. import face_mesh as lm
 from ..head.correspondence import apply_similarity, similarity
 from ..head.template import load_template
-from .head import HEAD_CHART_V, head_chart_uv, head_template, load_canonical_mesh, neck_chart_uv
+from .head import head_template, load_canonical_mesh
+from .head_charts import HEAD_CHART_V, head_chart_uv, neck_chart_uv
 from .texture import atlas_geometry
 from .topology import Topology
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from lap_model.data.collections import RealCollections, mediapipe_available, regions_from_landmarks
+from lap_model.data.collections import RealCollections
+from lap_model.data.region_parsing import mediapipe_available, regions_from_landmarks
 from lap_model.data.texture import REGION_EYES, REGION_MOUTH
 from lap_model.errors import LapError
 
@@ -111,7 +112,7 @@ def test_mediapipe_regions_follow_the_landmarks(collection_root):
 
 
 def test_regions_from_landmarks_and_bad_arguments(tmp_path):
-    from lap_model.data.collections import template_landmarks
+    from lap_model.data.region_parsing import template_landmarks
 
     regions = regions_from_landmarks(template_landmarks() * 63, 64)
     assert set(np.unique(regions)) == {0, 1, 2, 3, 4}
