@@ -48,16 +48,7 @@ class LAP_PT_reconstruct(_SidebarPanel, bpy.types.Panel):
         col.operator("lap.clear_photos", icon="X", text="")
 
         if 0 <= s.active_photo_index < len(s.photos):
-            photo = s.photos[s.active_photo_index]
-            if photo.has_result:
-                box = layout.box()
-                box.label(text=f"Aggregation weight: {photo.weight:.3f}")
-                x0, y0, x1, y1 = photo.crop_box
-                box.label(
-                    text=f"Crop: ({x0}, {y0}) to ({x1}, {y1})" + ("" if photo.detected else " (not detected)")
-                )
-                for text in split_warnings(photo.warnings):
-                    box.label(text=text, icon="ERROR")
+            _draw_photo_result(layout, s.photos[s.active_photo_index])
 
         col = layout.column()
         col.use_property_split = True
@@ -79,19 +70,36 @@ class LAP_PT_reconstruct(_SidebarPanel, bpy.types.Panel):
         col.prop(s, "set_camera")
         col.prop(s, "set_world")
 
-        job = jobs.current()
-        if job is not None:
-            layout.progress(factor=job.fraction, type="BAR", text=job.status)
-            layout.operator("lap.cancel", icon="CANCEL")
-        else:
-            row = layout.row()
-            row.scale_y = 1.5
-            row.enabled = len(s.photos) > 0
-            row.operator("lap.reconstruct", icon="USER")
-            last = jobs.last()
-            if last is not None and last.message:
-                icon = {jobs.DONE: "CHECKMARK", jobs.CANCELLED: "CANCEL"}.get(last.state, "ERROR")
-                layout.label(text=last.message, icon=icon)
+        _draw_job(layout, s)
+
+
+def _draw_photo_result(layout, photo) -> None:
+    """The active photo's aggregation weight, crop and warnings, once it has been reconstructed."""
+    if not photo.has_result:
+        return
+    box = layout.box()
+    box.label(text=f"Aggregation weight: {photo.weight:.3f}")
+    x0, y0, x1, y1 = photo.crop_box
+    box.label(text=f"Crop: ({x0}, {y0}) to ({x1}, {y1})" + ("" if photo.detected else " (not detected)"))
+    for text in split_warnings(photo.warnings):
+        box.label(text=text, icon="ERROR")
+
+
+def _draw_job(layout, s) -> None:
+    """The running job's progress and cancel button, or the Reconstruct button and the last job's message."""
+    job = jobs.current()
+    if job is not None:
+        layout.progress(factor=job.fraction, type="BAR", text=job.status)
+        layout.operator("lap.cancel", icon="CANCEL")
+        return
+    row = layout.row()
+    row.scale_y = 1.5
+    row.enabled = len(s.photos) > 0
+    row.operator("lap.reconstruct", icon="USER")
+    last = jobs.last()
+    if last is not None and last.message:
+        icon = {jobs.DONE: "CHECKMARK", jobs.CANCELLED: "CANCEL"}.get(last.state, "ERROR")
+        layout.label(text=last.message, icon=icon)
 
 
 def _draw_asset(col, s) -> None:
