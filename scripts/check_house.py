@@ -1,6 +1,6 @@
 """Print the functions over the length limit and the modules over the size limit in both packages.
 
-    python scripts/check_house.py [--function-lines 60] [--module-lines 400]
+    python scripts/check_house.py [--function-lines 50] [--module-lines 350]
 
 A function's length is its ``def`` line through its last line (decorators and docstring included);
 a module's is its line count.  Exits 0 always: it reports, the tests decide.
@@ -61,8 +61,8 @@ def long_functions_everywhere(limit: int) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--function-lines", type=int, default=60)
-    parser.add_argument("--module-lines", type=int, default=400)
+    parser.add_argument("--function-lines", type=int, default=50)
+    parser.add_argument("--module-lines", type=int, default=350)
     args = parser.parse_args(argv)
     functions = long_functions_everywhere(args.function_lines)
     modules = [f"{rel}: {n} lines" for rel, n in long_modules(args.module_lines).items()]

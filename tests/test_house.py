@@ -13,8 +13,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-FUNCTION_LINES = 60
-MODULE_LINES = 400
+FUNCTION_LINES = 50
+MODULE_LINES = 350
 # The pinhole focal length from the field of view is computed in one module; everyone else asks it.
 PINHOLE_MODULES = {"lap_model/camera.py"}
 
