@@ -277,7 +277,9 @@ def drop_retired_options(stored: dict) -> dict:
     value; :class:`ConfigError` naming the option for one switched on."""
     data = json.loads(json.dumps(stored))
     for section, retired in RETIRED_OPTIONS.items():
-        values = data.get(section, {})
+        values = data.get(section)
+        if not isinstance(values, dict):  # absent, or malformed: from_dict names the problem
+            continue
         for key, off in retired.items():
             value = values.pop(key, off)
             if value != off:
