@@ -54,23 +54,22 @@ class LAP_PT_reconstruct(_SidebarPanel, bpy.types.Panel):
         col.use_property_split = True
         col.use_property_decorate = False
         _draw_asset(col, s)
-        col.prop(s, "resolution")
-        col.prop(s, "mesh_density")
-        col.prop(s, "depth_scale")
-        col.prop(s, "collection_fit")
-        col.prop(s, "refine_steps")
-        col.prop(s, "texture_source")
-        col.prop(s, "texture_size")
+        for name in _SETTINGS_BEFORE_DENOISE:
+            col.prop(s, name)
         sub = col.column()
         sub.enabled = s.texture_source == "PHOTOS"  # the network's albedo carries no photo's grain
         sub.prop(s, "texture_denoise")
-        col.prop(s, "device")
-        col.prop(s, "detect")
-        col.prop(s, "normal_map")
-        col.prop(s, "set_camera")
-        col.prop(s, "set_world")
+        for name in _SETTINGS_AFTER_DENOISE:
+            col.prop(s, name)
 
         _draw_job(layout, s)
+
+
+# The reconstruction settings in the panel's order, around the denoise toggle (which greys out when the
+# texture is not made from the photos).
+_SETTINGS_BEFORE_DENOISE = ("resolution", "mesh_density", "depth_scale", "collection_fit", "refine_steps",
+                            "texture_source", "texture_size")  # fmt: skip
+_SETTINGS_AFTER_DENOISE = ("device", "detect", "normal_map", "set_camera", "set_world")
 
 
 def _draw_photo_result(layout, photo) -> None:
