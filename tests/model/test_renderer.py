@@ -224,15 +224,15 @@ def test_rasteriser_matches_brute_force_zbuffer_on_rough_depth(seed, grid, out_s
 
 
 def test_rasteriser_chunks_give_the_same_z_buffer(monkeypatch):
-    import lap_model.renderer.rasterize as rasterize_module
+    import lap_model.renderer.zbuffer as zbuffer_module
 
     gen = torch.Generator().manual_seed(4)
     depth = 0.9 + 0.2 * torch.rand(2, 12, 12, generator=gen)
     R, T = view_to_rt(torch.tensor([[0.3, -0.4, 0.1, 0.2, 0.0, 0.0], [-0.2, 0.5, 0.0, 0.0, 0.3, 0.0]]), CFG)
     points = transform_points(depth_to_points(depth, FOV), R, T, CFG.rot_center_depth)
     whole_depth, whole_mask = rasterize_depth(points, FOV, 20)
-    monkeypatch.setattr(rasterize_module, "SPANS_PER_CHUNK_CPU", 7)  # dozens of chunks
-    bounds = rasterize_module.chunk_bounds(torch.full((100,), 3), 7)
+    monkeypatch.setattr(zbuffer_module, "SPANS_PER_CHUNK_CPU", 7)  # dozens of chunks
+    bounds = zbuffer_module.chunk_bounds(torch.full((100,), 3), 7)
     assert len(bounds) > 10 and bounds[0][0] == 0 and bounds[-1][1] == 100
     assert all(a[1] == b[0] for a, b in zip(bounds[:-1], bounds[1:], strict=True))
     assert all(3 * (hi - lo) <= 7 + 3 for lo, hi in bounds)
