@@ -47,6 +47,18 @@ def test_the_fit_lowers_the_photometric_error_and_the_depth_error_of_six_photos(
     assert fitted_side < 0.95 * plain_side, sides
 
 
+def test_a_z_buffer_kept_for_five_steps_fits_as_well_as_one_drawn_at_every_step(model):
+    coll, photos = _collection(25, 4)
+    settings = [CollectionFitConfig(zbuffer_every=every) for every in (1, 5)]
+    fits = [reconstruct(photos, resolution=64, detect=False, model=model, texture_size=64, collection_fit=fit)
+            for fit in settings]  # fmt: skip
+    (before_1, after_1), (before_5, after_5) = (rec.fit_error for rec in fits)
+    assert before_1 == before_5 and after_5 < 1.03 * after_1, (fits[0].fit_error, fits[1].fit_error)
+    assert abs(_side(fits[1], coll) - _side(fits[0], coll)) < 0.05 * _side(fits[0], coll)
+    with pytest.raises(ConfigError, match="collection fit"):
+        CollectionFitConfig(zbuffer_every=0)
+
+
 def test_the_fit_needs_three_photos_and_can_be_tuned_or_turned_off(model):
     _, photos = _collection(24, 3)
     pair = reconstruct(photos[:2], resolution=64, detect=False, model=model, texture_size=64)
