@@ -266,3 +266,26 @@ def test_a_stored_config_with_a_retired_option_switched_on_is_refused_by_name(tm
     W.save_model_file(path, state, stored, meta.recipe, model_id="old-model")
     with pytest.raises(WeightsError, match=rf"old\.safetensors: .*{section}\.{key} = "):
         load_model(path)
+
+
+def test_the_loaded_model_is_channels_last_and_computes_what_the_plain_layout_does():
+    """load_model keeps the convolutions channels-last (faster on a CPU); the outputs are the plain
+    layout's to float rounding."""
+    import copy
+
+    import numpy as np
+
+    from lap_model.data.synthetic import SyntheticFaces
+    from lap_model.inference.loading import load_model
+
+    loaded = load_model().model
+    conv = next(m for m in loaded.modules() if isinstance(m, torch.nn.Conv2d))
+    assert conv.weight.is_contiguous(memory_format=torch.channels_last)
+    plain = copy.deepcopy(loaded).to(memory_format=torch.contiguous_format)
+    faces = SyntheticFaces()
+    coll = faces.render_collection(faces.heldout_index(3), 3, 0.6, rng_or_seed=3)
+    photos = torch.from_numpy(np.stack(coll.images)).permute(0, 3, 1, 2)[None].float() * 2 - 1
+    with torch.inference_mode():
+        a, b = (net(photos, resolution=128, render_set=False, render_flip=False) for net in (loaded, plain))
+    for name in ("target_depth", "target_albedo", "view", "light", "canon_depth"):
+        assert torch.allclose(getattr(a, name), getattr(b, name), atol=1e-5), name
