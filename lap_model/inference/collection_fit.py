@@ -39,6 +39,7 @@ import torch
 import torch.nn.functional as F
 
 from ..config import CollectionFitConfig, RendererConfig
+from ..pose import raw_with_depth_shift
 from ..renderer import depth_to_normals, light_from_raw
 from ..renderer.photometric import FIT_STEPS, descend, face_region, rebuild_error, tint_gains
 from ..renderer.warp import view_winners
@@ -138,8 +139,7 @@ def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConf
     # the camera than the target's, a few per cent bigger or smaller, cannot be matched by any view: the
     # fit gives each photo one, in model units (raw z in a camera of z range 1), on top of the networks'
     # z, with the target's kept (it sets the frame's scale).
-    view[:, 5] = view[:, 5] * renderer.z_translation_range
-    cfg = dataclasses.replace(renderer, z_translation_range=1.0)
+    view, cfg = raw_with_depth_shift(view, renderer)
     region = face_region(torch.from_numpy(face.astype(np.float32))[None, None], depth, view, cfg)
     z_free = torch.tensor([0.0 if i == target else 1.0 for i in order])
     return _Problem(images, region, depth, view, light, cfg, shaping, z_free)

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from ..config import ModelConfig
+from ..pose import light_of_raw, view_of_raw
 from ..results import Light, Reconstruction, View
 from .loading import LoadedModel
 from .preparation import PreparedPhoto
@@ -28,33 +29,13 @@ def _numpy(tensor: torch.Tensor) -> np.ndarray:
     return np.ascontiguousarray(tensor.detach().float().cpu().numpy())
 
 
-def raw_to_light(raw: torch.Tensor, config: ModelConfig) -> Light:
-    from ..renderer import light_from_raw
-
-    ambient, diffuse, direction = light_from_raw(raw[None].float(), config.renderer)
-    return Light(float(ambient[0, 0]), float(diffuse[0, 0]), tuple(float(v) for v in direction[0]))
-
-
-def raw_to_view(raw: torch.Tensor, config: ModelConfig, z_shift: float = 0.0) -> View:
-    """The View of a raw view, plus ``z_shift`` model units of depth (a fit's, :attr:`LAPOutput.view_z`)."""
-    r = config.renderer
-    raw = raw.detach().float().cpu()
-    rotation = tuple(float(v) * r.xyz_rotation_range_deg for v in raw[:3])
-    translation = (
-        float(raw[3]) * r.xy_translation_range,
-        float(raw[4]) * r.xy_translation_range,
-        float(raw[5]) * r.z_translation_range + z_shift,
-    )
-    return View(rotation, translation)
-
-
 def photo_views(out, config: ModelConfig) -> tuple[tuple[View, ...], tuple[Light, ...]]:
     """Every photo's View (with the fit's depth shift: the one place it is added) and Light, batch
     item 0 of a forward pass: the Reconstruction's ``views`` and ``lights``, and what the photo texture
     projects the photos with."""
     count = out.view.shape[1]
-    views = tuple(raw_to_view(out.view[0, i], config, out.depth_shift(i)) for i in range(count))
-    return views, tuple(raw_to_light(out.light[0, i], config) for i in range(count))
+    views = tuple(view_of_raw(out.view[0, i], config.renderer, out.depth_shift(i)) for i in range(count))
+    return views, tuple(light_of_raw(out.light[0, i], config.renderer) for i in range(count))
 
 
 def face_masks(out, resolution: int, config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -94,8 +75,8 @@ def to_reconstruction(
         albedo=albedo,
         normal=_numpy(out.target_normal[0]),
         confidence=_numpy(out.target_conf[0, 0]),
-        light=raw_to_light(out.target_light[0], loaded.config),
-        view=raw_to_view(out.target_view[0], loaded.config),
+        light=light_of_raw(out.target_light[0], loaded.config.renderer),
+        view=view_of_raw(out.target_view[0], loaded.config.renderer),
         depth_view=depth_view.astype(np.float32),
         mask_view=mask,
         rerender=image_of(out.target_recon[0]),

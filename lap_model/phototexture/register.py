@@ -28,6 +28,7 @@ import torch
 
 from ..config import RendererConfig
 from ..errors import ConfigError
+from ..pose import light_of_slopes, light_slopes, slope_direction, view_of_units, view_units
 from ..renderer.photometric import (
     FIT_STEPS,
     canonical_weight,
@@ -90,7 +91,7 @@ def register_photo(rec, crop: np.ndarray, view: View | None = None, light: Light
     with torch.no_grad():
         raw_view, light_params, tint = _unpack(start, params)
         after = float(_error(scene, raw_view, light_params, tint))
-    return Registration(_as_view(raw_view), _as_light(light_params, scene.light_sign),
+    return Registration(view_of_units(raw_view), light_of_slopes(light_params, scene.light_sign),
                         tuple(float(g) for g in tint), before, after, int(steps))  # fmt: skip
 
 
@@ -137,7 +138,7 @@ def _scene(rec, crop: np.ndarray, view: View) -> _Scene:
     depth = torch.from_numpy(surface_depth(rec.depth, rec.face_mask))[None]
     region = _face_region(rec, depth, _start(view, rec.light)[0], cfg)
     photo = _chw(np.clip(crop, 0.0, 1.0))
-    sign = -1.0 if rec.light.direction[2] <= 0 else 1.0
+    sign = light_slopes(rec.light)[1]
     face = _face(rec, depth)
     return _Scene(_chw(texture), torch.from_numpy(normals)[None], depth, photo, region, cfg, sign, face)
 
@@ -158,11 +159,8 @@ def _face_region(rec, depth: torch.Tensor, raw_view: torch.Tensor, cfg: Renderer
 
 
 def _start(view: View, light: Light) -> tuple[torch.Tensor, torch.Tensor]:
-    """(raw view (6,) in degrees and model units, light (4,): ambient, diffuse, x and y slope)."""
-    d = np.asarray(light.direction, dtype=np.float64)
-    z = max(abs(d[2]), 1e-3)
-    raw = torch.tensor([*view.rotation_deg, *view.translation], dtype=torch.float32)
-    return raw, torch.tensor([light.ambient, light.diffuse, d[0] / z, d[1] / z], dtype=torch.float32)
+    """(the view in view units (6,), the light in slope units (4,)): where the fit starts."""
+    return view_units(view), light_slopes(light)[0]
 
 
 def _unpack(start, params) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -175,22 +173,9 @@ def _error(scene: _Scene, raw_view: torch.Tensor, light: torch.Tensor, tint: tor
     """The mean absolute error per channel in the face region, of the texture shaded, tinted and seen
     from ``raw_view``: in the photo (rendered; the error a Registration reports), or, with the canonical
     ``weight`` (1, 1, R, R), in the canonical frame (the photo sampled on the surface)."""
-    direction = torch.stack([light[2], light[3], torch.tensor(scene.light_sign)])
-    lights = (light[0].view(1, 1), light[1].view(1, 1), (direction / direction.norm())[None])
+    lights = (light[0].view(1, 1), light[1].view(1, 1), slope_direction(light, scene.light_sign)[None])
     if weight is not None:
         return unwrap_error(scene.texture, scene.normals, scene.depth, lights, tint[None], raw_view[None],
                             scene.cfg, scene.photo, weight)  # fmt: skip
     return rebuild_error(scene.texture, scene.normals, scene.depth, lights, tint[None], raw_view[None],
                          scene.cfg, scene.photo, scene.region)  # fmt: skip
-
-
-def _as_view(raw: torch.Tensor) -> View:
-    values = [float(v) for v in raw]
-    return View(tuple(values[:3]), tuple(values[3:]))
-
-
-def _as_light(light: torch.Tensor, sign: float) -> Light:
-    ambient, diffuse, sx, sy = (float(v) for v in light)
-    direction = np.array([sx, sy, sign]) * (abs(sign) / np.sqrt(sx * sx + sy * sy + 1.0))
-    return Light(float(np.clip(ambient, 0.0, 1.0)), float(np.clip(diffuse, 0.0, 1.0)),
-                 tuple(float(v) for v in direction))  # fmt: skip

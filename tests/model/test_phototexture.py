@@ -270,10 +270,10 @@ def test_a_photos_depth_shift_moves_it_as_the_renderers_z_translation_does():
     renderer applies a raw view in its own units, and a farther photo sees a smaller face."""
     import dataclasses
 
-    from lap_model.config import ModelConfig, RendererConfig
-    from lap_model.inference.conversion import raw_to_view
+    from lap_model.config import RendererConfig
     from lap_model.phototexture import make_surface
     from lap_model.phototexture.project import photo_weight, rotation_translation
+    from lap_model.pose import view_of_raw
     from lap_model.renderer import view_to_rt
 
     cfg = RendererConfig()
@@ -281,15 +281,14 @@ def test_a_photos_depth_shift_moves_it_as_the_renderers_z_translation_does():
     surf = make_surface(depth, face, 128, cfg.fov_deg)
     raw = torch.tensor([0.05, -0.1, 0.02, 0.1, -0.2, 0.7])  # the raw z counts for nothing: range 0
     sigma = np.ones((64, 64), np.float32)
-    model_cfg = dataclasses.replace(ModelConfig(), renderer=cfg)
-    view = raw_to_view(raw, model_cfg, 0.05)
+    view = view_of_raw(raw, cfg, 0.05)
     assert view.translation[2] == pytest.approx(0.05)
     shifted = photo_weight(surf, *rotation_translation(view), cfg, sigma)[0]
     in_units = dataclasses.replace(cfg, z_translation_range=1.0)
     rot, trans = view_to_rt(torch.cat([raw[:5], torch.tensor([0.05])])[None].double(), in_units)
     renderer = photo_weight(surf, rot[0].numpy(), trans[0].numpy(), cfg, sigma)[0]
     assert np.allclose(shifted, renderer, atol=1e-4)
-    near = photo_weight(surf, *rotation_translation(raw_to_view(raw, model_cfg)), cfg, sigma)[0]
+    near = photo_weight(surf, *rotation_translation(view_of_raw(raw, cfg)), cfg, sigma)[0]
     spread = lambda uv: uv[16:48, 16:48].reshape(-1, 2).std(0).mean()  # noqa: E731
     assert spread(shifted) < 0.97 * spread(near)
 

@@ -1,0 +1,89 @@
+"""A photo's pose and light in their three forms, and the conversions between them (one home).
+
+* **raw**: what the networks output, tanh values scaled by the camera's ranges
+  (:class:`~lap_model.config.RendererConfig`): a view (6,) = angles / range, x, y / range, z / range;
+  a light (4,) = ambient and diffuse as 2 x - 1, then the direction's x and y slopes / range.
+* **results**: :class:`~lap_model.results.View` (degrees, model units; its z includes a fit's depth
+  shift, :attr:`LAPOutput.view_z`) and :class:`~lap_model.results.Light` (ambient, diffuse, a unit
+  direction from the surface towards the light).
+* **fitted units**: what a test-time fit moves, in the steps of
+  :data:`~lap_model.renderer.photometric.FIT_STEPS`.  A view in *view units* is a View's six numbers
+  as they are (a raw view under :meth:`RendererConfig.in_view_units`); a light in *slope units* is
+  (ambient, diffuse, x slope, y slope) with the direction's z sign kept apart, so that a light from
+  behind the surface stays one.
+
+The collection fit moves raw values in the model's camera with the depth shift as a sixth view value
+in model units (:func:`raw_with_depth_shift`); ``register_photo`` moves view and slope units.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from .config import RendererConfig
+from .renderer import light_from_raw
+from .results import Light, View
+
+
+def view_of_raw(raw: torch.Tensor, cfg: RendererConfig, z_shift: float = 0.0) -> View:
+    """The View of a raw view (6,), plus ``z_shift`` model units of depth (a fit's, ``LAPOutput.view_z``)."""
+    raw = raw.detach().float().cpu()
+    rotation = tuple(float(v) * cfg.xyz_rotation_range_deg for v in raw[:3])
+    translation = (
+        float(raw[3]) * cfg.xy_translation_range,
+        float(raw[4]) * cfg.xy_translation_range,
+        float(raw[5]) * cfg.z_translation_range + z_shift,
+    )
+    return View(rotation, translation)
+
+
+def light_of_raw(raw: torch.Tensor, cfg: RendererConfig) -> Light:
+    """The Light of a raw light (4,)."""
+    ambient, diffuse, direction = light_from_raw(raw[None].float(), cfg)
+    return Light(float(ambient[0, 0]), float(diffuse[0, 0]), tuple(float(v) for v in direction[0]))
+
+
+def raw_with_depth_shift(views: torch.Tensor, cfg: RendererConfig) -> tuple[torch.Tensor, RendererConfig]:
+    """(views (N, 6) with their z in model units, the camera whose z range is 1): the collection fit's
+    raw views, in which a photo's depth shift is the sixth value's offset (the networks' z range is 0)."""
+    views = views.clone()
+    views[:, 5] = views[:, 5] * cfg.z_translation_range
+    return views, dataclasses.replace(cfg, z_translation_range=1.0)
+
+
+def view_units(view: View) -> torch.Tensor:
+    """(6,) a View in view units: (pitch, yaw, roll) in degrees, then the translation in model units."""
+    return torch.tensor([*view.rotation_deg, *view.translation], dtype=torch.float32)
+
+
+def view_of_units(values: torch.Tensor) -> View:
+    """The View of six view-unit values (:func:`view_units`)."""
+    numbers = [float(v) for v in values]
+    return View(tuple(numbers[:3]), tuple(numbers[3:]))
+
+
+def light_slopes(light: Light) -> tuple[torch.Tensor, float]:
+    """((4,) ambient, diffuse and the direction's x and y slopes, the sign of its z: -1 towards the
+    camera, the usual case)."""
+    d = np.asarray(light.direction, dtype=np.float64)
+    z = max(abs(d[2]), 1e-3)
+    values = torch.tensor([light.ambient, light.diffuse, d[0] / z, d[1] / z], dtype=torch.float32)
+    return values, -1.0 if d[2] <= 0 else 1.0
+
+
+def light_of_slopes(values: torch.Tensor, sign: float) -> Light:
+    """The Light of slope-unit values (4,) and the z sign of its direction (:func:`light_slopes`);
+    ambient and diffuse clipped to [0, 1]."""
+    ambient, diffuse, sx, sy = (float(v) for v in values)
+    direction = np.array([sx, sy, sign]) * (abs(sign) / np.sqrt(sx * sx + sy * sy + 1.0))
+    return Light(float(np.clip(ambient, 0.0, 1.0)), float(np.clip(diffuse, 0.0, 1.0)),
+                 tuple(float(v) for v in direction))  # fmt: skip
+
+
+def slope_direction(values: torch.Tensor, sign: float) -> torch.Tensor:
+    """(3,) the unit direction of slope-unit light values (4,) with z sign ``sign``, differentiable."""
+    direction = torch.stack([values[2], values[3], torch.tensor(sign)])
+    return direction / direction.norm()
