@@ -47,7 +47,6 @@ REGISTER_STEPS = 60
 REGISTER_LR = 0.1
 VISIBILITY_EVERY = 10  # steps between redraws of the photo's z-buffer (which canonical pixels it sees)
 _VIEW_STEPS = FIT_STEPS.view(RendererConfig().in_view_units())  # degrees and model units
-VISIBILITY_EVERY = 10
 
 
 @dataclass(frozen=True)
