@@ -103,7 +103,6 @@ def canonical_weight(face: Tensor, depth: Tensor, views: Tensor, cfg: RendererCo
     return (face > 0.5).float() * visible[:, None]
 
 
-
 def unwrap_error(
     albedo: Tensor, normals: Tensor, depth: Tensor, light: tuple[Tensor, Tensor, Tensor], tint: Tensor,
     views: Tensor, cfg: RendererConfig, photos: Tensor, weight: Tensor, robust: float = 0.0,
