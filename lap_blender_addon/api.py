@@ -45,6 +45,7 @@ class Request:
     asset: str = "face"  # "face" (the relief) | "head" (the full head, lap_model.head) | "both"
     head_expression: str = "PHOTO"  # the head's shape keys at the photo's expression, or "NEUTRAL"
     head_texture_size: int = 1024  # the head's skin atlas height (its width is twice that)
+    head_detail: str = "full"  # the head's level of detail: "full" or "low" (lap_model.head.lod)
 
 
 ASSETS = ("face", "head", "both")
@@ -164,10 +165,11 @@ def assemble_head(rec, request: Request, scale: float, timings: dict):
     if request.asset == "face":
         return None
     from lap_model.head.build import build_head
+    from lap_model.head.lod import at_detail
 
     head = build_head(rec, scale, texture_size=request.head_texture_size)
     timings.update(head.timings)
-    return head
+    return at_detail(head, request.head_detail)
 
 
 def face_mask(rec) -> np.ndarray:

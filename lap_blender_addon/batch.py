@@ -210,6 +210,7 @@ def settings_of(args, formats: tuple[str, ...]) -> BatchSettings:
     request = api.Request(
         photos=(), options=options_from_flags(args), step=DENSITY_STEPS[args.density],
         depth_scale=args.depth_scale, weights_path=args.weights, normal_map=args.normal_map, asset=args.asset,
+        head_detail=args.head_detail,
     )  # fmt: skip
     return BatchSettings(Path(args.output), formats, bool(args.overwrite), request)
 

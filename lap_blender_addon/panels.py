@@ -102,11 +102,12 @@ def _draw_job(layout, s) -> None:
 
 
 def _draw_asset(col, s) -> None:
-    """Asset (face relief / full head / both) and the head's expression setting."""
+    """Asset (face relief / full head / both) and the head's expression and detail settings."""
     col.prop(s, "asset")
     sub = col.column()
     sub.enabled = s.asset != "FACE"  # the face relief has no shape keys
     sub.prop(s, "head_expression")
+    sub.prop(s, "head_detail")
 
 
 class LAP_PT_result(_SidebarPanel, bpy.types.Panel):

@@ -79,6 +79,10 @@ HEAD_EXPRESSION_ITEMS = (
     ("PHOTO", "Photo Expression", "The head's shape keys set to the target photo's expression"),
     ("NEUTRAL", "Neutral", "Every shape key at 0: the neutral head"),
 )
+HEAD_DETAIL_ITEMS = (
+    ("FULL", "Full", "The template's full mesh: 24,591 vertices"),
+    ("LOW", "Low", "A fixed sub-mesh of the template: 8,502 vertices, the same for every person"),
+)
 SCENE_DEVICE_ITEMS = (
     ("DEFAULT", "Preferences Default", "Use the device chosen in the add-on preferences"),
     *DEVICE_ITEMS,
@@ -175,6 +179,7 @@ class LAP_PG_settings(bpy.types.PropertyGroup):
     )
     asset: _choice("Asset", "What the reconstruction builds", ASSET_ITEMS, "FACE")
     head_expression: _choice("Expression", "What the head's shape keys show", HEAD_EXPRESSION_ITEMS, "PHOTO")
+    head_detail: _choice("Detail", "The head's level of detail", HEAD_DETAIL_ITEMS, "FULL")
     texture_source: _choice("Texture", "Where the face's albedo comes from", TEXTURE_SOURCE_ITEMS, "PHOTOS")
     texture_size: _choice(
         "Texture Size", "Side of the photo texture", TEXTURE_SIZE_ITEMS, str(DEFAULTS.texture_size)

@@ -198,11 +198,12 @@ def _write_outputs(rec, folder, args) -> None:
     if args.asset != "face":
         from .head.build import build_head
         from .head.export import write_head
+        from .head.lod import at_detail
 
         width = args.face_width
         relief = (face_mesh(rec.depth, rec.fov_deg, rec.face_mask, face_width=width)
                   if rec.face_mask is not None else depth_to_mesh(rec.depth, rec.fov_deg, face_width=width))
-        head = build_head(rec, relief.scale)
+        head = at_detail(build_head(rec, relief.scale), args.head_detail)
         write_head(head, folder, overwrite=args.overwrite, pivot=asset_pivot(rec, relief.scale))
 
 

@@ -16,6 +16,7 @@ from .config import SUPPORTED_TARGET_SIZES, ReconstructOptions
 
 DEFAULTS = ReconstructOptions()
 ASSETS = ("face", "head", "both")
+HEAD_DETAILS = ("full", "low")  # lap_model.head.lod.DETAILS (the flags import no model)
 
 
 def add_reconstruct_flags(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -37,6 +38,9 @@ def add_reconstruct_flags(parser: argparse.ArgumentParser) -> argparse.ArgumentP
         "default 2, in units of the noise each photo shows)")
     add("--asset", default="face", choices=ASSETS,
         help="the face relief (default), the full head (ARKit shape keys; docs/head.md) or both")
+    add("--head-detail", default="full", choices=HEAD_DETAILS,
+        help="the head's level of detail: full (24,591 vertices, default) or low (8,502, the same sub-mesh "
+        "for every person)")
     add("--weights", metavar="PATH", default=None, help="a weights file (default: the shipped model)")
     add("--device", default=DEFAULTS.device, help=f"torch device: cpu, cuda, mps (default {DEFAULTS.device})")
     return parser  # fmt: skip

@@ -89,6 +89,7 @@ def request_from_settings(context, scene=None) -> Request:
         name=f"{DEFAULT_NAME} {target_stem}"[:60],
         asset=s.asset.lower(),
         head_expression=s.head_expression,
+        head_detail=s.head_detail.lower(),
     )
 
 

@@ -51,6 +51,7 @@ class HeadArrays:
     scale: float  # mesh units per model unit (the face relief's)
     landmark_rms_cm: float  # the parametric fit's landmark residual, template centimetres
     expression_source: str = "landmarks"  # "mediapipe" (FaceLandmarker's blendshapes) or "landmarks"
+    detail: str = "full"  # the level of detail, lap_model.head.lod.DETAILS
     timings: dict[str, float] = field(default_factory=dict)
 
 

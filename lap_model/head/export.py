@@ -25,12 +25,18 @@ def existing_head_outputs(folder: str | Path) -> list[Path]:
     return [Path(folder) / name for name in HEAD_FILES if (Path(folder) / name).exists()]
 
 
+def face_vertices(head) -> np.ndarray:
+    """The indices of the vertices of the head's face part (at either level of detail)."""
+    face = np.repeat(head.face_part == head.part_names.index("face"), head.face_sizes)
+    return np.unique(head.corner_verts[face])
+
+
 def asset_frame(head, pivot: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(vertices (V, 3), deltas (K, V, 3)) turned 180 degrees about X about the depth ``pivot`` (the
     face relief's, :func:`lap_model.export.asset_pivot`, so both assets overlay; None: the head's face's
     median depth)."""
     v = head.vertices.astype(np.float64)
-    pivot = float(np.median(v[:9409, 2])) if pivot is None else float(pivot)  # 0-9408: the face part
+    pivot = float(np.median(v[face_vertices(head), 2])) if pivot is None else float(pivot)
     turn = np.array([1.0, -1.0, -1.0])
     deltas = (head.shape_key_deltas * turn).astype(np.float32)
     return (v * turn + [0.0, 0.0, pivot]).astype(np.float32), deltas

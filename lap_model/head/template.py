@@ -51,10 +51,7 @@ class Template:
     @cached_property
     def vertex_part(self) -> np.ndarray:
         """(V,) the part of each vertex (the first polygon's that uses it)."""
-        out = np.full(self.num_vertices, -1, np.int64)
-        corner_part = np.repeat(self.face_part, self.face_sizes)
-        out[self.corner_verts[::-1]] = corner_part[::-1]
-        return out
+        return vertex_parts(self.num_vertices, self.face_sizes, self.corner_verts, self.face_part)
 
     def part_mask(self, names) -> np.ndarray:
         """(V,) bool: the vertices of the named parts (made once per set of names)."""
@@ -96,26 +93,9 @@ class Template:
 
     @cached_property
     def material_slots(self) -> np.ndarray:
-        """(F,) index into :data:`MATERIALS`: the skin parts 0, teeth, gums and tongue; each eyeball's
-        polygons by their angle from the eye's axis (the centre of its iris): pupil, iris, then sclera."""
-        slots = np.zeros(len(self.face_sizes), np.int64)
-        slots[self.face_part == self.part_names.index("teeth")] = MATERIALS.index("teeth")
-        slots[self.face_part == self.part_names.index("gums_tongue")] = MATERIALS.index("gums")
-        corner_poly = np.repeat(np.arange(len(self.face_sizes)), self.face_sizes)
-        centroid = np.zeros((len(self.face_sizes), 3))
-        np.add.at(centroid, corner_poly, self.neutral[self.corner_verts])
-        centroid /= self.face_sizes[:, None]
-        for side in ("l", "r"):
-            sclera, iris = self.part_mask((f"sclera_{side}",)), self.part_mask((f"iris_{side}",))
-            centre = self.neutral[sclera].mean(0)
-            axis = self.neutral[iris].mean(0) - centre
-            codes = [self.part_names.index(f"{k}_{side}") for k in ("sclera", "iris")]
-            polys = np.isin(self.face_part, codes)
-            d = centroid[polys] - centre
-            cos = d @ axis / np.linalg.norm(axis) / np.linalg.norm(d, axis=1)
-            angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-            slots[polys] = np.where(angle < PUPIL_HALF_ANGLE, 3, np.where(angle < IRIS_HALF_ANGLE, 2, 1))
-        return slots
+        """(F,) index into :data:`MATERIALS` of the template's polygons (:func:`material_slots`)."""
+        t = self
+        return material_slots(t.neutral, t.face_sizes, t.corner_verts, t.face_part, t.part_names)
 
     @cached_property
     def edges(self) -> np.ndarray:
@@ -125,6 +105,38 @@ class Template:
         nxt[ends - 1] = self.face_starts
         pairs = np.sort(np.stack([self.corner_verts, self.corner_verts[nxt]], 1), axis=1)
         return np.unique(pairs, axis=0)
+
+
+def vertex_parts(num_vertices: int, face_sizes, corner_verts, face_part) -> np.ndarray:
+    """(V,) the part of each vertex: that of the first polygon that uses it (-1: none)."""
+    out = np.full(num_vertices, -1, np.int64)
+    out[np.asarray(corner_verts)[::-1]] = np.repeat(face_part, face_sizes)[::-1]
+    return out
+
+
+def material_slots(points, face_sizes, corner_verts, face_part, part_names) -> np.ndarray:
+    """(F,) index into :data:`MATERIALS` of polygons (``face_sizes``, ``corner_verts`` into ``points``
+    (V, 3) of the neutral, ``face_part`` into ``part_names``): the skin parts 0, teeth, gums and tongue;
+    each eyeball's polygons by their angle from the eye's axis (the centre of its iris): pupil, iris,
+    then sclera.  Shared by both levels of detail (:mod:`.lod`)."""
+    slots = np.zeros(len(face_sizes), np.int64)
+    slots[face_part == part_names.index("teeth")] = MATERIALS.index("teeth")
+    slots[face_part == part_names.index("gums_tongue")] = MATERIALS.index("gums")
+    corner_poly = np.repeat(np.arange(len(face_sizes)), face_sizes)
+    centroid = np.zeros((len(face_sizes), 3))
+    np.add.at(centroid, corner_poly, points[corner_verts])
+    centroid /= np.asarray(face_sizes)[:, None]
+    part_of_vertex = vertex_parts(len(points), face_sizes, corner_verts, face_part)
+    for side in ("l", "r"):
+        codes = [part_names.index(f"{k}_{side}") for k in ("sclera", "iris")]
+        polys = np.isin(face_part, codes)
+        centre = points[part_of_vertex == codes[0]].mean(0)
+        axis = points[part_of_vertex == codes[1]].mean(0) - centre
+        d = centroid[polys] - centre
+        cos = d @ axis / np.linalg.norm(axis) / np.linalg.norm(d, axis=1)
+        angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+        slots[polys] = np.where(angle < PUPIL_HALF_ANGLE, 3, np.where(angle < IRIS_HALF_ANGLE, 2, 1))
+    return slots
 
 
 @cache

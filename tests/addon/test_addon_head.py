@@ -9,9 +9,11 @@ import pytest
 from scipy.spatial import cKDTree
 
 from lap_blender_addon import api, export, keys
+from lap_model.head.lod import low_mesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "model" / "head"))
 from head_synthetic import random_person, synthetic_reconstruction  # noqa: E402
+from helpers import add_photo  # noqa: E402
 
 EXPRESSION = {"jawOpen": 0.4, "mouthSmileLeft": 0.7, "eyeBlinkRight": 0.5}
 
@@ -21,9 +23,9 @@ def reconstruction():
     return synthetic_reconstruction(*random_person(11, EXPRESSION))
 
 
-def build(rec, asset="head", expression="PHOTO"):
+def build(rec, asset="head", expression="PHOTO", detail="full"):
     request = api.Request(photos=("<synthetic>",), asset=asset, head_expression=expression,
-                          head_texture_size=64, set_world=False)  # fmt: skip
+                          head_texture_size=64, set_world=False, head_detail=detail)  # fmt: skip
     return api.build(api.assemble(rec, request), bpy.context.scene)
 
 
@@ -101,13 +103,43 @@ def test_shape_keys_survive_the_round_trip(addon, reconstruction, tmp_path, fmt)
 def test_batch_and_panel_settings_choose_the_asset(addon):
     from lap_blender_addon import batch
 
-    args = batch.parser().parse_args(["in", "out", "--asset", "both"])
-    assert batch.settings_of(args, ("GLB",)).request.asset == "both"
-    assert batch.parser().parse_args(["in", "out"]).asset == "face"
+    args = batch.parser().parse_args(["in", "out", "--asset", "both", "--head-detail", "low"])
+    request = batch.settings_of(args, ("GLB",)).request
+    assert request.asset == "both" and request.head_detail == "low"
+    defaults = batch.parser().parse_args(["in", "out"])
+    assert defaults.asset == "face" and defaults.head_detail == "full"
     settings = bpy.context.scene.lap
-    assert settings.asset == "FACE" and settings.head_expression == "PHOTO"
+    assert settings.asset == "FACE" and settings.head_expression == "PHOTO" and settings.head_detail == "FULL"
     names = [item.identifier for item in settings.bl_rna.properties["asset"].enum_items]
     assert names == ["FACE", "HEAD", "BOTH"]
+    details = [item.identifier for item in settings.bl_rna.properties["head_detail"].enum_items]
+    assert details == ["FULL", "LOW"]
+
+
+def test_the_panel_detail_setting_reaches_the_request(prefs, astronaut_png):
+    from lap_blender_addon.operators._common import request_from_settings
+
+    add_photo(astronaut_png)
+    bpy.context.scene.lap.head_detail = "LOW"
+    assert request_from_settings(bpy.context).head_detail == "low"
+
+
+@pytest.mark.parametrize("fmt", ["GLB", "FBX"])
+def test_the_low_head_carries_the_sub_mesh_and_its_keys_through_export(addon, reconstruction, tmp_path, fmt):
+    coll = build(reconstruction, asset="head", detail="low")
+    original = coll[keys.HEAD_OBJECT]
+    assert len(original.data.vertices) == 8502 and len(original.data.polygons) == 10466
+    full = build(reconstruction, asset="head")[keys.HEAD_OBJECT]
+    low_vertices = low_mesh().vertices
+    jaw_low, jaw_full = key_data(original)["jawOpen"], key_data(full)["jawOpen"]
+    np.testing.assert_allclose(jaw_low, jaw_full[low_vertices], atol=1e-5)
+    written = export.export_collection(coll, tmp_path, [fmt], stem="head")
+    before = {o.name for o in bpy.data.objects}
+    if fmt == "GLB":
+        bpy.ops.import_scene.gltf(filepath=str(written[fmt][0]))
+    else:
+        bpy.ops.import_scene.fbx(filepath=str(written[fmt][0]))
+    _assert_same_keys(original, _imported_head(before))
 
 
 def test_the_render_check_runs_on_the_head(addon, reconstruction, tmp_path):
