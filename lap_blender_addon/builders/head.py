@@ -14,11 +14,6 @@ from .. import keys
 from .images import srgb_to_linear
 from .material import face_material
 
-# display (sRGB) values, like the photo-derived iris colour; the materials take them linear
-SCLERA_COLOUR = (0.85, 0.82, 0.78)
-PUPIL_COLOUR = (0.01, 0.01, 0.01)
-TEETH_COLOUR = (0.80, 0.76, 0.66)
-GUMS_COLOUR = (0.55, 0.22, 0.22)
 EXPRESSIONS = ("PHOTO", "NEUTRAL")
 
 
@@ -74,13 +69,12 @@ def head_object(name: str, head, vertices: np.ndarray, deltas_world: np.ndarray,
                 created: list) -> bpy.types.Object:  # fmt: skip
     """The head object: mesh, skin material with the baked ``albedo``, eye materials, shape keys."""
     me = head_mesh(f"{name} mesh", head, vertices, created)
-    colours = {"sclera": SCLERA_COLOUR, "iris": head.iris_colour, "pupil": PUPIL_COLOUR,
-               "teeth": TEETH_COLOUR, "gums": GUMS_COLOUR}  # fmt: skip
     for material in head.materials:  # the slots of head.material_slot, in order
         if material == "skin":
             me.materials.append(face_material(f"{name} skin", albedo, None, created))
         else:
-            me.materials.append(eye_material(f"{name} {material}", colours[material], created))
+            # head.colours are display (sRGB) values, from the photo where it shows the part
+            me.materials.append(eye_material(f"{name} {material}", head.colours[material], created))
     obj = bpy.data.objects.new(name, me)
     created.append(obj)
     add_shape_keys(obj, head, deltas_world, expression)

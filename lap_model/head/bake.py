@@ -22,10 +22,13 @@ import numpy as np
 
 from .. import camera
 from .deform import sample_image
-from .template import SKIN_PARTS, load_template
+from .template import MATERIALS, SKIN_PARTS, load_template
 
 MOUTH_SHADE = np.array([0.55, 0.3, 0.3])  # the mouth socket: the skin tone darkened towards red
 GRAZING = (0.25, 0.55)  # the photo's weight fades in between these cosines of the view angle
+# the face mask's feather for the texture, pixels: the photo texture holds the face to the mask's edge
+# (a 5 % feather, the depth constraint's, painted the skin tone over the face's outline in the front view)
+TEXTURE_RIM_PX = 1.5
 DEPTH_TOLERANCE = 0.012  # model units (about 1 cm): a texel point within this of LAP's depth is seen
 
 
@@ -160,6 +163,37 @@ def bake_texture(
     out[texels.mouth] = tone * MOUTH_SHADE
     out[texels.flat] = np.clip(wt * colour + (1.0 - wt) * tone, 0.0, 1.0)
     return out.reshape(texels.shape + (3,))
+
+
+# display (sRGB) values of the materials that take no part of the atlas, where no photo shows them
+DEFAULT_COLOURS = {"sclera": (0.85, 0.82, 0.78), "iris": (0.3, 0.2, 0.1), "pupil": (0.01, 0.01, 0.01),
+                   "teeth": (0.80, 0.76, 0.66), "gums": (0.55, 0.22, 0.22)}  # fmt: skip
+SEEN_TOLERANCE = 0.003  # model units (about 2.5 mm): an eyeball or tooth point this close to LAP's depth
+MIN_SEEN = 8  # points the photo must show of a material before it gives the colour
+
+
+def material_colours(posed_camera: np.ndarray, texture: np.ndarray, depth: np.ndarray,
+                     fov_deg: float) -> dict[str, tuple[float, float, float]]:  # fmt: skip
+    """The colour of each material besides the skin: the sclera's and the teeth's the face texture's
+    median over their points that LAP's depth shows (the eye between the lids, the teeth between the
+    lips), the iris's at the projected iris centres (:func:`iris_colour`); the rest, and a material
+    the photo does not show, :data:`DEFAULT_COLOURS`."""
+    template = load_template()
+    res = len(depth)
+    f, c = camera.focal_length(res, fov_deg), (res - 1) / 2
+    k = len(texture) / res
+    out = dict(DEFAULT_COLOURS)
+    for material in ("sclera", "teeth"):
+        mine = np.repeat(template.material_slots == MATERIALS.index(material), template.face_sizes)
+        verts = np.unique(template.corner_verts[mine])
+        p = posed_camera[verts]
+        u, v = f * p[:, 0] / p[:, 2] + c, f * p[:, 1] / p[:, 2] + c
+        seen = np.abs(_sample(depth, u, v) - p[:, 2]) < SEEN_TOLERANCE
+        if seen.sum() >= MIN_SEEN:
+            colour = _sample(texture, (u[seen] + 0.5) * k - 0.5, (v[seen] + 0.5) * k - 0.5)
+            out[material] = tuple(float(x) for x in np.median(colour, 0))
+    out["iris"] = tuple(float(x) for x in iris_colour(posed_camera, texture, res, fov_deg))
+    return out
 
 
 def iris_colour(posed_camera: np.ndarray, texture: np.ndarray, res: int, fov_deg: float) -> np.ndarray:

@@ -17,7 +17,7 @@ camera (x right, y down, z away) scaled by the relief's ``scale``, so both asset
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -47,7 +47,7 @@ class HeadArrays:
     expression_weights: np.ndarray  # (K,) float32 in [0, 1], the target photo's expression
     identity: np.ndarray  # (100,) float32 identity coefficients
     texture: np.ndarray | None  # (H, 2H, 3) float32 in [0, 1], the skin atlas; None: not baked
-    iris_colour: tuple[float, float, float]
+    colours: dict[str, tuple[float, float, float]]  # display values of the materials besides the skin
     scale: float  # mesh units per model unit (the face relief's)
     landmark_rms_cm: float  # the parametric fit's landmark residual, template centimetres
     expression_source: str = "landmarks"  # "mediapipe" (FaceLandmarker's blendshapes) or "landmarks"
@@ -150,10 +150,10 @@ def build_head(
     pose, basis = fit.pose, arkit_basis(template)
     neutral_cam = pose.apply(neutral)
     deltas = pose.scale * (basis @ pose.rotation.T.astype(np.float32))
-    texture, iris = None, (0.3, 0.2, 0.1)
+    texture, colours = None, dict(bake.DEFAULT_COLOURS)
     if texture_size:
         started = time.perf_counter()
-        texture, iris = _bake(
+        texture, colours = _bake(
             rec, template, neutral_cam + np.tensordot(fit.expressions[0], deltas, 1), texture_size
         )
         timings["head bake"] = time.perf_counter() - started
@@ -166,7 +166,7 @@ def build_head(
         materials=MATERIALS, shape_key_names=shape_key_names(),
         shape_key_deltas=(deltas * scale).astype(np.float32),
         expression_weights=fit.expressions[0].astype(np.float32), identity=fit.identity.astype(np.float32),
-        texture=texture, iris_colour=tuple(float(x) for x in iris), scale=float(scale),
+        texture=texture, colours=colours, scale=float(scale),
         landmark_rms_cm=fit.landmark_rms, expression_source=source, timings=timings,
     )  # fmt: skip
 
@@ -175,5 +175,6 @@ def _bake(rec, template, posed_cam: np.ndarray, size: int):
     source = rec.texture if rec.texture is not None else rec.albedo
     normals = deform.vertex_normals(posed_cam, template.triangles(SKIN_PARTS))
     dmap = depth_map(rec)
-    texture = bake.bake_texture(posed_cam, normals, source, dmap.depth, dmap.weight_map(), rec.fov_deg, size)
-    return texture, bake.iris_colour(posed_cam, source, rec.resolution, rec.fov_deg)
+    weight = replace(dmap, rim_px=bake.TEXTURE_RIM_PX).weight_map()
+    texture = bake.bake_texture(posed_cam, normals, source, dmap.depth, weight, rec.fov_deg, size)
+    return texture, bake.material_colours(posed_cam, source, dmap.depth, rec.fov_deg)

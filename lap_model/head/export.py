@@ -17,8 +17,6 @@ import numpy as np
 from ..errors import LapError
 
 HEAD_FILES = ("head.obj", "head.mtl", "head_albedo.png", "head_shape_keys.npz")
-EYE_COLOURS = {"sclera": (0.85, 0.82, 0.78), "pupil": (0.01, 0.01, 0.01), "teeth": (0.80, 0.76, 0.66),
-               "gums": (0.55, 0.22, 0.22)}  # fmt: skip
 
 
 def existing_head_outputs(folder: str | Path) -> list[Path]:
@@ -58,7 +56,7 @@ def obj_text(head, vertices: np.ndarray, mtl_name: str) -> str:
 
 
 def mtl_text(head, texture_name: str) -> str:
-    colours = {**EYE_COLOURS, "iris": head.iris_colour}
+    colours = head.colours
     out = []
     for material in head.materials:
         out += [f"newmtl {material}", "Ka 0 0 0", "Ks 0.1 0.1 0.1", "illum 2"]

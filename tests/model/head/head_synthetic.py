@@ -55,14 +55,16 @@ def pattern(size: int) -> np.ndarray:
     return np.stack([0.5 + 0.3 * u, 0.4 + 0.2 * v, 0.35 + 0.1 * np.sin(9 * u)], -1).astype(np.float32)
 
 
-def synthetic_reconstruction(alpha, beta, size: int = 64, yaw_deg: float = 0.0) -> Reconstruction:
-    """A :class:`Reconstruction` whose depth, face mask and landmarks are those of the ICT head."""
+def synthetic_reconstruction(alpha, beta, size: int = 64, yaw_deg: float = 0.0,
+                             seen_parts=SKIN_PARTS) -> Reconstruction:  # fmt: skip
+    """A :class:`Reconstruction` whose depth, face mask and landmarks are those of the ICT head
+    (its depth that of the ``seen_parts``: the skin, or also the eyeballs and teeth)."""
     template = load_template()
     head = vertices(template, np.asarray(alpha, float), np.asarray(beta, float))
     points = crop_points(head, size, yaw_deg)
     marks = sample(points, template.mediapipe_triangles, template.mediapipe_barycentric)
     canon = canonical_to_camera(canonical_points(points, size), FOV, ROT_CENTER)
-    depth, _ = zbuffer(canon, template.triangles(SKIN_PARTS), size)
+    depth, _ = zbuffer(canon, template.triangles(tuple(seen_parts)), size)
     _, face = zbuffer(canon, template.triangles(("face",)), size)
     crop = Crop("<synthetic>", (0, 0, size, size), (size, size), np.eye(3), True,
                 landmarks=np.concatenate([marks, marks[:10]]).astype(np.float32),
