@@ -170,6 +170,7 @@ DEFAULT_COLOURS = {"sclera": (0.85, 0.82, 0.78), "iris": (0.3, 0.2, 0.1), "pupil
                    "teeth": (0.80, 0.76, 0.66), "gums": (0.55, 0.22, 0.22)}  # fmt: skip
 SEEN_TOLERANCE = 0.003  # model units (about 2.5 mm): an eyeball or tooth point this close to LAP's depth
 MIN_SEEN = 8  # points the photo must show of a material before it gives the colour
+BRIGHT_PERCENTILE = 80.0
 
 
 def material_colours(posed_camera: np.ndarray, texture: np.ndarray, depth: np.ndarray,
@@ -191,9 +192,16 @@ def material_colours(posed_camera: np.ndarray, texture: np.ndarray, depth: np.nd
         seen = np.abs(_sample(depth, u, v) - p[:, 2]) < SEEN_TOLERANCE
         if seen.sum() >= MIN_SEEN:
             colour = _sample(texture, (u[seen] + 0.5) * k - 0.5, (v[seen] + 0.5) * k - 0.5)
-            out[material] = tuple(float(x) for x in np.median(colour, 0))
+            out[material] = tuple(float(x) for x in bright_median(colour))
     out["iris"] = tuple(float(x) for x in iris_colour(posed_camera, texture, res, fov_deg))
     return out
+
+
+def bright_median(colours: np.ndarray) -> np.ndarray:
+    """(3,) the median of the brightest fifth of ``colours`` (N, 3): the points of the eye next to the lids
+    and of the teeth next to the lips read the lids', the lashes' and the lips' darker pixels."""
+    luma = colours @ np.array([0.299, 0.587, 0.114])
+    return np.median(colours[luma >= np.percentile(luma, BRIGHT_PERCENTILE)], 0)
 
 
 def iris_colour(posed_camera: np.ndarray, texture: np.ndarray, res: int, fov_deg: float) -> np.ndarray:
