@@ -123,10 +123,11 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _outputs(out: Path, person: str, formats: list[str], normal_map: bool, both: bool = False) -> list[Path]:
+def _outputs(out: Path, person: str, formats: list[str], normal_map: bool, asset: str = "face") -> list[Path]:
     from .export import planned_files
 
-    return planned_files(out / person, person, formats, has_normal=normal_map, has_head=both)
+    return planned_files(out / person, person, formats, has_normal=normal_map, has_head=asset == "both",
+                         has_eyes=asset != "face")  # fmt: skip
 
 
 def run(argv: list[str] | None = None) -> int:
@@ -178,8 +179,8 @@ def _plan(args, skipped: list) -> tuple[tuple[str, ...], list[tuple[str, list[Pa
         other = f" ({len(skipped)} other file(s), e.g. {skipped[0][0]}: {skipped[0][1]})" if skipped else ""
         raise _UsageError(f"no photos ({', '.join(photo_extensions())}) in {src} or its sub-folders{other}")
     reports = [out / "report.json", out / "report.csv"]
-    both = getattr(args, "asset", "face") == "both"  # a head beside the relief brings its own atlas
-    planned = [p for person, _ in people for p in _outputs(out, person, formats, args.normal_map, both)]
+    asset = getattr(args, "asset", "face")  # a head brings its eye texture, beside the relief its atlas too
+    planned = [p for person, _ in people for p in _outputs(out, person, formats, args.normal_map, asset)]
     planned += reports
     existing = [str(p) for p in planned if p.exists()]
     if existing and not args.overwrite:

@@ -30,8 +30,9 @@ class ExportError(Exception):
 
 
 def planned_files(folder: str | os.PathLike, stem: str, formats, has_normal: bool = False,
-                  has_head: bool = False) -> list[Path]:  # fmt: skip
-    """Every file an export of ``formats`` will write."""
+                  has_head: bool = False, has_eyes: bool = False) -> list[Path]:  # fmt: skip
+    """Every file an export of ``formats`` will write (``has_head``: a head's atlas beside the relief's;
+    ``has_eyes``: a head's eye texture)."""
     folder = Path(folder)
     files = [folder / f"{stem}{suffix}" for fmt in formats for suffix in WRITERS[fmt].suffixes]
     if any(WRITERS[fmt].textures for fmt in formats):
@@ -40,6 +41,8 @@ def planned_files(folder: str | os.PathLike, stem: str, formats, has_normal: boo
             files.append(folder / f"{stem}_normal.png")
         if has_head:
             files.append(folder / f"{stem}_head_albedo.png")
+        if has_eyes:
+            files.append(folder / f"{stem}_head_eyes.png")
     return files
 
 
@@ -55,6 +58,8 @@ def _images(coll) -> dict[str, bpy.types.Image]:
     head_albedo = coll.get(keys.HEAD_ALBEDO)
     if head_albedo is not None and head_albedo != albedo:  # a head beside the relief: its own atlas
         out["head_albedo"] = head_albedo
+    if coll.get(keys.HEAD_EYES) is not None:
+        out["head_eyes"] = coll[keys.HEAD_EYES]
     return out
 
 
@@ -197,8 +202,9 @@ def export_collection(
     formats = _checked_formats(coll, formats)
     folder = Path(bpy.path.abspath(str(folder)))
     job = _Job(coll, folder, bpy.path.clean_name(stem or coll.name), _images(coll), blend_whole_file)
-    targets = planned_files(folder, job.stem, formats, has_normal="normal" in job.images,
-                            has_head="head_albedo" in job.images)  # fmt: skip
+    images = job.images
+    targets = planned_files(folder, job.stem, formats, has_normal="normal" in images,
+                            has_head="head_albedo" in images, has_eyes="head_eyes" in images)  # fmt: skip
     existing = [str(p) for p in targets if p.exists()]
     if existing and not overwrite:
         raise ExportError(

@@ -31,6 +31,7 @@ MODEL_VERSION = "lap_model_version"
 TARGET_PHOTO = "lap_target_photo"
 HEAD_OBJECT = "lap_head_object"  # the full head (issue 21), when the asset asked for one
 HEAD_ALBEDO = "lap_head_albedo"  # image: the head's baked skin atlas
+HEAD_EYES = "lap_head_eyes"  # image: the head's eye texture (sclera, iris and pupil materials)
 ASSET = "lap_asset"  # "face" | "head" | "both": what the reconstruction built
 TEXTURE_SOURCE = "lap_texture_source"  # "photos" or "model": what the re-render check judges against
 CHECK_SSIM = "lap_check_ssim"  # written by the re-render check operator: against the model's rendering
@@ -49,6 +50,7 @@ FEATHER = "lap_feather"  # point attribute: 1 inside the face, 0 on the oval rim
 UV_MAP = "UVMap"  # the mesh's UV map, which the normal map node names
 NODE_ALBEDO = "LAP Albedo"
 NODE_NORMAL = "LAP Normal"
+NODE_EYES = "LAP Eyes"
 HEAD_EXPRESSION = "lap_head_expression"  # object property: "PHOTO" or "NEUTRAL", what the shape keys show
 
 
@@ -59,7 +61,11 @@ def is_reconstruction(coll) -> bool:
 
 def material_node(obj, name: str):
     """The node ``name`` of ``obj``'s active material, or None."""
-    mat = getattr(obj, "active_material", None)
+    return material_node_of(getattr(obj, "active_material", None), name)
+
+
+def material_node_of(mat, name: str):
+    """The node ``name`` of material ``mat``, or None."""
     if mat is None or mat.node_tree is None:
         return None
     return mat.node_tree.nodes.get(name)

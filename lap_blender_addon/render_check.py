@@ -211,6 +211,12 @@ def check_scene(coll, yaw_deg: float, temp: list) -> bpy.types.Scene:
     return tmp_scene
 
 
+def _slot_image(material) -> bpy.types.Image | None:
+    """The image a head material's colour comes from (the eye texture), or None for a plain colour."""
+    node = keys.material_node_of(material, keys.NODE_EYES) if material is not None else None
+    return node.image if node is not None else None
+
+
 def _lambertian_slots(copy, original, skin, ambient: float) -> list:
     """Give ``copy`` (sharing ``original``'s mesh) object-level materials, leaving the mesh's own
     alone: slot 0 the Lambertian ``skin``, every other slot a Lambertian of its material's colour (the
@@ -218,8 +224,14 @@ def _lambertian_slots(copy, original, skin, ambient: float) -> list:
     the materials made."""
     made = []
     for index, slot in enumerate(original.material_slots):
+        image = _slot_image(slot.material)
         if index == 0 or slot.material is None:
             material = skin
+        elif image is not None:  # the eyes' texture, in the model's raw values like the skin's atlas
+            raw = image.copy()
+            raw.colorspace_settings.name = "Non-Color"
+            material = _lambertian_material(raw, None, ambient)
+            made += [raw, material]
         else:
             # the check's albedo is in the model's (sRGB-encoded) values, a material's colour is linear
             colour = linear_to_srgb(np.asarray(slot.material.diffuse_color[:3]))

@@ -136,7 +136,7 @@ def _objects(coll: bpy.types.Collection) -> list[bpy.types.Object]:
 def reconstruction_images(coll: bpy.types.Collection) -> list[bpy.types.Image]:
     """Every image a reconstruction refers to: its custom properties' and its meshes' materials', once
     each (the face's and the full head's)."""
-    kinds = (keys.ALBEDO, keys.HEAD_ALBEDO, keys.RERENDER, keys.PHOTO_CROP, keys.MASK_VIEW,
+    kinds = (keys.ALBEDO, keys.HEAD_ALBEDO, keys.HEAD_EYES, keys.RERENDER, keys.PHOTO_CROP, keys.MASK_VIEW,
              keys.NORMAL_OBJECT)  # fmt: skip
     images = [coll.get(k) for k in kinds]
     meshes = [o for o in _objects(coll) if o.type == "MESH" and o.data is not None]
@@ -167,7 +167,7 @@ def _build(scene, computed, created: list) -> bpy.types.Collection:
     asset = getattr(request, "asset", "face")
     face, albedo = _face(name, computed, created) if asset != "head" else (None, None)
     has_head = getattr(computed, "head", None) is not None
-    head, head_albedo = _head(name, computed, created) if has_head else (None, None)
+    head, head_albedo, head_eyes = _head(name, computed, created) if has_head else (None, None, None)
     sun = sun_object(f"{name} sun", rec.light, float(rec.rot_center_depth) * scale, created)
     new_world = ambient_world(f"{name} world", rec.light.ambient, created)
     crop = image_from_array(f"{name} photo crop", rec.image, non_color=False, created=created)
@@ -177,7 +177,7 @@ def _build(scene, computed, created: list) -> bpy.types.Collection:
         photo_crop=crop, **_check_images(name, rec, created),
     )  # fmt: skip
     store_keys(coll, parts, computed)
-    _store_head(coll, head, head_albedo, asset)
+    _store_head(coll, head, head_albedo, head_eyes, asset)
     _link(scene, coll, new_world, cam, request, rec.resolution)
     _store_results(scene, computed, name)
     return coll
@@ -207,11 +207,15 @@ def _head(name: str, computed, created: list):
     deltas = geometry.direction_to_world_many(head.shape_key_deltas)
     atlas = head.texture if head.texture is not None else np.full((8, 16, 3), 0.6, np.float32)
     albedo = image_from_array(f"{name} head albedo", atlas, non_color=False, created=created)
+    eyes = None
+    if head.eye_texture is not None:
+        eyes = image_from_array(f"{name} head eyes", head.eye_texture, non_color=False, created=created)
     expression = getattr(computed.request, "head_expression", "PHOTO")
-    return head_object(f"{name} head", head, world, deltas, albedo, expression, created), albedo
+    obj = head_object(f"{name} head", head, world, deltas, albedo, expression, created, eyes)
+    return obj, albedo, eyes
 
 
-def _store_head(coll, head, head_albedo, asset: str) -> None:
+def _store_head(coll, head, head_albedo, head_eyes, asset: str) -> None:
     coll[keys.ASSET] = asset
     if head is None:
         return
@@ -219,6 +223,8 @@ def _store_head(coll, head, head_albedo, asset: str) -> None:
         coll.objects.link(head)
     coll[keys.HEAD_OBJECT] = head
     coll[keys.HEAD_ALBEDO] = head_albedo
+    if head_eyes is not None:
+        coll[keys.HEAD_EYES] = head_eyes
 
 
 def _check_images(name: str, rec, created: list) -> dict:

@@ -10,6 +10,8 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
+from lap_model.head.template import EYE_MATERIALS
+
 from .. import keys
 from .images import srgb_to_linear
 from .material import face_material
@@ -51,8 +53,9 @@ def add_shape_keys(obj: bpy.types.Object, head, deltas_world: np.ndarray, expres
         key.value = float(weight) if expression == "PHOTO" else 0.0
 
 
-def eye_material(name: str, colour, created: list) -> bpy.types.Material:
-    """A plain Principled BSDF of ``colour`` (sclera or iris; display values), glossy like a wet eye."""
+def eye_material(name: str, colour, created: list, image: bpy.types.Image | None = None):
+    """A Principled BSDF of ``colour`` (display values) or, given one, of the ``image`` (the eye
+    texture, ``colour`` then the viewport's), glossy like a wet eye."""
     mat = bpy.data.materials.new(name)
     created.append(mat)
     if mat.node_tree is None:
@@ -60,21 +63,28 @@ def eye_material(name: str, colour, created: list) -> bpy.types.Material:
     bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
     linear = [float(c) for c in srgb_to_linear(colour)]
     bsdf.inputs["Base Color"].default_value = (*linear, 1.0)
+    if image is not None:
+        tex = mat.node_tree.nodes.new("ShaderNodeTexImage")
+        tex.name = tex.label = keys.NODE_EYES
+        tex.image, tex.location = image, (-300, 100)
+        mat.node_tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
     bsdf.inputs["Roughness"].default_value = 0.15
     mat.diffuse_color = (*linear, 1.0)
     return mat
 
 
 def head_object(name: str, head, vertices: np.ndarray, deltas_world: np.ndarray, albedo, expression: str,
-                created: list) -> bpy.types.Object:  # fmt: skip
-    """The head object: mesh, skin material with the baked ``albedo``, eye materials, shape keys."""
+                created: list, eyes=None) -> bpy.types.Object:  # fmt: skip
+    """The head object: mesh, skin material with the baked ``albedo``, the sclera, iris and pupil on the
+    ``eyes`` image (when there is one), the other materials plain, shape keys."""
     me = head_mesh(f"{name} mesh", head, vertices, created)
     for material in head.materials:  # the slots of head.material_slot, in order
         if material == "skin":
             me.materials.append(face_material(f"{name} skin", albedo, None, created))
         else:
             # head.colours are display (sRGB) values, from the photo where it shows the part
-            me.materials.append(eye_material(f"{name} {material}", head.colours[material], created))
+            image = eyes if material in EYE_MATERIALS else None
+            me.materials.append(eye_material(f"{name} {material}", head.colours[material], created, image))
     obj = bpy.data.objects.new(name, me)
     created.append(obj)
     add_shape_keys(obj, head, deltas_world, expression)

@@ -16,7 +16,7 @@ from scipy.spatial import cKDTree
 
 from .. import face_mesh as lm
 from ..head.correspondence import apply_similarity, similarity
-from ..head.template import load_template
+from ..head.template import eye_centre_axis, eye_polar_uvs, load_template
 from .head import head_template, load_canonical_mesh
 from .head_charts import HEAD_CHART_V, head_chart_uv, neck_chart_uv
 from .texture import atlas_geometry
@@ -115,18 +115,8 @@ def _corner_uvs(t, neutral: np.ndarray, poly_of_corner: np.ndarray) -> np.ndarra
     part = np.array(t.part_names)[t.face_part[poly_of_corner]]
     for side in ("l", "r"):
         eye = np.isin(part, (f"sclera_{side}", f"iris_{side}"))
-        sclera = t.part_mask((f"sclera_{side}",))
-        centre = neutral[sclera].mean(axis=0)
-        axis = neutral[t.part_mask((f"iris_{side}",))].mean(axis=0) - centre
-        axis /= np.linalg.norm(axis)
-        d = neutral[t.corner_verts[eye]] - centre
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        angle = np.arccos(np.clip(d @ axis, -1, 1))  # 0 at the pupil
-        side_dir = np.cross(axis, [0.0, 1.0, 0.0])
-        up_dir = np.cross(side_dir, axis)
-        phi = np.arctan2(d @ up_dir, d @ side_dir)
-        r = 0.5 * np.minimum(angle / (np.pi / 2), 1.0)
-        uv[eye] = np.stack([0.5 + r * np.cos(phi), 0.5 - r * np.sin(phi)], axis=1)
+        centre, axis = eye_centre_axis(neutral, t.vertex_part, t.part_names, side)
+        uv[eye] = eye_polar_uvs(neutral[t.corner_verts[eye]], centre, axis)
     for name, u in (("teeth", 0.2), ("gums_tongue", 0.5), ("mouth_socket", 0.8)):
         uv[part == name] = (u, 0.5)
     return uv

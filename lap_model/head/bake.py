@@ -22,7 +22,7 @@ import numpy as np
 
 from .. import camera
 from .deform import sample_image
-from .template import MATERIALS, SKIN_PARTS, load_template
+from .template import SKIN_PARTS, load_template
 
 MOUTH_SHADE = np.array([0.55, 0.3, 0.3])  # the mouth socket: the skin tone darkened towards red
 GRAZING = (0.25, 0.55)  # the photo's weight fades in between these cosines of the view angle
@@ -60,19 +60,15 @@ def _raster_group(px: np.ndarray, window: int, start: np.ndarray):
     return tri, rows[inside], cols[inside], np.stack([w0[inside], w1[inside], w2[inside]], 1)
 
 
-@cache
-def texel_map(size: int) -> TexelMap:
-    """Which skin triangle every texel centre of the (size, 2 size) atlas lies in (first one wins)."""
-    template = load_template()
-    corners = template.triangle_corners(SKIN_PARTS)
-    height, width = size, 2 * size
-    uv = template.corner_uvs[corners].astype(np.float64)  # (T, 3, 2)
+def uv_texels(uv: np.ndarray, height: int, width: int):
+    """(triangle, row, col, barycentric (N, 3)) of every texel centre of a (height, width) image that
+    triangles with corner UVs ``uv`` (T, 3, 2) cover, the first triangle winning where they overlap."""
     px = np.stack([uv[..., 0] * width - 0.5, (1.0 - uv[..., 1]) * height - 0.5], -1)
     lo, hi = np.floor(px.min(1)).astype(int), np.ceil(px.max(1)).astype(int)
-    extent = (hi - lo).max(1) + 1
+    windows = 2 ** np.ceil(np.log2(np.maximum((hi - lo).max(1) + 1, 1))).astype(int)
     found = [[], [], [], []]
-    for window in np.unique(2 ** np.ceil(np.log2(np.maximum(extent, 1))).astype(int)):
-        group = np.flatnonzero(2 ** np.ceil(np.log2(np.maximum(extent, 1))).astype(int) == window)
+    for window in np.unique(windows):
+        group = np.flatnonzero(windows == window)
         for chunk in np.array_split(group, max(1, len(group) * window * window // 2_000_000)):
             tri, r, c, bary = _raster_group(px[chunk], int(window), lo[chunk])
             for store, value in zip(found, (chunk[tri], r, c, bary), strict=True):
@@ -81,9 +77,17 @@ def texel_map(size: int) -> TexelMap:
     ok = (rows >= 0) & (rows < height) & (cols >= 0) & (cols < width)
     tri, rows, cols, bary = tri[ok], rows[ok], cols[ok], bary[ok]
     _, first = np.unique(rows * width + cols, return_index=True)
-    tri, rows, cols, bary = tri[first], rows[first], cols[first], bary[first]
+    return tri[first], rows[first], cols[first], bary[first].astype(np.float32)
+
+
+@cache
+def texel_map(size: int) -> TexelMap:
+    """Which skin triangle every texel centre of the (size, 2 size) atlas lies in (first one wins)."""
+    template = load_template()
+    corners = template.triangle_corners(SKIN_PARTS)
+    tri, rows, cols, bary = uv_texels(template.corner_uvs[corners].astype(np.float64), size, 2 * size)
     part = template.face_part[np.searchsorted(template.face_starts, corners[tri, 0], side="right") - 1]
-    return TexelMap(rows, cols, corners[tri], bary.astype(np.float32), part, (height, width))
+    return TexelMap(rows, cols, corners[tri], bary, part, (size, 2 * size))
 
 
 @dataclass(frozen=True)
@@ -110,21 +114,22 @@ def face_texels(size: int) -> FaceTexels:
     return FaceTexels(flat[face], matrix, flat[tm.part == 2], tm.shape)
 
 
-def _sample(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def sample(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``image`` at pixel coordinates (x, y), bilinear, edges replicated."""
     return sample_image(image, x, y, cv2.BORDER_REPLICATE)
 
 
-def _vertex_lookup(posed_camera, normals_camera, depth, weight, fov_deg):
-    """Per vertex: its canonical pixel (u, v) and how much the photo texture holds it (seen, facing,
-    inside the feathered face mask)."""
+def vertex_lookup(posed_camera, normals_camera, depth, weight, fov_deg, tolerance: float = DEPTH_TOLERANCE):
+    """Per vertex: its canonical pixel (u, v) and how much the photo texture holds it (seen: within
+    ``tolerance`` of LAP's depth; facing; inside ``weight``, the feathered face mask)."""
     res = len(depth)
     f, c = camera.focal_length(res, fov_deg), (res - 1) / 2
     point = posed_camera
     u, v = f * point[:, 0] / point[:, 2] + c, f * point[:, 1] / point[:, 2] + c
-    seen = np.abs(_sample(depth, u, v) - point[:, 2]) < DEPTH_TOLERANCE
+    seen = np.abs(sample(depth, u, v) - point[:, 2]) < tolerance
     facing = -(normals_camera * point).sum(1) / np.linalg.norm(point, axis=1)  # cos of the view angle
     grazing = np.clip((facing - GRAZING[0]) / (GRAZING[1] - GRAZING[0]), 0.0, 1.0)  # photos smear there
-    return u, v, np.where(seen, grazing * _sample(weight, u, v), 0.0)
+    return u, v, np.where(seen, grazing * sample(weight, u, v), 0.0)
 
 
 def bake_size(size: int, texture_side: int) -> int:
@@ -151,10 +156,10 @@ def bake_texture(
         small = bake_texture(posed_camera, normals_camera, texture, depth, weight, fov_deg, baked)
         return cv2.resize(small, (2 * size, size), interpolation=cv2.INTER_LINEAR)
     texels = face_texels(size)
-    u, v, w = _vertex_lookup(posed_camera, normals_camera, depth, weight, fov_deg)
+    u, v, w = vertex_lookup(posed_camera, normals_camera, depth, weight, fov_deg)
     at = texels.interpolate @ np.stack([u, v, w], 1).astype(np.float32)  # (N, 3): u, v, weight per texel
     k = len(texture) / len(depth)  # canonical pixel u -> texel (u + 0.5) k - 0.5
-    colour = _sample(texture, (at[:, 0] + 0.5) * k - 0.5, (at[:, 1] + 0.5) * k - 0.5)
+    colour = sample(texture, (at[:, 0] + 0.5) * k - 0.5, (at[:, 1] + 0.5) * k - 0.5)
     wt = at[:, 2:3]
     sure = colour[::16][wt[::16, 0] > 0.9]  # every 16th texel: plenty for a median, 16 times cheaper
     tone = np.median(sure, axis=0) if len(sure) > 50 else np.array([0.7, 0.55, 0.45])
@@ -163,58 +168,3 @@ def bake_texture(
     out[texels.mouth] = tone * MOUTH_SHADE
     out[texels.flat] = np.clip(wt * colour + (1.0 - wt) * tone, 0.0, 1.0)
     return out.reshape(texels.shape + (3,))
-
-
-# display (sRGB) values of the materials that take no part of the atlas, where no photo shows them
-DEFAULT_COLOURS = {"sclera": (0.85, 0.82, 0.78), "iris": (0.3, 0.2, 0.1), "pupil": (0.01, 0.01, 0.01),
-                   "teeth": (0.80, 0.76, 0.66), "gums": (0.55, 0.22, 0.22)}  # fmt: skip
-SEEN_TOLERANCE = 0.003  # model units (about 2.5 mm): an eyeball or tooth point this close to LAP's depth
-MIN_SEEN = 8  # points the photo must show of a material before it gives the colour
-BRIGHT_PERCENTILE = 80.0
-
-
-def material_colours(posed_camera: np.ndarray, texture: np.ndarray, depth: np.ndarray,
-                     fov_deg: float) -> dict[str, tuple[float, float, float]]:  # fmt: skip
-    """The colour of each material besides the skin: the sclera's and the teeth's the face texture's
-    median over their points that LAP's depth shows (the eye between the lids, the teeth between the
-    lips), the iris's at the projected iris centres (:func:`iris_colour`); the rest, and a material
-    the photo does not show, :data:`DEFAULT_COLOURS`."""
-    template = load_template()
-    res = len(depth)
-    f, c = camera.focal_length(res, fov_deg), (res - 1) / 2
-    k = len(texture) / res
-    out = dict(DEFAULT_COLOURS)
-    for material in ("sclera", "teeth"):
-        mine = np.repeat(template.material_slots == MATERIALS.index(material), template.face_sizes)
-        verts = np.unique(template.corner_verts[mine])
-        p = posed_camera[verts]
-        u, v = f * p[:, 0] / p[:, 2] + c, f * p[:, 1] / p[:, 2] + c
-        seen = np.abs(_sample(depth, u, v) - p[:, 2]) < SEEN_TOLERANCE
-        if seen.sum() >= MIN_SEEN:
-            colour = _sample(texture, (u[seen] + 0.5) * k - 0.5, (v[seen] + 0.5) * k - 0.5)
-            out[material] = tuple(float(x) for x in bright_median(colour))
-    out["iris"] = tuple(float(x) for x in iris_colour(posed_camera, texture, res, fov_deg))
-    return out
-
-
-def bright_median(colours: np.ndarray) -> np.ndarray:
-    """(3,) the median of the brightest fifth of ``colours`` (N, 3): the points of the eye next to the lids
-    and of the teeth next to the lips read the lids', the lashes' and the lips' darker pixels."""
-    luma = colours @ np.array([0.299, 0.587, 0.114])
-    return np.median(colours[luma >= np.percentile(luma, BRIGHT_PERCENTILE)], 0)
-
-
-def iris_colour(posed_camera: np.ndarray, texture: np.ndarray, res: int, fov_deg: float) -> np.ndarray:
-    """(3,) the iris colour: the face texture at the projected centres of both irises (median)."""
-    template = load_template()
-    f, c = camera.focal_length(res, fov_deg), (res - 1) / 2
-    k, out = len(texture) / res, []
-    for part in ("iris_l", "iris_r"):
-        centre = posed_camera[template.part_mask((part,))].mean(0)
-        u, v = f * centre[0] / centre[2] + c, f * centre[1] / centre[2] + c
-        x, y = int(round((u + 0.5) * k - 0.5)), int(round((v + 0.5) * k - 0.5))
-        r = max(1, round(len(texture) / 128))
-        patch = texture[max(0, y - r) : y + r + 1, max(0, x - r) : x + r + 1].reshape(-1, 3)
-        if len(patch):
-            out.append(np.median(patch, 0))
-    return np.median(out, 0) if out else np.array([0.3, 0.2, 0.1])

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import bake, deform
+from . import bake, deform, eyes
 from .arkit import shape_key_names
 from .fit import FitOptions, arkit_basis, fit_head, vertices
 from .template import MATERIALS, NARROW_FACE_VERTICES, SKIN_PARTS, load_template
@@ -37,7 +37,7 @@ class HeadArrays:
     vertices: np.ndarray  # (V, 3) float32, the neutral head
     face_sizes: np.ndarray  # (F,) int32, 3 or 4 corners
     corner_verts: np.ndarray  # (C,) int32
-    corner_uvs: np.ndarray  # (C, 2) float32, (0, 0) at the bottom-left of ``texture``
+    corner_uvs: np.ndarray  # (C, 2) float32, (0, 0) at the bottom-left of ``texture`` (eyes: ``eye_texture``)
     face_part: np.ndarray  # (F,) int32, index into ``part_names``
     part_names: tuple[str, ...]
     material_slot: np.ndarray  # (F,) int32, index into ``materials``
@@ -48,6 +48,7 @@ class HeadArrays:
     identity: np.ndarray  # (100,) float32 identity coefficients
     texture: np.ndarray | None  # (H, 2H, 3) float32 in [0, 1], the skin atlas; None: not baked
     colours: dict[str, tuple[float, float, float]]  # display values of the materials besides the skin
+    eye_texture: np.ndarray | None  # (E, 2E, 3) float32 in [0, 1], both eyes (lap_model.head.eyes)
     scale: float  # mesh units per model unit (the face relief's)
     landmark_rms_cm: float  # the parametric fit's landmark residual, template centimetres
     expression_source: str = "landmarks"  # "mediapipe" (FaceLandmarker's blendshapes) or "landmarks"
@@ -150,10 +151,10 @@ def build_head(
     pose, basis = fit.pose, arkit_basis(template)
     neutral_cam = pose.apply(neutral)
     deltas = pose.scale * (basis @ pose.rotation.T.astype(np.float32))
-    texture, colours = None, dict(bake.DEFAULT_COLOURS)
+    texture, colours, eye_texture = None, dict(eyes.DEFAULT_COLOURS), None
     if texture_size:
         started = time.perf_counter()
-        texture, colours = _bake(
+        texture, colours, eye_texture = _bake(
             rec, template, neutral_cam + np.tensordot(fit.expressions[0], deltas, 1), texture_size
         )
         timings["head bake"] = time.perf_counter() - started
@@ -161,12 +162,12 @@ def build_head(
     return HeadArrays(
         vertices=(neutral_cam * scale).astype(np.float32),
         face_sizes=template.face_sizes.astype(np.int32), corner_verts=template.corner_verts.astype(np.int32),
-        corner_uvs=template.corner_uvs, face_part=template.face_part.astype(np.int32),
+        corner_uvs=template.head_corner_uvs, face_part=template.face_part.astype(np.int32),
         part_names=template.part_names, material_slot=template.material_slots.astype(np.int32),
         materials=MATERIALS, shape_key_names=shape_key_names(),
         shape_key_deltas=(deltas * scale).astype(np.float32),
         expression_weights=fit.expressions[0].astype(np.float32), identity=fit.identity.astype(np.float32),
-        texture=texture, colours=colours, scale=float(scale),
+        texture=texture, colours=colours, eye_texture=eye_texture, scale=float(scale),
         landmark_rms_cm=fit.landmark_rms, expression_source=source, timings=timings,
     )  # fmt: skip
 
@@ -177,4 +178,5 @@ def _bake(rec, template, posed_cam: np.ndarray, size: int):
     dmap = depth_map(rec)
     weight = replace(dmap, rim_px=bake.TEXTURE_RIM_PX).weight_map()
     texture = bake.bake_texture(posed_cam, normals, source, dmap.depth, weight, rec.fov_deg, size)
-    return texture, bake.material_colours(posed_cam, source, dmap.depth, rec.fov_deg)
+    colours = eyes.material_colours(posed_cam, source, dmap.depth, rec.fov_deg)
+    return texture, colours, eyes.bake_eyes(posed_cam, source, dmap.depth, rec.fov_deg, colours)

@@ -1,10 +1,11 @@
 """The full head as files: the neutral head as OBJ (+ MTL, the baked atlas) and its shape keys.
 
 ``head.obj`` is the neutral head in the OBJ / glTF convention of :func:`lap_model.mesh.to_asset_frame`
-(+Y up, the face looking along +Z, origin on the optical axis at the rotation centre), polygons
-as the template has them (quads and a few triangles), one UV per corner, materials ``skin``,
-``sclera``, ``iris``, ``pupil``, ``teeth``, ``gums``.  ``head_shape_keys.npz`` holds ``names`` (51 ARKit
-names), ``deltas`` (51, V, 3) float32 in the same frame, and ``weights`` (51,) the photo's expression.
+(+Y up, the face looking along +Z, origin on the optical axis at the rotation centre), polygons as the
+template has them (quads and a few triangles), one UV per corner, materials ``skin``, ``sclera``,
+``iris``, ``pupil`` (all three on ``head_eyes.png``), ``teeth``, ``gums``. ``head_shape_keys.npz``
+holds ``names`` (51 ARKit names), ``deltas`` (51, V, 3) float32 in the same frame, and ``weights``
+(51,) the photo's expression.
 """
 
 from __future__ import annotations
@@ -15,8 +16,9 @@ import cv2
 import numpy as np
 
 from ..errors import LapError
+from .template import EYE_MATERIALS
 
-HEAD_FILES = ("head.obj", "head.mtl", "head_albedo.png", "head_shape_keys.npz")
+HEAD_FILES = ("head.obj", "head.mtl", "head_albedo.png", "head_eyes.png", "head_shape_keys.npz")
 
 
 def existing_head_outputs(folder: str | Path) -> list[Path]:
@@ -55,16 +57,26 @@ def obj_text(head, vertices: np.ndarray, mtl_name: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def mtl_text(head, texture_name: str) -> str:
+def mtl_text(head, texture_name: str, eye_texture_name: str) -> str:
     colours = head.colours
     out = []
     for material in head.materials:
         out += [f"newmtl {material}", "Ka 0 0 0", "Ks 0.1 0.1 0.1", "illum 2"]
         if material == "skin":
             out += ["Kd 1 1 1", f"map_Kd {texture_name}"]
+        elif material in EYE_MATERIALS:
+            out += ["Kd 1 1 1", f"map_Kd {eye_texture_name}"]
         else:
             out.append("Kd {:.4f} {:.4f} {:.4f}".format(*colours[material]))
     return "\n".join(out) + "\n"
+
+
+def _write_png(path: Path, image: np.ndarray | None, fill) -> None:
+    """``image`` (H, W, 3) in [0, 1] as an 8-bit PNG (None: a small plain ``fill``)."""
+    image = image if image is not None else np.full((8, 16, 3), fill, np.float32)
+    rgb8 = (np.clip(image, 0.0, 1.0) * 255).round().astype(np.uint8)
+    if not cv2.imwrite(str(path), rgb8[..., ::-1]):
+        raise LapError(f"{path}: could not be written")
 
 
 def write_head(head, folder: str | Path, overwrite: bool = False,
@@ -79,11 +91,9 @@ def write_head(head, folder: str | Path, overwrite: bool = False,
     paths = {name: folder / name for name in HEAD_FILES}
     vertices, deltas = asset_frame(head, pivot)
     paths["head.obj"].write_text(obj_text(head, vertices, "head.mtl"))
-    paths["head.mtl"].write_text(mtl_text(head, "head_albedo.png"))
-    texture = head.texture if head.texture is not None else np.full((8, 16, 3), 0.6, np.float32)
-    rgb8 = (np.clip(texture, 0.0, 1.0) * 255).round().astype(np.uint8)
-    if not cv2.imwrite(str(paths["head_albedo.png"]), rgb8[..., ::-1]):
-        raise LapError(f"{paths['head_albedo.png']}: could not be written")
+    paths["head.mtl"].write_text(mtl_text(head, "head_albedo.png", "head_eyes.png"))
+    _write_png(paths["head_albedo.png"], head.texture, 0.6)
+    _write_png(paths["head_eyes.png"], head.eye_texture, head.colours["sclera"])
     np.savez_compressed(paths["head_shape_keys.npz"], names=np.array(head.shape_key_names), deltas=deltas,
                         weights=head.expression_weights.astype(np.float32))  # fmt: skip
     return paths

@@ -29,7 +29,7 @@ class SubMesh:
     vertices: np.ndarray  # (V_low,) int64, the template vertex of each low vertex (ascending)
     face_sizes: np.ndarray  # (F_low,) int32, 3 or 4
     corner_verts: np.ndarray  # (C_low,) int32 into ``vertices``
-    corner_uvs: np.ndarray  # (C_low, 2) float32, the template's UV of each corner's vertex
+    corner_uvs: np.ndarray  # (C_low, 2) float32, the full head's UV of each corner's vertex
     face_part: np.ndarray  # (F_low,) int32 into the template's part names
     material_slot: np.ndarray  # (F_low,) int32 into lap_model.head.template.MATERIALS
 
@@ -44,6 +44,7 @@ def low_mesh() -> SubMesh:
         parts = d["face_part"].astype(np.int32)
         uvs = d["corner_uvs"].astype(np.float32)
     slots = material_slots(template.neutral[vertices], sizes, corners, parts, template.part_names)
+    uvs = template.atlas_uvs(vertices[corners], uvs, np.repeat(parts, sizes))  # the full head's eye UVs
     return SubMesh(vertices, sizes, corners, uvs, parts, slots.astype(np.int32))
 
 

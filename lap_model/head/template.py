@@ -19,6 +19,7 @@ ASSET = Path(__file__).resolve().parent / "assets" / "ict_head.npz"
 SKIN_PARTS = ("face", "head_neck", "mouth_socket", "eye_socket_l", "eye_socket_r")
 EYE_PARTS = ("sclera_l", "iris_l", "sclera_r", "iris_r")
 MATERIALS = ("skin", "sclera", "iris", "pupil", "teeth", "gums")  # the head's material slots
+EYE_MATERIALS = ("sclera", "iris", "pupil")  # the materials on the eye texture (lap_model.head.eyes)
 MOUTH_PARTS = ("gums_tongue", "teeth")
 IRIS_HALF_ANGLE, PUPIL_HALF_ANGLE = 28.0, 9.0  # degrees from the eye's axis (an 11.7 mm iris on a 12 mm eye)
 FACE_VERTICES = 9409  # the face part: vertices 0-9408
@@ -98,6 +99,34 @@ class Template:
         return material_slots(t.neutral, t.face_sizes, t.corner_verts, t.face_part, t.part_names)
 
     @cached_property
+    def eye_vertex_uvs(self) -> np.ndarray:
+        """(V, 2) each eyeball vertex's place in the head's eye texture (NaN for the other vertices):
+        each eye's :func:`eye_polar_uvs`, the left eye (the subject's) in u [0, 0.5], the right in
+        [0.5, 1].  One UV per vertex: the polar map has no seam short of the back pole."""
+        out = np.full((self.num_vertices, 2), np.nan)
+        for side, u0 in (("l", 0.0), ("r", 0.5)):
+            eye = self.part_mask((f"sclera_{side}", f"iris_{side}"))
+            centre, axis = eye_centre_axis(self.neutral, self.vertex_part, self.part_names, side)
+            uv = eye_polar_uvs(self.neutral[eye], centre, axis)
+            out[eye] = np.stack([u0 + 0.5 * uv[:, 0], uv[:, 1]], 1)
+        return out
+
+    def atlas_uvs(self, template_corner_verts: np.ndarray, corner_uvs: np.ndarray,
+                  corner_part: np.ndarray) -> np.ndarray:  # fmt: skip
+        """``corner_uvs`` (C, 2) with the eyeball corners' (by ``corner_part``, their template vertices
+        ``template_corner_verts``) moved into the eye texture (:attr:`eye_vertex_uvs`): the head's UVs
+        at either level of detail (ICT's own eye UVs overlap each other)."""
+        eye = np.isin(corner_part, [self.part_names.index(n) for n in EYE_PARTS])
+        out = np.asarray(corner_uvs, np.float32).copy()
+        out[eye] = self.eye_vertex_uvs[template_corner_verts[eye]]
+        return out
+
+    @cached_property
+    def head_corner_uvs(self) -> np.ndarray:
+        """(C, 2) the head's UVs: the skin atlas, the mouth's tiles, and the eyes' texture."""
+        return self.atlas_uvs(self.corner_verts, self.corner_uvs, np.repeat(self.face_part, self.face_sizes))
+
+    @cached_property
     def edges(self) -> np.ndarray:
         """(E, 2) the unique undirected edges of all polygons, smaller index first."""
         nxt = np.arange(len(self.corner_verts)) + 1
@@ -114,6 +143,27 @@ def vertex_parts(num_vertices: int, face_sizes, corner_verts, face_part) -> np.n
     return out
 
 
+def eye_centre_axis(points, part_of_vertex, part_names, side: str) -> tuple[np.ndarray, np.ndarray]:
+    """(centre, unit axis) of eye ``side`` ("l" or "r"): the sclera's mean, towards the iris's mean."""
+    centre = points[part_of_vertex == part_names.index(f"sclera_{side}")].mean(0)
+    axis = points[part_of_vertex == part_names.index(f"iris_{side}")].mean(0) - centre
+    return centre, axis / np.linalg.norm(axis)
+
+
+def eye_polar_uvs(points: np.ndarray, centre: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """(N, 2) eyeball points' polar map in the unit square: the pupil at the centre, the angle from the
+    eye's axis as the radius (the front hemisphere fills the disc of radius 0.5, the back lies on its
+    rim), the template's up (+y) towards v = 0 (the image's top row)."""
+    d = points - centre
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    angle = np.arccos(np.clip(d @ axis, -1, 1))
+    side_dir = np.cross(axis, [0.0, 1.0, 0.0])
+    up_dir = np.cross(side_dir, axis)
+    phi = np.arctan2(d @ up_dir, d @ side_dir)
+    r = 0.5 * np.minimum(angle / (np.pi / 2), 1.0)
+    return np.stack([0.5 + r * np.cos(phi), 0.5 - r * np.sin(phi)], axis=1)
+
+
 def material_slots(points, face_sizes, corner_verts, face_part, part_names) -> np.ndarray:
     """(F,) index into :data:`MATERIALS` of polygons (``face_sizes``, ``corner_verts`` into ``points``
     (V, 3) of the neutral, ``face_part`` into ``part_names``): the skin parts 0, teeth, gums and tongue;
@@ -128,12 +178,10 @@ def material_slots(points, face_sizes, corner_verts, face_part, part_names) -> n
     centroid /= np.asarray(face_sizes)[:, None]
     part_of_vertex = vertex_parts(len(points), face_sizes, corner_verts, face_part)
     for side in ("l", "r"):
-        codes = [part_names.index(f"{k}_{side}") for k in ("sclera", "iris")]
-        polys = np.isin(face_part, codes)
-        centre = points[part_of_vertex == codes[0]].mean(0)
-        axis = points[part_of_vertex == codes[1]].mean(0) - centre
+        polys = np.isin(face_part, [part_names.index(f"{k}_{side}") for k in ("sclera", "iris")])
+        centre, axis = eye_centre_axis(points, part_of_vertex, part_names, side)
         d = centroid[polys] - centre
-        cos = d @ axis / np.linalg.norm(axis) / np.linalg.norm(d, axis=1)
+        cos = d @ axis / np.linalg.norm(d, axis=1)
         angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
         slots[polys] = np.where(angle < PUPIL_HALF_ANGLE, 3, np.where(angle < IRIS_HALF_ANGLE, 2, 1))
     return slots

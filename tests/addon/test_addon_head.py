@@ -168,9 +168,20 @@ def test_removing_a_reconstruction_with_a_head_leaves_no_datablock_behind(addon,
     assert _datablock_counts() == before
 
 
+def test_the_eye_materials_carry_the_eye_texture(addon, reconstruction):
+    coll = build(reconstruction, asset="head")
+    head, eyes = coll[keys.HEAD_OBJECT], coll[keys.HEAD_EYES]
+    assert eyes.size[:] == (256, 128)
+    for slot in head.material_slots:
+        node = keys.material_node_of(slot.material, keys.NODE_EYES)
+        on_eyes = slot.material.name.split()[-1] in ("sclera", "iris", "pupil")
+        assert (node is not None and node.image == eyes) if on_eyes else node is None
+
+
 def test_the_exported_head_atlas_is_a_png(addon, reconstruction, tmp_path):
     coll = build(reconstruction, asset="both")
     export.export_collection(coll, tmp_path, ["OBJ"], stem="asset")
+    assert (tmp_path / "asset_head_eyes.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     atlas = tmp_path / "asset_head_albedo.png"
     assert atlas.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"  # not the BMP the scene packs while it is built
     import cv2
@@ -194,8 +205,14 @@ def test_the_render_check_gives_the_eyes_their_own_colours(addon, reconstruction
         assert [s.link for s in copy.material_slots] == ["OBJECT"] * len(head.material_slots)
         skin = copy.material_slots[0].material
         assert any(n.type == "TEX_IMAGE" for n in skin.node_tree.nodes)  # the atlas on the skin
+        eyes = coll[keys.HEAD_EYES]
         for own, checked in zip(head.material_slots[1:], copy.material_slots[1:], strict=True):
-            rgb = next(n for n in checked.material.node_tree.nodes if n.type == "RGB")
+            nodes = checked.material.node_tree.nodes
+            if own.material.name.split()[-1] in ("sclera", "iris", "pupil"):  # on the eye texture
+                image = next(n for n in nodes if n.type == "TEX_IMAGE").image
+                assert image.size[:] == eyes.size[:] and image.colorspace_settings.name == "Non-Color"
+                continue
+            rgb = next(n for n in nodes if n.type == "RGB")
             expected = linear_to_srgb(np.asarray(own.material.diffuse_color[:3]))
             np.testing.assert_allclose(rgb.outputs["Color"].default_value[:3], expected, atol=1e-5)
         assert [s.material for s in head.material_slots][0].name.endswith("skin")  # the mesh's own kept

@@ -1,13 +1,10 @@
 """The photo texture baked into the head's UV atlas."""
 
-from dataclasses import replace
-
 import numpy as np
 from head_synthetic import random_person, synthetic_reconstruction
 
-from lap_model.head.bake import DEFAULT_COLOURS, texel_map
+from lap_model.head.bake import texel_map
 from lap_model.head.build import build_head
-from lap_model.head.template import EYE_PARTS, MOUTH_PARTS, SKIN_PARTS
 
 
 def test_the_face_tile_carries_the_photo_texture_and_the_rest_a_skin_tone():
@@ -31,15 +28,3 @@ def test_the_texel_map_covers_each_skin_island_once():
     assert set(np.unique(tm.part)) == {0, 1, 2, 3, 4}
     np.testing.assert_allclose(tm.bary.sum(1), 1.0, atol=1e-5)
     assert (tm.bary > -1e-5).all()
-
-
-def test_the_eyes_and_teeth_take_their_colour_where_the_photo_shows_them():
-    person = random_person(7, {"jawOpen": 0.5})
-    rec = synthetic_reconstruction(*person, seen_parts=SKIN_PARTS + EYE_PARTS + MOUTH_PARTS)
-    colour = np.array([0.2, 0.6, 0.3], np.float32)
-    rec = replace(rec, texture=np.broadcast_to(colour, rec.texture.shape).copy())
-    colours = build_head(rec, scale=1.0, texture_size=64).colours
-    for material in ("sclera", "teeth", "iris"):
-        np.testing.assert_allclose(colours[material], colour, atol=1e-5)
-    assert colours["pupil"] == DEFAULT_COLOURS["pupil"] and colours["gums"] == DEFAULT_COLOURS["gums"]
-    assert build_head(rec, scale=1.0, texture_size=None).colours == DEFAULT_COLOURS  # nothing baked

@@ -23,6 +23,8 @@ def test_the_head_files_read_back(tmp_path):
     np.testing.assert_allclose(keys["deltas"][:, :, 1], -head.shape_key_deltas[:, :, 1], atol=1e-6)
     text = paths["head.obj"].read_text()
     assert text.count("\nf ") == len(head.face_sizes) and text.count("\nusemtl ") == 6
+    mtl = paths["head.mtl"].read_text()
+    assert mtl.count("map_Kd head_eyes.png") == 3 and mtl.count("map_Kd head_albedo.png") == 1
     with pytest.raises(LapError, match="already exists"):
         write_head(head, tmp_path)
 

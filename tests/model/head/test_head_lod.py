@@ -28,11 +28,11 @@ def test_the_low_level_is_a_sub_mesh_of_the_template():
     assert (np.diff(low.vertices) > 0).all() and low.vertices[-1] < template.num_vertices
     assert low.corner_verts.max() == len(low.vertices) - 1 and len(np.unique(low.corner_verts)) == 8502
     uvs_of = defaultdict(list)  # each template vertex's corner UVs (several on a UV seam)
-    for vertex, uv in zip(template.corner_verts, template.corner_uvs, strict=True):
+    for vertex, uv in zip(template.corner_verts, template.head_corner_uvs, strict=True):
         uvs_of[int(vertex)].append(uv)
     gaps = [np.abs(np.array(uvs_of[int(low.vertices[v])]) - uv).max(1).min()
             for v, uv in zip(low.corner_verts, low.corner_uvs, strict=True)]  # fmt: skip
-    assert max(gaps) == 0.0  # every corner keeps a UV its vertex has in the template
+    assert max(gaps) == 0.0  # every corner keeps a UV its vertex has in the full head
 
 
 def test_every_part_and_material_survives():
