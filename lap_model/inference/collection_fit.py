@@ -202,12 +202,11 @@ def apply_fit(model, out, fit: CollectionFit):
     depth = out.target_depth[:1] + fit.depth_residual(resolution).to(out.target_depth)
     target = int(out.target_index[0])
     view_t, light_t = fit.view[target : target + 1], fit.light[target : target + 1]
-    recon, _, mask, result = model._render_pair(out.target_albedo[:1], depth, light_t, view_t, resolution,
-                                                flip=False)  # fmt: skip
+    result = model.renderer.render(out.target_albedo[:1], depth, light_t, view_t, resolution)
     return dataclasses.replace(
         out, view=fit.view[None], view_z=fit.view_z[None], light=fit.light[None], target_depth=depth,
         target_view=view_t, target_light=light_t, target_normal=result.normals,
-        target_shading=result.shading, target_recon=recon, target_mask=mask,
+        target_shading=result.shading, target_recon=result.image, target_mask=result.mask,
         target_view_depth=result.view_depth,
     )  # fmt: skip
 
