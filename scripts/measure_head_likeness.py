@@ -1,6 +1,7 @@
 """Likeness of the full head beside the face relief: dlib's distance between the photo and Cycles renders
 of each asset orbited 0 / 30 / 50 / 70 deg to each side, and the front render's SSIM against the photo
-crop in the face region (the re-render check), both assets built from the same photo in the same run.
+crop in the face region (the re-render check) and in its interior (no SSIM window crossing the face's
+outline), both assets built from the same photo in the same run.
 
     python scripts/measure_head_likeness.py [--photo PATH ...] [--samples 16] [--size 512] [--json OUT]
 
@@ -39,8 +40,23 @@ def measure(photo: str, asset: str, samples: int, size: int) -> dict:
         render, _ = render_check.render_collection(coll, samples=samples, size=size, yaw_deg=float(yaw))
         found = face_descriptor(render)
         distances[yaw] = None if found is None else float(distance(found, reference))
-    ssim = render_check.check(coll, samples=samples).ssim_photo
-    return {"distances": distances, "front_ssim": float(ssim)}
+    check = render_check.check(coll, samples=samples)
+    return {"distances": distances, "front_ssim": float(check.ssim_photo),
+            "interior_ssim": interior_ssim(coll, check.render)}  # fmt: skip
+
+
+def interior_ssim(coll, render) -> float:
+    """The front render's SSIM against the crop over the face region less its outer ``SSIM_WINDOW // 2``
+    pixels, where no SSIM window reaches past the face's outline into what each asset shows beyond it
+    (the relief nothing, the head its skull and ears, the photo hair and background)."""
+    from lap_blender_addon import keys
+    from lap_blender_addon import scene as scene_mod
+    from lap_blender_addon.image_metrics import erode, image_metrics
+    from lap_model.metrics import SSIM_WINDOW
+
+    photo = scene_mod.image_to_array(coll[keys.PHOTO_CROP])
+    mask = erode(scene_mod.image_to_array(coll[keys.MASK_VIEW])[..., 0] > 0.5, 1 + SSIM_WINDOW // 2)
+    return float(image_metrics(render, photo, mask)[0])
 
 
 def summary(results: dict, asset: str) -> str:
@@ -70,7 +86,8 @@ def main(argv=None) -> int:
             row = results[photo][asset]
             cells = " ".join(f"{y:+d}:" + ("-" if d is None else f"{d:.2f}")
                              for y, d in row["distances"].items())  # fmt: skip
-            print(f"{Path(photo).name:20s} {asset:5s} {cells}  front SSIM {row['front_ssim']:.3f}")
+            print(f"{Path(photo).name:20s} {asset:5s} {cells}  front SSIM {row['front_ssim']:.3f}"
+                  f" (interior {row['interior_ssim']:.3f})")
     for asset in ASSETS:
         print(summary(results, asset))
     if args.json:
