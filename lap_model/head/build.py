@@ -91,7 +91,7 @@ def depth_map(rec) -> deform.DepthMap:
     mask = np.isfinite(rec.depth)
     if rec.face_mask is not None:
         mask &= rec.face_mask
-    return deform.DepthMap(np.nan_to_num(rec.depth, nan=0.0), mask, rec.fov_deg)
+    return deform.DepthMap(np.nan_to_num(rec.depth, nan=0.0), mask, rec.fov_deg, rim_px=1.5)
 
 
 EXPRESSIONS = ("auto", "mediapipe", "landmarks")
