@@ -1,7 +1,7 @@
-"""Rebuild the shipped model, ``lap-default``, end to end: nine training runs, each grafted onto the one
+"""Rebuild the shipped model, ``lap-default``, end to end: seven training runs, each grafted onto the one
 before, then (with ``--ship``) the last one shipped with the others as its lineage.
 
-    python scripts/build_default_model.py runs/default              # train the nine runs (resumable)
+    python scripts/build_default_model.py runs/default              # train the seven runs (resumable)
     python scripts/build_default_model.py runs/default --ship       # ... then replace lap-default
     python scripts/build_default_model.py runs/default --dry-run    # print the commands only
 
@@ -9,8 +9,8 @@ The recipe is :data:`RECIPE` (docs/training.md, "The shipped model", gives what 
 what it scored).  Each run is ``lap-train`` on a config in ``configs/``; a run after the first starts
 from the previous run's checkpoint through ``scripts/graft_run.py`` (new parts start at zero).  Run
 the command again after a stop: a run whose folder already holds a checkpoint resumes instead of being
-grafted again.  The first five train on the canonical-mesh generator, the last four on it and the
-ICT-FaceKit generator mixed.  It takes about 3.2 hours on a 2-core CPU.
+grafted again.  The first five train on the canonical-mesh generator, the last two on it and the
+ICT-FaceKit generator mixed.  It takes about 2.5 hours on a 2-core CPU.
 """
 
 from __future__ import annotations
@@ -41,8 +41,6 @@ RECIPE = (
     Run("prior_v8", "configs/ship_prior_pixel_anneal.json"),
     Run("mixed_v9", "configs/ship_mixed.json"),
     Run("mixed_v10", "configs/ship_mixed_anneal.json"),
-    Run("mixed_v12", "configs/ship_mixed_normals.json"),
-    Run("mixed_v13", "configs/ship_mixed_normals_heavy.json"),
 )
 
 
@@ -68,7 +66,7 @@ def commands(out: Path, ship: bool) -> list[list[str]]:
 def main(argv=None) -> int:
     formatter = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=formatter)
-    parser.add_argument("out", type=Path, help="folder for the nine run folders")
+    parser.add_argument("out", type=Path, help="folder for the seven run folders")
     parser.add_argument("--ship", action="store_true", help="then ship the last run as lap-default")
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     args = parser.parse_args(argv)

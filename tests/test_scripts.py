@@ -131,13 +131,13 @@ def test_build_default_model_follows_the_recipe_stored_in_the_shipped_weights(tm
     steps = build.commands(tmp_path, ship=True)
     grafts = [c for c in steps if c[1].endswith("graft_run.py")]
     trains = [c for c in steps if c[1:3] == ["-m", "lap_model.train"]]
-    assert len(grafts) == 8 and len(trains) == 9 and steps[-1][1].endswith("ship_model.py")
+    assert len(grafts) == 6 and len(trains) == 7 and steps[-1][1].endswith("ship_model.py")
     assert [c[-1] for c in grafts] == [str(tmp_path / r.name) for r in build.RECIPE[1:]]
-    assert steps[-1].count("--after") == 8 and "--stop-at-step" in trains[2]
+    assert steps[-1].count("--after") == 6 and "--stop-at-step" in trains[2]
     (tmp_path / "prior_v5").mkdir()
     (tmp_path / "prior_v5" / "checkpoint.safetensors").write_bytes(b"")  # a run already under way
     resumed = build.commands(tmp_path, ship=False)
-    assert len([c for c in resumed if c[1].endswith("graft_run.py")]) == 7
+    assert len([c for c in resumed if c[1].endswith("graft_run.py")]) == 5
     assert not any(c[1].endswith("ship_model.py") for c in resumed)
 
 
