@@ -32,8 +32,9 @@ from lap_model.texture_check import masked_psnr, masked_ssim, reference_scores, 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def blender_section(photos: list[tuple[str, str]], samples: int) -> None:
-    """Build each photo's scene with the add-on, render it with Cycles, compare and recognise."""
+def blender_section(photos: list[tuple[str, str]], samples: int, weights: str | None = None) -> None:
+    """Build each photo's scene with the add-on (the model of ``weights``, None: the shipped one), render
+    it with Cycles, compare and recognise."""
     os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="lap_blender_"))
     import bpy
 
@@ -44,7 +45,8 @@ def blender_section(photos: list[tuple[str, str]], samples: int) -> None:
     print(f"real photos: Cycles ({samples} spp) from the placed camera vs the photo crop, face region")
     for name, path in photos:
         bpy.ops.wm.read_homefile(use_empty=True)
-        coll, computed = api.reconstruct_photos([path], scene=bpy.context.scene, resolution=128)
+        coll, computed = api.reconstruct_photos([path], scene=bpy.context.scene, resolution=128,
+                                                weights_path=weights)  # fmt: skip
         rec = computed.reconstruction
         result = render_check.check(coll, samples=samples)
         mask = render_check.erode(rec.face_mask_view & rec.mask_view, 1)
@@ -100,7 +102,7 @@ def main(argv=None) -> None:
     model = load_model(args.weights)
     print(f"model: {model.model_id} {model.version}")
     if not args.skip_blender:
-        blender_section(real_photos(), args.samples)
+        blender_section(real_photos(), args.samples, args.weights)
     syn = synthetic_scores(model, args.synthetic, 128, args.first)
     print(f"held-out synthetic ({args.synthetic} collections from {args.first} x 6 photos, difficulty 0.6, "
           "photo 0 left out):")
