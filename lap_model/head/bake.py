@@ -26,9 +26,6 @@ from .template import SKIN_PARTS, load_template
 
 MOUTH_SHADE = np.array([0.55, 0.3, 0.3])  # the mouth socket: the skin tone darkened towards red
 GRAZING = (0.25, 0.55)  # the photo's weight fades in between these cosines of the view angle
-# the face mask's feather for the texture, pixels: the photo texture holds the face to the mask's edge
-# (a 5 % feather, the depth constraint's, painted the skin tone over the face's outline in the front view)
-TEXTURE_RIM_PX = 1.5
 DEPTH_TOLERANCE = 0.012  # model units (about 1 cm): a texel point within this of LAP's depth is seen
 
 

@@ -17,7 +17,7 @@ camera (x right, y down, z away) scaled by the relief's ``scale``, so both asset
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,6 +27,9 @@ from .fit import FitOptions, arkit_basis, fit_head, vertices
 from .template import MATERIALS, NARROW_FACE_VERTICES, SKIN_PARTS, load_template
 
 PRIOR_SIZE = 64  # the landmark prior's canonical frame (lap_model.prior.PRIOR_SIZE)
+# The face mask's feather, pixels, for the depth rows and the texture alike: a 5 % feather painted the
+# skin tone over the face's outline in the front view and let the outline drift from LAP's depth.
+RIM_PX = 1.5
 
 
 @dataclass(frozen=True)
@@ -91,7 +94,7 @@ def depth_map(rec) -> deform.DepthMap:
     mask = np.isfinite(rec.depth)
     if rec.face_mask is not None:
         mask &= rec.face_mask
-    return deform.DepthMap(np.nan_to_num(rec.depth, nan=0.0), mask, rec.fov_deg, rim_px=1.5)
+    return deform.DepthMap(np.nan_to_num(rec.depth, nan=0.0), mask, rec.fov_deg, rim_px=RIM_PX)
 
 
 EXPRESSIONS = ("auto", "mediapipe", "landmarks")
@@ -176,7 +179,6 @@ def _bake(rec, template, posed_cam: np.ndarray, size: int):
     source = rec.texture if rec.texture is not None else rec.albedo
     normals = deform.vertex_normals(posed_cam, template.triangles(SKIN_PARTS))
     dmap = depth_map(rec)
-    weight = replace(dmap, rim_px=bake.TEXTURE_RIM_PX).weight_map()
-    texture = bake.bake_texture(posed_cam, normals, source, dmap.depth, weight, rec.fov_deg, size)
+    texture = bake.bake_texture(posed_cam, normals, source, dmap.depth, dmap.weight_map(), rec.fov_deg, size)
     colours = eyes.material_colours(posed_cam, source, dmap.depth, rec.fov_deg)
     return texture, colours, eyes.bake_eyes(posed_cam, source, dmap.depth, rec.fov_deg, colours)

@@ -88,19 +88,17 @@ def bake_eyes(posed_camera: np.ndarray, texture: np.ndarray, depth: np.ndarray, 
 def material_colours(posed_camera: np.ndarray, texture: np.ndarray, depth: np.ndarray,
                      fov_deg: float) -> dict[str, tuple[float, float, float]]:  # fmt: skip
     """The colour of each material besides the skin: the sclera's and the teeth's the face texture's
-    median over their points that LAP's depth shows (the eye between the lids, the teeth between the
-    lips), the iris's at the projected iris centres (:func:`iris_colour`); the rest, and a material
-    the photo does not show, :data:`DEFAULT_COLOURS`."""
+    :func:`bright_median` over their points that LAP's depth shows (the eye between the lids, the teeth
+    between the lips), the iris's at the projected iris centres (:func:`iris_colour`); the rest, and a
+    material the photo does not show, :data:`DEFAULT_COLOURS`."""
     template = load_template()
     res = len(depth)
-    f, c = camera.focal_length(res, fov_deg), (res - 1) / 2
     k = len(texture) / res
     out = dict(DEFAULT_COLOURS)
     for material in ("sclera", "teeth"):
         mine = np.repeat(template.material_slots == MATERIALS.index(material), template.face_sizes)
-        verts = np.unique(template.corner_verts[mine])
-        p = posed_camera[verts]
-        u, v = f * p[:, 0] / p[:, 2] + c, f * p[:, 1] / p[:, 2] + c
+        p = posed_camera[np.unique(template.corner_verts[mine])]
+        u, v = camera.project(p, res, fov_deg).T
         seen = np.abs(sample(depth, u, v) - p[:, 2]) < SEEN_TOLERANCE
         if seen.sum() >= MIN_SEEN:
             colour = sample(texture, (u[seen] + 0.5) * k - 0.5, (v[seen] + 0.5) * k - 0.5)
@@ -119,11 +117,9 @@ def bright_median(colours: np.ndarray) -> np.ndarray:
 def iris_colour(posed_camera: np.ndarray, texture: np.ndarray, res: int, fov_deg: float) -> np.ndarray:
     """(3,) the iris colour: the face texture at the projected centres of both irises (median)."""
     template = load_template()
-    f, c = camera.focal_length(res, fov_deg), (res - 1) / 2
     k, out = len(texture) / res, []
     for part in ("iris_l", "iris_r"):
-        centre = posed_camera[template.part_mask((part,))].mean(0)
-        u, v = f * centre[0] / centre[2] + c, f * centre[1] / centre[2] + c
+        u, v = camera.project(posed_camera[template.part_mask((part,))].mean(0), res, fov_deg)
         x, y = int(round((u + 0.5) * k - 0.5)), int(round((v + 0.5) * k - 0.5))
         r = max(1, round(len(texture) / 128))
         patch = texture[max(0, y - r) : y + r + 1, max(0, x - r) : x + r + 1].reshape(-1, 3)

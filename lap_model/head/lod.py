@@ -50,15 +50,13 @@ def low_mesh() -> SubMesh:
 
 def at_detail(head, detail: str):
     """``head`` (:class:`lap_model.head.build.HeadArrays`, full detail) at ``detail`` ("full" or "low")."""
+    from ..errors import ConfigError
+
     if detail not in DETAILS:
-        from ..errors import ConfigError
-
         raise ConfigError(f"unknown head detail {detail!r}; choose one of {', '.join(DETAILS)}")
-    if detail == getattr(head, "detail", "full"):
+    if detail == head.detail:
         return head
-    if getattr(head, "detail", "full") != "full":
-        from ..errors import ConfigError
-
+    if head.detail != "full":
         raise ConfigError(f"a {head.detail!r} head has no {detail!r} level; build it at full detail")
     low = low_mesh()
     return replace(

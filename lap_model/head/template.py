@@ -153,7 +153,7 @@ def eye_centre_axis(points, part_of_vertex, part_names, side: str) -> tuple[np.n
 def eye_polar_uvs(points: np.ndarray, centre: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """(N, 2) eyeball points' polar map in the unit square: the pupil at the centre, the angle from the
     eye's axis as the radius (the front hemisphere fills the disc of radius 0.5, the back lies on its
-    rim), the template's up (+y) towards v = 0 (the image's top row)."""
+    rim), the template's up (+y) towards smaller v."""
     d = points - centre
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
     angle = np.arccos(np.clip(d @ axis, -1, 1))
