@@ -176,12 +176,15 @@ class CollectionFitConfig:
     (:mod:`lap_model.inference.collection_fit`; not part of a model, so not stamped in its weights)."""
 
     min_photos: int = 3  # with fewer the shared albedo absorbs what the shape should explain
-    # Adam steps at the canonical size: a coarse start at 32 px cost 3.6-5.6 % of the six-photo SIDE,
-    # 75 steps 3.5 % (research/README.md, "Faster collection fits")
-    steps: int = 150
+    # Adam steps at the canonical size.  At one rate for all (0.05) 150 were needed: 75 cost 3.5 % of
+    # the six-photo SIDE, a coarse start at 32 px 3.6-5.6 %; with the views and lights at twice the
+    # rate (pose_lr), 75 cost 0.4-1.4 % (research/README.md, "Faster collection fits")
+    steps: int = 75
     coarse: int = 16  # the shared depth residual's grid side (bicubic up to the canonical size)
     smooth: float = 0.01  # weight of the residual grid's bending (mean squared Laplacian)
-    lr: float = 0.05  # Adam, on parameters in the step units of the module
+    lr: float = 0.05  # Adam on the albedo, the depth residual and the tints, in FIT_STEPS' units
+    # Adam on each photo's view and light: a view starts degrees away and moves at most one rate a step
+    pose_lr: float = 0.1
     # Each pixel's error is Cauchy-weighted at this many times its photo's median error (0: a plain
     # absolute error).  4 was chosen on held-out collections 10-19 (3, 4, 6, 8: docs/texture.md).
     robust: float = 4.0
@@ -192,7 +195,7 @@ class CollectionFitConfig:
 
     def __post_init__(self):
         invalid = self.steps < 0 or self.zbuffer_every < 1 or self.coarse < 3 or self.smooth < 0
-        invalid = invalid or self.lr <= 0 or self.robust < 0
+        invalid = invalid or self.lr <= 0 or self.pose_lr <= 0 or self.robust < 0
         if self.min_photos < 2 or invalid:
             raise ConfigError(f"collection fit: invalid settings {self}")
 

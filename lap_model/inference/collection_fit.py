@@ -111,7 +111,8 @@ def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: Render
 def _descend(problem: _Problem, albedo: torch.Tensor, deltas: list[torch.Tensor],
              cfg: CollectionFitConfig) -> torch.Tensor:  # fmt: skip
     """The free ``albedo`` (1, 3, S, S) and the shared ``deltas`` (moved in place) by ``cfg.steps``
-    steps of :func:`~lap_model.renderer.photometric.descend`.  Returns the albedo found."""
+    steps of :func:`~lap_model.renderer.photometric.descend`, the views and lights at ``cfg.pose_lr``,
+    the rest at ``cfg.lr``.  Returns the albedo found."""
     albedo = albedo.detach().clone().requires_grad_(True)
     winners, step = [None], [0]
 
@@ -123,7 +124,8 @@ def _descend(problem: _Problem, albedo: torch.Tensor, deltas: list[torch.Tensor]
         return sum(errors) + cfg.smooth * _bending(deltas[0])
 
     clamp = lambda: albedo.clamp_(0.0, 1.0)  # noqa: E731
-    descend(loss, [albedo, *deltas], cfg.steps, cfg.lr, clamp)
+    # albedo, residual, views, lights, tints
+    descend(loss, [albedo, *deltas], cfg.steps, [cfg.lr, cfg.lr, cfg.pose_lr, cfg.pose_lr, cfg.lr], clamp)
     return albedo.detach()
 
 

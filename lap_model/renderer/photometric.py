@@ -138,12 +138,15 @@ def cauchy_weights(error: Tensor, region: Tensor, scale: float) -> Tensor:
         return 1.0 / (1.0 + ratio * ratio)
 
 
-def descend(loss: Callable[[], Tensor], params: Sequence[Tensor], steps: int, lr: float,
-            project: Callable[[], None] | None = None) -> None:
+def descend(loss: Callable[[], Tensor], params: Sequence[Tensor], steps: int, lr: float | Sequence[float],
+            project: Callable[[], None] | None = None) -> None:  # fmt: skip
     """Adam on ``params`` (leaf tensors, moved in place) minimising ``loss()`` for ``steps`` steps: the
-    one optimiser loop of both test-time fits.  ``project`` runs after each step, without grad (a box
-    constraint)."""
-    optimiser = torch.optim.Adam(list(params), lr=lr)
+    one optimiser loop of both test-time fits.  ``lr``: one learning rate, or one per parameter.
+    ``project`` runs after each step, without grad (a box constraint)."""
+    rates = [lr] * len(params) if isinstance(lr, (int, float)) else list(lr)
+    if len(rates) != len(params):
+        raise ValueError(f"{len(rates)} learning rates for {len(params)} parameters")
+    optimiser = torch.optim.Adam([{"params": [p], "lr": rate} for p, rate in zip(params, rates, strict=True)])
     for _ in range(steps):
         value = loss()
         optimiser.zero_grad()

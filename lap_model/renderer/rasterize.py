@@ -21,9 +21,10 @@ How it works, all without Python loops over triangles or pixels:
    the float, so the key picks the nearest surface and breaks exact ties (pixels on shared edges and
    vertices) towards the lowest index, deterministically.  Trapezoids are drawn in chunks of a bounded
    number of rows (a Python loop over chunks, not triangles) to bound memory and stay in cache.
-4. (with grad) Recompute the winners' depth from their vertices with the same formulas, so that the depth
-   is differentiable w.r.t. the vertex positions and the autograd graph holds one triangle per pixel, not
-   one per candidate.
+4. (with grad) Recompute the winners' depth from their vertices, so that the depth is differentiable
+   w.r.t. the vertex positions and the autograd graph holds one triangle per pixel, not one per
+   candidate: 1/z is the screen-space barycentric mix of the corners' 1/z (:func:`barycentrics`), the
+   same affine function that step 3 evaluates along edges and spans.
 
 On a CPU, per-element work dominates, so the data is kept as contiguous columns (one tensor per vertex
 corner and quantity) and tiny reductions such as ``argmin`` over 3 elements are written out as
@@ -39,7 +40,7 @@ from torch import Tensor
 
 from ..config import RendererConfig
 from .camera import project
-from .zbuffer import Corners, depth_on_winners, nearest_triangles
+from .zbuffer import Corners, gather_corners, nearest_triangles, safe_reciprocal
 
 
 def background_depth(cfg: RendererConfig) -> float:
@@ -66,8 +67,11 @@ class Winners(NamedTuple):
     """The z-buffer's answer for each output pixel: which triangle is nearest (:func:`zbuffer_winners`)."""
 
     pixels: Tensor  # [P] flat indices (into B x So x So) of the covered pixels
-    corners: Corners  # [P] each the winning triangle's vertex ids, top to bottom
-    upper: Tensor  # [P] bool: the winner is the triangle's upper trapezoid
+    corners: Corners  # [P] each the winning triangle's vertex ids (into B x H x W), top to bottom
+    columns: Tensor  # [P] each covered pixel centre's column
+    rows: Tensor  # [P] and row
+    grid_columns: Corners  # [P] each corner's column on the vertex grid
+    grid_rows: Corners  # [P] and row
     hit: Tensor  # [B, So, So] bool
 
 
@@ -80,11 +84,15 @@ def zbuffer_winners(points_view: Tensor, fov_deg: float, out_size: int) -> Winne
     if out_size < 2 or height < 2 or width < 2:
         raise ValueError(f"need at least 2 x 2 vertices and pixels, got {height} x {width} -> {out_size}")
     with torch.no_grad():
-        uv, z = project(points_view, fov_deg, out_size)
-        u_all, v_all, w_all = uv[..., 0].reshape(-1), uv[..., 1].reshape(-1), 1.0 / z.reshape(-1)
+        u_all, v_all, w_all = screen_values(points_view, fov_deg, out_size)
         vertex_ids = _mesh_vertex_ids(batch, height, width, points_view.device)
-        pixels, corners, upper, hit = nearest_triangles(u_all, v_all, w_all, vertex_ids, out_size, batch)
-    return Winners(pixels, corners, upper, hit.view(batch, out_size, out_size))
+        pixels, corners, hit = nearest_triangles(u_all, v_all, w_all, vertex_ids, out_size, batch)
+        dtype = points_view.dtype
+        columns, rows = (pixels % out_size).to(dtype), ((pixels // out_size) % out_size).to(dtype)
+        grid_columns = Corners(*((ids % width).to(dtype) for ids in corners))
+        grid_rows = Corners(*(((ids // width) % height).to(dtype) for ids in corners))
+    hit = hit.view(batch, out_size, out_size)
+    return Winners(pixels, corners, columns, rows, grid_columns, grid_rows, hit)
 
 
 def _mesh_vertex_ids(batch: int, height: int, width: int, device) -> Tensor:
@@ -94,18 +102,54 @@ def _mesh_vertex_ids(batch: int, height: int, width: int, device) -> Tensor:
     return (faces.unsqueeze(0) + image_offsets).reshape(-1, 3)
 
 
+def screen_values(points_view: Tensor, fov_deg: float, out_size: int) -> tuple[Tensor, Tensor, Tensor]:
+    """Each vertex's u, v in pixels of the ``out_size`` image and its 1/z, each [B * H * W]."""
+    uv, z = project(points_view, fov_deg, out_size)
+    return uv[..., 0].reshape(-1), uv[..., 1].reshape(-1), 1.0 / z.reshape(-1)
+
+
+BARYCENTRIC_SLACK = 0.01  # how far outside [0, 1] a weight may be before it is clamped
+
+
+def barycentrics(u: Corners, v: Corners, winners: Winners) -> Corners:
+    """Screen-space barycentric weights [P] (each >= 0, summing to 1) of the covered pixel centres in
+    their winning triangles, whose corners sit at (``u``, ``v``) (Corners of [P]) in pixels.
+
+    A pixel centre inside the z-buffer's edge margin, just outside its triangle, keeps its slightly
+    negative weights (the triangle's plane, extended by a thousandth of a pixel); only on a sliver
+    triangle, where that margin is far in its own terms, are they clamped to ``BARYCENTRIC_SLACK``
+    outside [0, 1] and renormalised, so the point stays near the triangle.  A degenerate triangle gives
+    all the weight to its top corner, as the z-buffer's zero-height trapezoid does."""
+    e1u, e1v, e2u, e2v = u.mid - u.top, v.mid - v.top, u.bottom - u.top, v.bottom - v.top
+    pu, pv = winners.columns - u.top, winners.rows - v.top
+    inverse_area = safe_reciprocal(e1u * e2v - e1v * e2u)
+    low, high = -BARYCENTRIC_SLACK, 1.0 + BARYCENTRIC_SLACK
+    mid = ((pu * e2v - pv * e2u) * inverse_area).clamp(low, high)
+    bottom = ((e1u * pv - e1v * pu) * inverse_area).clamp(low, high)
+    top = (1.0 - mid - bottom).clamp(min=low)
+    total = top + mid + bottom  # 1, or more where a weight was clamped
+    return Corners(top / total, mid / total, bottom / total)
+
+
+def mix(weights: Corners, values: Corners) -> Tensor:
+    """[P] the ``weights``' combination of ``values`` (both Corners of [P])."""
+    return weights.top * values.top + weights.mid * values.mid + weights.bottom * values.bottom
+
+
+def scatter_pixels(values: Tensor, winners: Winners, fill: float) -> Tensor:
+    """[B, So, So]: ``values`` [P] at the covered pixels, ``fill`` elsewhere."""
+    batch, out_size = winners.hit.shape[0], winners.hit.shape[-1]
+    full = values.new_full((batch * out_size * out_size,), fill)
+    return full.index_put((winners.pixels,), values).view(batch, out_size, out_size)
+
+
 def depth_at_winners(points_view: Tensor, fov_deg: float, winners: Winners,
                      background: float = DEFAULT_BACKGROUND) -> Tensor:  # fmt: skip
     """[B, So, So] the depth of each covered pixel on its winning triangle (differentiable w.r.t. the
     vertices ``points_view`` [B, H, W, 3]), ``background`` elsewhere; So is the winners' side."""
-    batch, out_size = winners.hit.shape[0], winners.hit.shape[-1]
-    uv, z = project(points_view, fov_deg, out_size)
-    u_all, v_all, w_all = uv[..., 0].reshape(-1), uv[..., 1].reshape(-1), 1.0 / z.reshape(-1)  # [V], autograd
-    hit_pixels = winners.pixels
-    hit_depth = depth_on_winners(u_all, v_all, w_all, winners.corners, winners.upper, hit_pixels, out_size)
-    dtype = points_view.dtype
-    depth = torch.full((batch * out_size * out_size,), background, dtype=dtype, device=points_view.device)
-    return depth.index_put((hit_pixels,), hit_depth).view(batch, out_size, out_size)
+    screen = screen_values(points_view, fov_deg, winners.hit.shape[-1])
+    u, v, w = (gather_corners(x, winners.corners) for x in screen)
+    return scatter_pixels(1.0 / mix(barycentrics(u, v, winners), w), winners, background)
 
 
 def rasterize_depth(

@@ -16,7 +16,7 @@ class RenderResult:
     """What :meth:`Renderer.render` produces.  B = batch, H = canonical size, So = output size."""
 
     image: Tensor  # [B, 3, So, So] the shaded canonical image seen from the view; 0 outside ``mask``
-    mask: Tensor  # [B, So, So] bool, covered by the mesh and inside the canonical image
+    mask: Tensor  # [B, So, So] bool, covered by the mesh
     view_depth: Tensor  # [B, So, So] depth in the view (clamped; background 1.2)
     shading: Tensor  # [B, 1, H, W] canonical Lambertian shading
     normals: Tensor  # [B, H, W, 3] canonical unit normals, towards the camera

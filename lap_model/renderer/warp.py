@@ -15,7 +15,17 @@ from .camera import (
     transform_points,
     view_to_rt,
 )
-from .rasterize import Winners, background_depth, depth_at_winners, rasterize_depth, zbuffer_winners
+from .rasterize import (
+    Winners,
+    background_depth,
+    barycentrics,
+    mix,
+    rasterize_depth,
+    scatter_pixels,
+    screen_values,
+    zbuffer_winners,
+)
+from .zbuffer import Corners, gather_corners
 
 INSIDE_TOLERANCE_PX = 1e-2  # canonical grid border pixels land on its edge up to rounding; keep them
 
@@ -65,10 +75,11 @@ def warp_canonical(
     out_size: side So of the output (default H); the camera keeps the same field of view.
     Returns (recon [B, C, So, So], mask [B, So, So] bool, view_depth [B, So, So]).
 
-    The canonical mesh is transformed by the view and rasterised, giving the depth seen in the photo; each
-    photo pixel is back-projected with that depth, moved back to the canonical frame and projected into the
-    canonical camera, where the image is sampled (bilinear, align_corners=True).  ``mask`` is True where the
-    mesh covers the pixel and the sample lies inside the canonical image; ``recon`` is 0 elsewhere.
+    The canonical mesh is transformed by the view and rasterised; each photo pixel lies on its winning
+    triangle, whose corners are canonical pixels, so it comes from the canonical image at the
+    perspective-correct mix of those pixels (:func:`canonical_uv`), where the image is sampled
+    (bilinear, align_corners=True): Unsup3D's back-projection with the rendered depth and the inverse
+    view, in closed form.  ``mask`` is True where the mesh covers the pixel; ``recon`` is 0 elsewhere.
     ``view_depth`` is clamped like Unsup3D's and is 1.2 (``background_depth``) where nothing is hit.
     ``winners``: the z-buffer of an earlier, nearby surface and view (:func:`view_winners`), kept by a
     test-time fit between its steps; the depth is still interpolated anew (default: drawn here).
@@ -79,14 +90,32 @@ def warp_canonical(
             f"canonical depth {tuple(canon_depth.shape)} does not match image {tuple(canon_image.shape)}"
         )
     out_size = height if out_size is None else out_size
-    R, T, points_view = _points_in_view(canon_depth, view, cfg)
+    points_view = points_in_view(canon_depth, view, cfg)
     if winners is None:
         winners = zbuffer_winners(points_view, cfg.fov_deg, out_size)
-    view_depth = depth_at_winners(points_view, cfg.fov_deg, winners, background=background_depth(cfg))
-    view_depth, hit = clamp_view_depth(view_depth, cfg), winners.hit
+    u, v, w = (gather_corners(x, winners.corners) for x in screen_values(points_view, cfg.fov_deg, out_size))
+    weights = barycentrics(u, v, winners)
+    view_depth = clamp_view_depth(scatter_pixels(1.0 / mix(weights, w), winners, background_depth(cfg)), cfg)
+    uv = canonical_uv(weights, w, gather_corners(canon_depth.reshape(-1), winners.corners), winners)
+    # Clamping keeps margin samples at the canonical border from blending with grid_sample's zero padding.
+    coords = pixels_to_grid_sample_coords(uv, height).clamp(-1.0, 1.0)
+    grid = torch.stack([scatter_pixels(c, winners, 0.0) for c in coords], -1)
+    recon = F.grid_sample(canon_image, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+    return recon * winners.hit.unsqueeze(1).to(recon.dtype), winners.hit, view_depth
 
-    recon, mask = sample_canonical(canon_image, view_depth, hit, R, T, cfg)
-    return recon, mask, view_depth
+
+def canonical_uv(weights: Corners, inverse_depth: Corners, canon_depth: Corners, winners: Winners) -> Tensor:
+    """[2, P] (u, v) where each covered photo pixel comes from in the canonical image, in its pixels.
+
+    ``weights`` are the pixel's screen barycentrics in the view; ``inverse_depth`` its triangle's
+    corners' 1/z in the view and ``canon_depth`` their canonical depth d (Corners of [P]).  The pixel's
+    point mixes the corners' 3D points with the perspective-correct weights weight * (1/z); the view's
+    rigid motion keeps that mix, and projecting it into the canonical camera, where corner k is the
+    point d_k * ray(g_k) of its grid pixel g_k, gives
+    sum_k weight_k (d_k / z_k) g_k / sum_k weight_k (d_k / z_k)."""
+    mixes = Corners(*(a * b * c for a, b, c in zip(weights, inverse_depth, canon_depth, strict=True)))
+    total = mixes.top + mixes.mid + mixes.bottom
+    return torch.stack([mix(mixes, winners.grid_columns), mix(mixes, winners.grid_rows)]) / total
 
 
 def sample_canonical(

@@ -5,8 +5,8 @@ A triangle's corners are sorted from top to bottom (:func:`sorted_corner_ids`) a
 its middle vertex into an upper and a lower trapezoid, each bounded left and right by one edge
 (:func:`cut_trapezoids`); 1/z at a pixel centre is interpolated along the two edges, then along the span
 (:func:`inverse_depth_at`), which is perspective-correct since 1/z is affine in screen space on a plane.
-:func:`nearest_triangles` draws every trapezoid (no grad) and :func:`depth_on_winners` evaluates the
-winners' depth again with autograd.
+:func:`nearest_triangles` draws every trapezoid (no grad); the winners' depth is evaluated again, with
+autograd, from their barycentric coordinates (:func:`~.rasterize.depth_at_winners`).
 """
 
 from __future__ import annotations
@@ -264,11 +264,10 @@ def _zbuffer_winners(
 
 
 def nearest_triangles(u_all: Tensor, v_all: Tensor, w_all: Tensor, vertex_ids: Tensor, out_size: int,
-                      batch: int) -> tuple[Tensor, Corners, Tensor, Tensor]:  # fmt: skip
+                      batch: int) -> tuple[Tensor, Corners, Tensor]:  # fmt: skip
     """The nearest triangle at each output pixel (no grad).  u_all, v_all [V] the vertices' pixel
     coordinates, w_all [V] their 1/z; vertex_ids [B * F, 3].  Returns (covered pixels [P] flat into
-    B x So x So, the winners' corner ids [P] top to bottom, upper [P] bool: the winner is its
-    triangle's upper trapezoid, hit [B * So * So] bool)."""
+    B x So x So, the winners' corner ids [P] top to bottom, hit [B * So * So] bool)."""
     with torch.no_grad():
         ids = sorted_corner_ids(v_all, vertex_ids)
         u, v, w = (gather_corners(x, ids) for x in (u_all, v_all, w_all))
@@ -282,16 +281,5 @@ def nearest_triangles(u_all: Tensor, v_all: Tensor, w_all: Tensor, vertex_ids: T
         hit = winner >= 0
         hit_pixels = torch.nonzero(hit).squeeze(1)
         win_trap = winner.index_select(0, hit_pixels)
-        return hit_pixels, ids.take(win_trap % n_tri), win_trap < n_tri, hit
+        return hit_pixels, ids.take(win_trap % n_tri), hit
 
-
-def depth_on_winners(u_all: Tensor, v_all: Tensor, w_all: Tensor, corners: Corners, upper: Tensor,
-                     pixels: Tensor, out_size: int) -> Tensor:  # fmt: skip
-    """[P] the depth at each covered pixel on its winning trapezoid, with autograd: the z-buffer's
-    formulas again, for one trapezoid per pixel (:func:`nearest_triangles`' answer)."""
-    traps = cut_trapezoids(*(gather_corners(x, corners) for x in (u_all, v_all, w_all)))  # 2P
-    n_hit = pixels.shape[0]
-    traps = traps.take(torch.arange(n_hit, device=pixels.device) + n_hit * (~upper).long())
-    dtype = u_all.dtype
-    col, row = (pixels % out_size).to(dtype), ((pixels // out_size) % out_size).to(dtype)
-    return 1.0 / inverse_depth_at(traps, row, col)

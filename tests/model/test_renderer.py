@@ -582,7 +582,9 @@ def test_view_angles_are_degrees_times_range():
 
 def test_sample_canonical_on_a_renders_view_depth_equals_a_second_warp():
     """The face region after the render (inference.conversion) reuses the render's z-buffer: another
-    canonical map sampled through its view depth and coverage is what a second warp would give."""
+    canonical map sampled through its view depth and coverage is what a second warp would give (the
+    warp mixes the winning triangle's corners in closed form, sample_canonical back-projects the depth:
+    the same point up to float32 rounding)."""
     from lap_model.renderer.warp import sample_canonical
 
     depth = smooth_depth(24)
@@ -592,7 +594,7 @@ def test_sample_canonical_on_a_renders_view_depth_equals_a_second_warp():
     rotation, translation = view_to_rt(view, CFG)
     sampled, mask = sample_canonical(other, result.view_depth, result.mask, rotation, translation, CFG)
     warped, warped_mask, _ = warp_canonical(other, depth, view, CFG, 32)
-    assert torch.equal(mask, warped_mask) and torch.allclose(sampled, warped)
+    assert torch.equal(mask, warped_mask) and torch.allclose(sampled, warped, atol=1e-5)
     assert float(mask.float().mean()) > 0.5
 
 
