@@ -634,3 +634,36 @@ def test_robust_rebuild_error_discounts_an_occluder_that_the_plain_error_counts_
     assert clean == pytest.approx(0.01, abs=2e-3)
     assert plain > 3 * clean  # the patch dominates the plain error
     assert robust < 1.2 * clean  # and barely moves the robust one
+
+
+def test_the_warps_closed_form_is_the_back_projection_through_the_inverse_view():
+    """warp_canonical takes each photo pixel's canonical position from its winning triangle's screen
+    barycentrics; Unsup3D back-projects the rendered depth and moves it back by the inverse view
+    (sample_canonical).  In float64 the two agree, values and gradients w.r.t. the depth and the view."""
+    from lap_model.renderer.rasterize import rasterize_depth
+    from lap_model.renderer.warp import clamp_view_depth, points_in_view, sample_canonical
+
+    dtype = torch.float64
+    image = torch.rand(2, 3, 20, 20, dtype=dtype)
+    weights = torch.rand(2, 3, 28, 28, dtype=dtype)
+    views = torch.cat([raw_view(5.0, -20.0, 3.0, 0.01, dtype=dtype),
+                       raw_view(-8.0, 15.0, -2.0, ty=0.02, dtype=dtype)])  # fmt: skip
+
+    def loss(warp) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        depth = smooth_depth(20, batch=2, dtype=dtype).requires_grad_(True)
+        view = views.clone().requires_grad_(True)
+        recon, _ = warp(depth, view)
+        (recon * weights).sum().backward()
+        return recon.detach(), depth.grad, view.grad
+
+    def closed_form(depth, view):
+        recon, mask, _ = warp_canonical(image, depth, view, CFG, 28)
+        return recon, mask
+
+    def back_projected(depth, view):
+        view_depth, hit = rasterize_depth(points_in_view(depth, view, CFG), CFG.fov_deg, 28)
+        rotation, translation = view_to_rt(view, CFG)
+        return sample_canonical(image, clamp_view_depth(view_depth, CFG), hit, rotation, translation, CFG)
+
+    for ours, theirs in zip(loss(closed_form), loss(back_projected), strict=True):
+        assert torch.allclose(ours, theirs, atol=1e-9, rtol=1e-7)
