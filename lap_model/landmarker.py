@@ -20,8 +20,9 @@ for it.
 
 from __future__ import annotations
 
+import queue
 import threading
-from functools import cache
+from contextlib import contextmanager
 
 import cv2
 import numpy as np
@@ -44,7 +45,45 @@ TILE, TILE_OVERLAP, LEVEL_STEP = 768, 256, 3
 LEVEL_MIN_SIDE = 900  # a level this small shows no face that the first pass's 640 px photo misses
 MAX_CANDIDATES = 3 * MAX_FACES  # FaceMesh confirms at most this many of the tiles' detections
 
-_lock = threading.Lock()  # one FaceMesh graph is not re-entrant
+GRAPHS = 2  # MediaPipe graphs of each kind at most: photos are searched this many at a time
+
+
+class GraphPool:
+    """At most ``GRAPHS`` MediaPipe graphs of one kind, lent to one thread at a time: a graph is not
+    re-entrant, but two graphs run side by side (MediaPipe releases the GIL), so two photos are
+    searched at once on two cores.  Graphs are made on first need and kept."""
+
+    def __init__(self, make):
+        self._make, self._idle, self._made, self._lock = make, queue.LifoQueue(), 0, threading.Lock()
+
+    def made(self) -> int:
+        """How many graphs have been made (at most ``GRAPHS``)."""
+        return self._made
+
+    @contextmanager
+    def borrowed(self):
+        graph = self._take()
+        try:
+            yield graph
+        finally:
+            self._idle.put(graph)
+
+    def _take(self):
+        try:
+            return self._idle.get_nowait()
+        except queue.Empty:
+            pass
+        with self._lock:
+            fresh = self._made < GRAPHS
+            self._made += fresh
+        if not fresh:
+            return self._idle.get()
+        try:
+            return self._make()
+        except BaseException:
+            with self._lock:  # the slot is free again (MediaPipe missing, say): nobody waits for it
+                self._made -= 1
+            raise
 
 
 def mediapipe_available() -> bool:
@@ -55,15 +94,13 @@ def mediapipe_available() -> bool:
     return True
 
 
-@cache
-def _face_detector():
+def _new_face_detector():
     import mediapipe as mp
 
     return mp.solutions.face_detection.FaceDetection(model_selection=1, min_detection_confidence=0.5)
 
 
-@cache
-def _face_mesh():
+def _new_face_mesh():
     try:
         import mediapipe as mp
     except Exception as exc:  # noqa: BLE001
@@ -75,6 +112,9 @@ def _face_mesh():
     return mp.solutions.face_mesh.FaceMesh(
         static_image_mode=True, refine_landmarks=True, max_num_faces=MAX_FACES, min_detection_confidence=0.5
     )
+
+
+_FACE_DETECTORS, _FACE_MESHES = GraphPool(_new_face_detector), GraphPool(_new_face_mesh)
 
 
 def _to_uint8(image: np.ndarray) -> np.ndarray:
@@ -98,8 +138,8 @@ def _scaled(image: np.ndarray) -> tuple[np.ndarray, float]:
 def _run(pixels: np.ndarray) -> list[np.ndarray]:
     """Landmarks of every face in ``pixels`` (uint8 RGB), in its pixels, largest face first."""
     h, w = pixels.shape[:2]
-    with _lock:
-        result = _face_mesh().process(pixels)
+    with _FACE_MESHES.borrowed() as mesh:
+        result = mesh.process(pixels)
     faces = []
     for face in result.multi_face_landmarks or ():
         pts = np.array([(p.x, p.y, p.z) for p in face.landmark], np.float64)
@@ -143,8 +183,8 @@ def _padded_run(pixels: np.ndarray, angles=(0.0,)) -> list[np.ndarray]:
 
 def _detections(pixels: np.ndarray) -> list[tuple[float, float, float]]:
     """(centre x, centre y, side) of every face the full-range detector finds, largest first."""
-    with _lock:
-        result = _face_detector().process(pixels)
+    with _FACE_DETECTORS.borrowed() as detector:
+        result = detector.process(pixels)
     h, w = pixels.shape[:2]
     out = []
     for d in result.detections or ():

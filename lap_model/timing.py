@@ -29,3 +29,8 @@ class StageClock:
     def add(self, name: str, started: float) -> None:
         """Count the seconds since ``started`` (a ``time.perf_counter()``) under ``name``."""
         self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - started
+
+    def merge(self, other: StageClock) -> None:
+        """Add ``other``'s seconds, stage by stage (photos timed apart, on their own threads)."""
+        for name, seconds in other.seconds.items():
+            self.seconds[name] = self.seconds.get(name, 0.0) + seconds

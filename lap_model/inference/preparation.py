@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import torch
 from ..config import ModelConfig
 from ..errors import ConfigError
 from ..faces import detect_and_crop
+from ..landmarker import GRAPHS
 from ..photos import load_photo
 from ..results import Crop
 from ..timing import StageClock
@@ -107,11 +109,27 @@ def target_tensor(prepared: PreparedPhoto, device) -> torch.Tensor:
 def prepare_all(
     sources: list, resolution: int, detect: bool, steps: _Steps, span: float, clock: StageClock
 ) -> list[PreparedPhoto]:
-    """Every photo prepared in turn, ``steps`` told of each over the first ``span`` of the progress."""
-    prepared = []
-    for i, source in enumerate(sources):
-        steps.report(span * i / len(sources), f"finding the face in photo {i + 1}/{len(sources)}")
-        prepared.append(prepare_photo(source, resolution, detect, index=i, clock=clock))
+    """Every photo prepared, ``steps`` told of each over the first ``span`` of the progress.  Photos are
+    prepared ``landmarker.GRAPHS`` at a time (the landmarker's graphs run side by side); the first
+    photo, in order, that fails raises, as one at a time would, and a cancel stops the ones not begun.
+    ``clock`` sums each stage over the photos."""
+    if len(sources) == 1:
+        steps.report(0.0, "finding the face in photo 1/1")
+        return [prepare_photo(sources[0], resolution, detect, clock=clock)]
+    clocks = [StageClock() for _ in sources]
+    with ThreadPoolExecutor(max_workers=GRAPHS) as pool:
+        futures = [pool.submit(prepare_photo, source, resolution, detect, i, clocks[i])
+                   for i, source in enumerate(sources)]  # fmt: skip
+        try:
+            prepared = []
+            for i, future in enumerate(futures):
+                steps.report(span * i / len(sources), f"finding the face in photo {i + 1}/{len(sources)}")
+                prepared.append(future.result())
+        finally:
+            for future in futures:
+                future.cancel()  # those not begun, after a failure or a cancel
+            for photo_clock in clocks:
+                clock.merge(photo_clock)
     return prepared
 
 

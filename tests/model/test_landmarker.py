@@ -110,3 +110,62 @@ def test_the_second_pass_is_what_finds_a_small_face(astronaut_face):
     assert find_landmarks(pasted.image, small_faces=False) == []  # the 640 px photo shows 19 px of face
     (face,) = find_landmarks(pasted.image)
     assert np.median(np.linalg.norm(face[:468, :2] - pasted.landmarks[:468, :2], axis=1)) < 4.5
+
+
+def test_two_threads_search_photos_side_by_side_with_the_answers_of_one(samples):
+    """The landmarker lends each thread a graph of its own (at most GRAPHS of each kind): photos
+    searched on two threads at once get exactly the landmarks they get one at a time."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    photos = [samples[p] for p in SAMPLES] * 3
+    alone = [find_landmarks(photo) for photo in photos]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        together = list(pool.map(find_landmarks, photos))
+    for one, both in zip(alone, together, strict=True):
+        assert len(one) == len(both) == 1 and np.array_equal(one[0], both[0])
+
+
+def test_the_graph_pool_makes_at_most_graphs_and_shares_them():
+    import threading
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    from lap_model.landmarker import GRAPHS, GraphPool
+
+    pool, busy, most = GraphPool(object), set(), [0]
+    guard = threading.Lock()
+
+    def use(_):
+        with pool.borrowed() as graph:
+            with guard:
+                assert graph not in busy  # never lent to two threads at once
+                busy.add(graph)
+                most[0] = max(most[0], len(busy))
+            time.sleep(0.01)
+            with guard:
+                busy.discard(graph)
+
+    with ThreadPoolExecutor(max_workers=6) as threads:
+        list(threads.map(use, range(24)))
+    assert pool.made() == GRAPHS and most[0] == GRAPHS
+
+
+def test_a_graph_that_cannot_be_made_frees_its_place():
+    """MediaPipe missing (a graph's maker raises): the next caller tries again instead of waiting for a
+    graph that never comes."""
+    from lap_model.landmarker import GraphPool
+
+    tries = []
+
+    def make():
+        tries.append(1)
+        if len(tries) <= 2:
+            raise RuntimeError("no MediaPipe")
+        return "graph"
+
+    pool = GraphPool(make)
+    for _ in range(2):
+        with pytest.raises(RuntimeError), pool.borrowed():
+            pass
+    with pool.borrowed() as graph:
+        assert graph == "graph"
