@@ -178,8 +178,8 @@ class CollectionFitConfig:
     min_photos: int = 3  # with fewer the shared albedo absorbs what the shape should explain
     # Adam steps at the canonical size.  At one rate for all (0.05) 150 were needed: 75 cost 3.5 % of
     # the six-photo SIDE, a coarse start at 32 px 3.6-5.6 %; with the views and lights at twice the
-    # rate (pose_lr), 75 cost 0.4-1.4 % (research/README.md, "Faster collection fits")
-    steps: int = 75
+    # rate (pose_lr), 75 cost 2.0 % and 90 0.3 % (research/README.md, "Faster collection fits")
+    steps: int = 85
     coarse: int = 16  # the shared depth residual's grid side (bicubic up to the canonical size)
     smooth: float = 0.01  # weight of the residual grid's bending (mean squared Laplacian)
     lr: float = 0.05  # Adam on the albedo, the depth residual and the tints, in FIT_STEPS' units
