@@ -12,8 +12,10 @@
   (ambient, diffuse, x slope, y slope) with the direction's z sign kept apart, so that a light from
   behind the surface stays one.
 
-The collection fit moves raw values in the model's camera with the depth shift as a sixth view value
-in model units (:func:`raw_with_depth_shift`); ``register_photo`` moves view and slope units.
+Both test-time fits move lights in slope units (:func:`slopes_of_raw`, :func:`light_of_slopes`,
+:func:`shading_of_slopes`).  The collection fit moves raw views in the model's camera with the depth
+shift as a sixth value in model units (:func:`raw_with_depth_shift`); ``register_photo`` moves view
+units.
 """
 
 from __future__ import annotations
@@ -83,7 +85,23 @@ def light_of_slopes(values: torch.Tensor, sign: float) -> Light:
                  tuple(float(v) for v in direction))  # fmt: skip
 
 
-def slope_direction(values: torch.Tensor, sign: float) -> torch.Tensor:
-    """(3,) the unit direction of slope-unit light values (4,) with z sign ``sign``, differentiable."""
-    direction = torch.stack([values[2], values[3], torch.tensor(sign)])
-    return direction / direction.norm()
+def slopes_of_raw(raw: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
+    """(N, 4) slope units of raw lights (N, 4).  A raw light's direction always has z sign -1 (it lights
+    the surface from the camera's side), and its slopes are minus its raw x, y times the range."""
+    ambient, diffuse = raw[:, 0] / 2 + 0.5, raw[:, 1] / 2 + 0.5
+    slopes = -raw[:, 2:4] * cfg.light_xy_range
+    return torch.cat([ambient[:, None], diffuse[:, None], slopes], 1)
+
+
+def raw_of_slopes(values: torch.Tensor, cfg: RendererConfig) -> torch.Tensor:
+    """(N, 4) raw lights of slope-unit values (N, 4) of z sign -1: the inverse of :func:`slopes_of_raw`."""
+    return torch.cat([2 * values[:, :2] - 1, -values[:, 2:4] / cfg.light_xy_range], 1)
+
+
+def shading_of_slopes(values: torch.Tensor, sign: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(ambient (N, 1), diffuse (N, 1), unit direction (N, 3)) of slope-unit lights (N, 4) whose
+    direction has z sign ``sign``, differentiable: what :func:`~lap_model.renderer.light_from_raw`
+    gives for raw lights."""
+    z = torch.full_like(values[:, :1], sign)
+    direction = torch.cat([values[:, 2:4], z], 1)
+    return values[:, 0:1], values[:, 1:2], direction / direction.norm(dim=1, keepdim=True)

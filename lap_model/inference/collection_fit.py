@@ -39,8 +39,8 @@ import torch
 import torch.nn.functional as F
 
 from ..config import CollectionFitConfig, RendererConfig
-from ..pose import raw_with_depth_shift
-from ..renderer import depth_to_normals, light_from_raw
+from ..pose import raw_of_slopes, raw_with_depth_shift, shading_of_slopes, slopes_of_raw
+from ..renderer import depth_to_normals
 from ..renderer.photometric import FIT_STEPS, descend, face_region, rebuild_error, tint_gains
 from ..renderer.warp import view_winners
 
@@ -72,7 +72,7 @@ class _Problem:
     region: torch.Tensor  # (N, 1, S, S) 0 / 1
     depth: torch.Tensor  # (1, S, S) d_t at S
     view: torch.Tensor  # (N, 6) raw, predicted
-    light: torch.Tensor  # (N, 4) raw, predicted
+    light: torch.Tensor  # (N, 4) predicted, in slope units (:mod:`lap_model.pose`; z sign -1)
     cfg: RendererConfig  # the model's camera, raw z in model units (z_translation_range 1)
     shaping: int  # photos [0, shaping) shape the face; the rest are only placed against it
     z_free: torch.Tensor  # (N,) 1, and 0 for the target, whose depth shift stays 0
@@ -100,7 +100,7 @@ def fit_collection(out, photos: torch.Tensor, face: np.ndarray, renderer: Render
     albedo = _descend(problem, albedo, deltas, cfg)
     with torch.no_grad():
         after = float(_photo_error(problem, albedo, *deltas)[0])
-        view, light = _views(problem, deltas[1]), _lights(problem, deltas[2])
+        view, light = _views(problem, deltas[1]), raw_of_slopes(_lights(problem, deltas[2]), renderer)
     all_views, all_lights = out.view[0].detach().float().clone(), out.light[0].detach().float().clone()
     all_z = torch.zeros(all_views.shape[0])  # the shift found, on top of the networks' z
     all_views[order, :5], all_lights[order] = view[:, :5], light
@@ -137,6 +137,7 @@ def _problem(out, photos: torch.Tensor, face: np.ndarray, renderer: RendererConf
     depth = out.target_depth[:1, None].detach().float().clone()
     depth = F.interpolate(depth, size=(size, size), mode="area")[:, 0]
     view, light = out.view[0, order].detach().float().clone(), out.light[0, order].detach().float().clone()
+    light = slopes_of_raw(light, renderer)
     # The networks predict no depth shift (the shipped z range is 0), so photos at other distances from
     # the camera than the target's, a few per cent bigger or smaller, cannot be matched by any view: the
     # fit gives each photo one, in model units (raw z in a camera of z range 1), on top of the networks'
@@ -155,8 +156,10 @@ def _views(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
 
 
 def _lights(problem: _Problem, delta: torch.Tensor) -> torch.Tensor:
-    light = problem.light + delta * FIT_STEPS.raw_light(problem.cfg)
-    return torch.cat([light[:, :2].clamp(-1.0, 1.0), light[:, 2:]], 1)
+    """(N, 4) slope-unit lights: the predicted ones moved by ``delta`` (N, 4), ambient and diffuse kept
+    in [0, 1]."""
+    light = problem.light + delta * FIT_STEPS.light()
+    return torch.cat([light[:, :2].clamp(0.0, 1.0), light[:, 2:]], 1)
 
 
 def _winners(problem: _Problem, residual, view_delta, light_delta, tint_delta) -> list:
@@ -181,7 +184,7 @@ def _photo_error(problem: _Problem, albedo, residual, view_delta, light_delta, t
     their own view, light and tint."""
     depth = problem.depth + _residual_at(residual, problem.depth.shape[-1])
     normals = depth_to_normals(depth, problem.cfg.fov_deg)
-    ambient, diffuse, direction = light_from_raw(_lights(problem, light_delta), problem.cfg)
+    ambient, diffuse, direction = shading_of_slopes(_lights(problem, light_delta), -1.0)
     tint, views = tint_gains(tint_delta, FIT_STEPS.tint), _views(problem, view_delta)
     surfaces = [(albedo, normals, depth), (albedo.detach(), normals.detach(), depth.detach())]
     winners = winners or [None, None]

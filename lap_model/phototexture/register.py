@@ -28,7 +28,7 @@ import torch
 
 from ..config import RendererConfig
 from ..errors import ConfigError
-from ..pose import light_of_slopes, light_slopes, slope_direction, view_of_units, view_units
+from ..pose import light_of_slopes, light_slopes, shading_of_slopes, view_of_units, view_units
 from ..renderer.photometric import (
     FIT_STEPS,
     canonical_weight,
@@ -172,7 +172,7 @@ def _error(scene: _Scene, raw_view: torch.Tensor, light: torch.Tensor, tint: tor
     """The mean absolute error per channel in the face region, of the texture shaded, tinted and seen
     from ``raw_view``: in the photo (rendered; the error a Registration reports), or, with the canonical
     ``weight`` (1, 1, R, R), in the canonical frame (the photo sampled on the surface)."""
-    lights = (light[0].view(1, 1), light[1].view(1, 1), slope_direction(light, scene.light_sign)[None])
+    lights = shading_of_slopes(light[None], scene.light_sign)
     if weight is not None:
         return unwrap_error(scene.texture, scene.normals, scene.depth, lights, tint[None], raw_view[None],
                             scene.cfg, scene.photo, weight)  # fmt: skip

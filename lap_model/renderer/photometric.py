@@ -36,14 +36,9 @@ class FitSteps:
         steps = [self.angle_deg] * 3 + [self.translation] * 3
         return torch.tensor([step / (scale or 1.0) for step, scale in zip(steps, ranges, strict=True)])
 
-    def raw_light(self, cfg: RendererConfig) -> Tensor:
-        """(4,) the step of each raw light value (:func:`~.shading.light_from_raw`: ambient is raw / 2
-        + 0.5)."""
-        slope = self.slope / cfg.light_xy_range
-        return torch.tensor([2 * self.shading, 2 * self.shading, slope, slope])
-
     def light(self) -> Tensor:
-        """(4,) the step of ambient, diffuse and the two slopes, in their own units."""
+        """(4,) the step of ambient, diffuse and the two slopes, in their own units (slope units,
+        :mod:`lap_model.pose`: both fits move lights in them)."""
         return torch.tensor([self.shading, self.shading, self.slope, self.slope])
 
 

@@ -35,11 +35,10 @@ def _views(dtype=torch.float32) -> torch.Tensor:
     return torch.cat([degrees, torch.tensor([[0.1, -0.05, 0.0], [0.0, 0.1, 0.0]], dtype=dtype)], 1)
 
 
-def test_the_step_table_in_raw_and_in_view_units():
+def test_the_step_table_in_raw_view_and_slope_units():
     # raw (tanh) units: 1 degree of a 60-degree range, 0.01 of a 0.1 translation range, 0.01 of depth
     assert FIT_STEPS.view(CFG).tolist() == pytest.approx([1 / 60] * 3 + [0.1, 0.1, 0.01])
     assert FIT_STEPS.view(CFG.in_view_units()).tolist() == pytest.approx([1.0] * 3 + [0.01] * 3)
-    assert FIT_STEPS.raw_light(CFG).tolist() == pytest.approx([0.2, 0.2, 0.3, 0.3])  # ambient = raw / 2 + 0.5
     assert FIT_STEPS.light().tolist() == pytest.approx([0.1, 0.1, 0.3, 0.3])
 
 

@@ -10,7 +10,7 @@ from lap_model.pose import (
     light_of_slopes,
     light_slopes,
     raw_with_depth_shift,
-    slope_direction,
+    shading_of_slopes,
     view_of_raw,
     view_of_units,
     view_units,
@@ -49,7 +49,23 @@ def test_a_light_round_trips_through_slope_units_and_keeps_a_light_from_behind()
         back = light_of_slopes(values, sign)
         assert back.direction == pytest.approx(light.direction, abs=1e-6)
         assert (back.ambient, back.diffuse) == pytest.approx((light.ambient, light.diffuse))
-        assert slope_direction(values, sign).tolist() == pytest.approx(list(light.direction), abs=1e-6)
+        _, _, direction = shading_of_slopes(values[None], sign)
+        assert direction[0].tolist() == pytest.approx(list(light.direction), abs=1e-6)
+
+
+def test_raw_lights_in_slope_units_shade_as_the_renderer_does():
+    """Both fits move lights in slope units: the collection fit converts the networks' raw lights there
+    and back, and shades them as ``light_from_raw`` shades the raw ones."""
+    from lap_model.pose import raw_of_slopes, slopes_of_raw
+    from lap_model.renderer import light_from_raw
+
+    raw = torch.tensor([[0.2, -0.4, 0.3, -0.5], [-1.0, 1.0, -0.9, 0.7]])
+    values = slopes_of_raw(raw, CFG)
+    assert torch.allclose(raw_of_slopes(values, CFG), raw, atol=1e-6)
+    for ours, renderers in zip(shading_of_slopes(values, -1.0), light_from_raw(raw, CFG), strict=True):
+        assert torch.allclose(ours, renderers, atol=1e-6)
+    single = light_slopes(light_of_raw(raw[0], CFG))
+    assert single[1] == -1.0 and torch.allclose(single[0], values[0], atol=1e-6)
 
 
 def test_view_units_are_a_views_numbers():
