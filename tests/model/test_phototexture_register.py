@@ -43,8 +43,8 @@ def test_registration_recovers_a_known_view_light_and_tint(left_out, steps):
     found = register_photo(rec, photo, rec.views[0], start_light, steps=steps)
     angles = np.subtract(found.view.rotation_deg, truth.view.rotation_deg)
     # the canonical-frame comparison resamples the photo once more than the render made it: part of the
-    # 3-degree offset stays at 64 px, whatever the steps, and how much depends on the asset (0.4-1.7 deg
-    # over held-out identities 1-8 with this test's settings, research/register_spread.py; 0.71 on this one)
+    # 3-degree offset stays at 64 px, whatever the steps, and how much depends on the asset (0.4-1.8 deg
+    # over held-out identities 1-8 with this test's settings, research/register_spread.py; 0.74 on this one)
     assert np.abs(angles).max() < 1.0, angles
     assert np.abs(np.subtract(found.view.translation[:2], truth.view.translation[:2])).max() < 0.004
     tint = np.asarray(found.tint) / np.asarray(truth.tint)
