@@ -112,8 +112,8 @@ BARYCENTRIC_SLACK = 0.01  # how far outside [0, 1] a weight may be before it is 
 
 
 def barycentrics(u: Corners, v: Corners, winners: Winners) -> Corners:
-    """Screen-space barycentric weights [P] (each >= 0, summing to 1) of the covered pixel centres in
-    their winning triangles, whose corners sit at (``u``, ``v``) (Corners of [P]) in pixels.
+    """Screen-space barycentric weights [P] (summing to 1) of the covered pixel centres in their winning
+    triangles, whose corners sit at (``u``, ``v``) (Corners of [P]) in pixels.
 
     A pixel centre inside the z-buffer's edge margin, just outside its triangle, keeps its slightly
     negative weights (the triangle's plane, extended by a thousandth of a pixel); only on a sliver
@@ -143,13 +143,20 @@ def scatter_pixels(values: Tensor, winners: Winners, fill: float) -> Tensor:
     return full.index_put((winners.pixels,), values).view(batch, out_size, out_size)
 
 
+def winner_weights(points_view: Tensor, fov_deg: float, winners: Winners) -> tuple[Corners, Corners]:
+    """(each covered pixel's :func:`barycentrics` in its winning triangle, the triangle's corners' 1/z),
+    both Corners of [P], differentiable w.r.t. the vertices ``points_view`` [B, H, W, 3]."""
+    screen = screen_values(points_view, fov_deg, winners.hit.shape[-1])
+    u, v, inverse_depth = (gather_corners(x, winners.corners) for x in screen)
+    return barycentrics(u, v, winners), inverse_depth
+
+
 def depth_at_winners(points_view: Tensor, fov_deg: float, winners: Winners,
                      background: float = DEFAULT_BACKGROUND) -> Tensor:  # fmt: skip
     """[B, So, So] the depth of each covered pixel on its winning triangle (differentiable w.r.t. the
     vertices ``points_view`` [B, H, W, 3]), ``background`` elsewhere; So is the winners' side."""
-    screen = screen_values(points_view, fov_deg, winners.hit.shape[-1])
-    u, v, w = (gather_corners(x, winners.corners) for x in screen)
-    return scatter_pixels(1.0 / mix(barycentrics(u, v, winners), w), winners, background)
+    weights, inverse_depth = winner_weights(points_view, fov_deg, winners)
+    return scatter_pixels(1.0 / mix(weights, inverse_depth), winners, background)
 
 
 def rasterize_depth(

@@ -18,22 +18,15 @@ from .camera import (
 from .rasterize import (
     Winners,
     background_depth,
-    barycentrics,
     mix,
     rasterize_depth,
     scatter_pixels,
-    screen_values,
+    winner_weights,
     zbuffer_winners,
 )
 from .zbuffer import Corners, gather_corners
 
 INSIDE_TOLERANCE_PX = 1e-2  # canonical grid border pixels land on its edge up to rounding; keep them
-
-
-def _points_in_view(canon_depth: Tensor, view: Tensor, cfg: RendererConfig) -> tuple[Tensor, Tensor, Tensor]:
-    """(R [B, 3, 3], T [B, 3], the canonical depth's points moved into the view [B, H, W, 3])."""
-    R, T = view_to_rt(view, cfg)
-    return R, T, transform_points(depth_to_points(canon_depth, cfg.fov_deg), R, T, cfg.rot_center_depth)
 
 
 def view_winners(canon_depth: Tensor, view: Tensor, cfg: RendererConfig,
@@ -46,7 +39,8 @@ def view_winners(canon_depth: Tensor, view: Tensor, cfg: RendererConfig,
 
 def points_in_view(canon_depth: Tensor, view: Tensor, cfg: RendererConfig) -> Tensor:
     """[B, H, W, 3]: the points of the canonical depth [B, H, W] moved into the views [B, 6]."""
-    return _points_in_view(canon_depth, view, cfg)[2]
+    R, T = view_to_rt(view, cfg)
+    return transform_points(depth_to_points(canon_depth, cfg.fov_deg), R, T, cfg.rot_center_depth)
 
 
 def clamp_view_depth(depth: Tensor, cfg: RendererConfig) -> Tensor:
@@ -93,8 +87,7 @@ def warp_canonical(
     points_view = points_in_view(canon_depth, view, cfg)
     if winners is None:
         winners = zbuffer_winners(points_view, cfg.fov_deg, out_size)
-    u, v, w = (gather_corners(x, winners.corners) for x in screen_values(points_view, cfg.fov_deg, out_size))
-    weights = barycentrics(u, v, winners)
+    weights, w = winner_weights(points_view, cfg.fov_deg, winners)
     view_depth = clamp_view_depth(scatter_pixels(1.0 / mix(weights, w), winners, background_depth(cfg)), cfg)
     uv = canonical_uv(weights, w, gather_corners(canon_depth.reshape(-1), winners.corners), winners)
     # Clamping keeps margin samples at the canonical border from blending with grid_sample's zero padding.
