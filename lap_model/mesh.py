@@ -22,6 +22,7 @@ import numpy as np
 
 from .camera import FRAMING_OVAL_WIDTH, focal_length, tan_half_fov
 from .errors import LapError
+from .memo import by_content
 from .results import MeshArrays
 
 
@@ -178,6 +179,7 @@ def write_obj(
 DEFAULT_THICKNESS = 0.25  # closed mesh: depth of the back behind the face, as a share of the face width
 
 
+@by_content  # the same grid for every photo at one resolution and density
 def _oval_grid(resolution: int, density: int, oval) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Vertex positions (u, v) in canonical R-pixels of a density^2 grid (pixel areas aligned, like the
     texture), their oval radius r (1 on the rim), and the quads that have a corner inside the oval."""

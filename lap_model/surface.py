@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from .camera import focal_length, principal_point
+from .memo import by_content
 
 CANONICAL_SIZE = 64  # the grid the aggregation decoder's period-2 pattern lives on
 FILL_MARGIN_PX = 3  # the face prior is dilated by this many 64 px pixels before filling outside it
@@ -90,6 +91,7 @@ def fill_outside(depth: np.ndarray, face: np.ndarray) -> np.ndarray:
     return push_pull_fill(safe.astype(np.float32), weight)
 
 
+@by_content  # the texture and the mesh of one reconstruction both ask for it
 def surface_depth(depth: np.ndarray, face: np.ndarray | None) -> np.ndarray:
     """The model's (R, R) depth filled outside the face and destriped (still R x R, float32)."""
     depth = np.asarray(depth, dtype=np.float32)
@@ -133,6 +135,7 @@ def point_normals(points: np.ndarray) -> np.ndarray:
     return n.astype(np.float32)
 
 
+@by_content  # every photo shares the face prior
 def face_oval(face: np.ndarray) -> tuple[float, float, float, float]:
     """Axis-aligned ellipse (cx, cy, ax, ay) in pixels: the face mask's centroid and second moments
     (ax = 2 std x, ay = 2 std y), grown just enough to contain every mask pixel's centre plus half a
@@ -147,6 +150,7 @@ def face_oval(face: np.ndarray) -> tuple[float, float, float, float]:
     return cx, cy, ax * grow + OVAL_MARGIN_PX, ay * grow + OVAL_MARGIN_PX
 
 
+@by_content
 def smooth_shell(base: np.ndarray) -> np.ndarray:
     """The smooth shell the relief relaxes to in the rim band: a Gaussian of ``RELAX_SIGMA`` R."""
     sigma = RELAX_SIGMA * base.shape[0]

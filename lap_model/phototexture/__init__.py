@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from ..config import ReconstructOptions, RendererConfig
+from ..memo import by_content
 from ..results import Light, View
 from ..surface import face_oval, point_normals, relaxed_grid, surface_depth, texel_points
 from . import blend
@@ -142,6 +143,7 @@ def make_surface(depth: np.ndarray, face: np.ndarray | None, size: int, fov_deg:
     return Surface(points, point_normals(points), dense, resolution, fov_deg, size)
 
 
+@by_content  # every photo shares the face prior
 def oval_region(face: np.ndarray | None, size: int, margin: float = REGION_MARGIN) -> np.ndarray:
     """(T, T) in [0, 1]: the face oval (from the face prior at R) grown by ``margin`` of the frame,
     feathered."""
@@ -263,7 +265,7 @@ def render_photo(texture: np.ndarray, normal: np.ndarray, depth: np.ndarray, fac
     raw = torch.tensor([[*view.rotation_deg, *view.translation]], dtype=torch.float32)
     image = torch.from_numpy(np.ascontiguousarray(shaded_r.transpose(2, 0, 1)))[None]
     with torch.no_grad():
-        recon, mask, _ = warp_canonical(image, torch.from_numpy(base)[None], raw, cfg)
+        recon, mask, _ = warp_canonical(image, torch.tensor(base)[None], raw, cfg)  # base is read-only
     return np.clip(recon[0].permute(1, 2, 0).numpy(), 0.0, 1.0), mask[0].numpy()
 
 

@@ -134,7 +134,7 @@ def _scene(rec, crop: np.ndarray, view: View) -> _Scene:
     normals /= np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-6)
     texture = cv2.resize(np.ascontiguousarray(rec.texture, dtype=np.float32), (resolution, resolution),
                          interpolation=cv2.INTER_AREA)  # fmt: skip
-    depth = torch.from_numpy(surface_depth(rec.depth, rec.face_mask))[None]
+    depth = torch.tensor(surface_depth(rec.depth, rec.face_mask))[None]  # a copy: the surface is read-only
     region = _face_region(rec, depth, _start(view, rec.light)[0], cfg)
     photo = _chw(np.clip(crop, 0.0, 1.0))
     sign = light_slopes(rec.light)[1]
