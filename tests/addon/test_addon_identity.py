@@ -3,9 +3,9 @@ scene the add-on builds, from the placed camera and turned 30 deg to each side.
 
 The sample photos (samples/SOURCES.md) go through the whole path: reconstruct, build the scene, render
 with Cycles (the re-render check's set-up, 512 px), detect and describe the face with dlib (HOG detector,
-ResNet descriptor) and compare it with the descriptor of the original photo.  Issue 10's bar: a face is
-found in every render, the distance is below 0.6 (dlib's "same person") from the front on every photo
-and at 30 deg on at least half of them.
+its CNN detector where HOG finds none, ResNet descriptor) and compare it with the descriptor of the
+original photo.  Issue 10's bar: a face is found in every render, the distance is below 0.6 (dlib's
+"same person") from the front on every photo and at 30 deg on at least half of them.
 """
 
 from pathlib import Path
@@ -59,3 +59,19 @@ def test_the_thirty_degree_renders_are_the_same_person_on_at_least_half_the_phot
     for side in (1, 2):
         same = [name for name, row in distances.items() if row[side] is not None and row[side] < SAME_PERSON]
         assert 2 * len(same) >= len(PHOTOS), (YAWS[side], distances)
+
+
+def test_a_face_turned_fifty_degrees_is_found_by_the_cnn_detector_where_hog_finds_none(addon, weights_path):
+    """The frontal HOG detector misses the relief of Grace Hopper turned 50 deg; the CNN fallback of
+    lap_model.identity.find_faces finds it, so the likeness at 50-70 deg is measured, not skipped."""
+    from lap_model import identity
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    coll, _ = api.reconstruct_photos([str(SAMPLES / "grace_hopper.jpg")], scene=bpy.context.scene,
+                                     resolution=128, weights_path=weights_path)
+    render, _ = render_check.render_collection(coll, samples=RENDER_SAMPLES, size=RENDER_SIZE, yaw_deg=50.0)
+    pixels = identity.as_uint8(render)
+    assert identity.frontal_faces(pixels) == []  # HOG alone: no face
+    faces = identity.find_faces(pixels)
+    assert len(faces) == 1 and faces[0].width() > 100
+    assert face_descriptor(render) is not None
