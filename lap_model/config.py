@@ -180,9 +180,14 @@ class CollectionFitConfig:
     # the six-photo SIDE, a coarse start at 32 px 3.6-5.6 %; with the views and lights at twice the
     # rate (pose_lr), 75 cost 2.0 % and 90 0.3 % (research/README.md, "Faster collection fits")
     steps: int = 85
-    coarse: int = 16  # the shared depth residual's grid side (bicubic up to the canonical size)
-    smooth: float = 0.01  # weight of the residual grid's bending (mean squared Laplacian)
-    lr: float = 0.05  # Adam on the albedo, the depth residual and the tints, in FIT_STEPS' units
+    # The shared depth residual's grid side (bicubic up to the canonical size), the weight of its
+    # bending (mean squared Laplacian) and Adam's rate on the albedo, the residual and the tints (in
+    # FIT_STEPS' units).  32 / 0.03 / 0.08 against 0.13.0's 16 / 0.01 / 0.05: six-photo SIDE / MAD
+    # -4.4 % / -4.6 % on the canonical-mesh tuning set and -0.2 % / -4.4 % on the ICT tuning set, sets
+    # apart from every test identity (research/README.md, "A finer residual grid")
+    coarse: int = 32
+    smooth: float = 0.03
+    lr: float = 0.08
     # Adam on each photo's view and light: a view starts degrees away and moves at most one rate a step
     pose_lr: float = 0.1
     # Each pixel's error is Cauchy-weighted at this many times its photo's median error (0: a plain

@@ -15,7 +15,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-ENTRIES = 8  # a few people's worth: the cache is for repeats within one reconstruction and the prior
+ENTRIES = 4  # the repeats within one reconstruction and the prior; bounded, as a 2048 px map is 16 MB
 
 
 def _key_part(value):

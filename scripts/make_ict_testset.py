@@ -10,7 +10,9 @@ BSDF with specular highlights whose roughness follows the gloss texture, a sun w
 shadow, a uniform sky for the ambient light (so occlusion and interreflection are real, not the
 generator's estimate), four bounces.  The ground-truth depth and face mask are the exact geometry's
 (the project's rasteriser, the same vertices), so only the image differs from the generator's own.
-Identities come from the held-out range; nothing here is used for training or tuning.
+Identities come from the held-out range; nothing here is used for training or tuning.  The tuning
+set of the collection fit's settings is another range of it (``--first 1000 --identities 20 --name
+ict_tuning``, research/README.md).
 """
 
 from __future__ import annotations

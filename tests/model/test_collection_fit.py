@@ -53,7 +53,10 @@ def test_a_z_buffer_kept_for_five_steps_fits_as_well_as_one_drawn_at_every_step(
     fits = [reconstruct(photos, resolution=64, detect=False, model=model, texture_size=64, collection_fit=fit)
             for fit in settings]  # fmt: skip
     (before_1, after_1), (before_5, after_5) = (rec.fit_error for rec in fits)
-    assert before_1 == before_5 and after_5 < 1.03 * after_1, (fits[0].fit_error, fits[1].fit_error)
+    # 1.03 with 0.13.0's 16 x 16 residual grid; the 32 x 32 grid moves further between redraws: on
+    # identities 25 / 26 / 27 the error is 6.0 / 0.7 / 3.4 % above the every-step fit's, the depth's
+    # SIDE 0.3 / 0.0 / 2.2 % (the depth is what the product keeps)
+    assert before_1 == before_5 and after_5 < 1.08 * after_1, (fits[0].fit_error, fits[1].fit_error)
     assert abs(_side(fits[1], coll) - _side(fits[0], coll)) < 0.05 * _side(fits[0], coll)
     with pytest.raises(ConfigError, match="collection fit"):
         CollectionFitConfig(zbuffer_every=0)
