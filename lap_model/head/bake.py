@@ -6,8 +6,9 @@ is a point on the fitted head (the UV triangle it falls in, its barycentric weig
 photo's expression and projected into the canonical frame it reads the face texture, where that
 point is the surface LAP saw (its depth agrees with LAP's depth, it faces the camera, it lies in the
 face mask).  The weight fades over the mask's rim; everything else gets the face's skin tone (its
-median), the mouth socket a darker shade of it.  The atlas is H x 2H (face tile left, back of the
-head right), H = ``size``.
+median), the mouth socket a darker shade of it, and the scalp a neutral colour (:func:`scalp_weights`:
+hair is not modelled, and a bald skin tone there reads as a bald head).  The atlas is H x 2H (face
+tile left, back of the head right), H = ``size``.
 
 The texel -> (triangle, barycentric) map depends on the template alone: it is made once per size.
 """
@@ -27,6 +28,11 @@ from .template import SKIN_PARTS, load_template
 MOUTH_SHADE = np.array([0.55, 0.3, 0.3])  # the mouth socket: the skin tone darkened towards red
 GRAZING = (0.25, 0.55)  # the photo's weight fades in between these cosines of the view angle
 DEPTH_TOLERANCE = 0.012  # model units (about 1 cm): a texel point within this of LAP's depth is seen
+# The scalp: above a hairline that runs (template cm, y up, z forward) from 4.5 cm over the brows at the
+# front (z >= 8) down over the ears' tops (z = 0) to the nape (z <= -6), feathered over 1.5 cm
+HAIRLINE = ((-6.0, -3.0), (0.0, 5.0), (8.0, 10.5))  # (z, y) knots, linear between them
+HAIRLINE_FEATHER = 1.5
+SCALP_SHADE = 0.4  # the scalp's neutral grey, as a share of the skin tone's mean (a dark neutral)
 
 
 @dataclass(frozen=True)
@@ -111,6 +117,21 @@ def face_texels(size: int) -> FaceTexels:
     return FaceTexels(flat[face], matrix, flat[tm.part == 2], tm.shape)
 
 
+@cache
+def scalp_weights(size: int) -> np.ndarray:
+    """(size * 2 size,) flat atlas weights in [0, 1]: how far each skin texel lies in the scalp, above
+    ``HAIRLINE`` on the template's neutral head (0 for texels no skin triangle covers)."""
+    template, tm = load_template(), texel_map(size)
+    points = np.einsum("nk,nkd->nd", tm.bary, np.asarray(template.neutral, np.float32)[
+        template.corner_verts[tm.corners]])  # fmt: skip
+    knots_z, knots_y = (np.array(k, np.float32) for k in zip(*HAIRLINE, strict=True))
+    above = points[:, 1] - np.interp(points[:, 2], knots_z, knots_y)
+    t = np.clip(above / HAIRLINE_FEATHER + 0.5, 0.0, 1.0)
+    out = np.zeros(tm.shape[0] * tm.shape[1], np.float32)
+    out[tm.rows * tm.shape[1] + tm.cols] = np.where(tm.part <= 1, t * t * (3 - 2 * t), 0.0)
+    return out
+
+
 def sample(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """``image`` at pixel coordinates (x, y), bilinear, edges replicated."""
     return sample_image(image, x, y, cv2.BORDER_REPLICATE)
@@ -160,8 +181,8 @@ def bake_texture(
     wt = at[:, 2:3]
     sure = colour[::16][wt[::16, 0] > 0.9]  # every 16th texel: plenty for a median, 16 times cheaper
     tone = np.median(sure, axis=0) if len(sure) > 50 else np.array([0.7, 0.55, 0.45])
-    out = np.empty((texels.shape[0] * texels.shape[1], 3), np.float32)
-    out[:] = tone
+    scalp = scalp_weights(size)[:, None]
+    out = (1.0 - scalp) * tone + scalp * (SCALP_SHADE * float(np.mean(tone)))  # unseen: skin or scalp
     out[texels.mouth] = tone * MOUTH_SHADE
-    out[texels.flat] = np.clip(wt * colour + (1.0 - wt) * tone, 0.0, 1.0)
-    return out.reshape(texels.shape + (3,))
+    out[texels.flat] = np.clip(wt * colour + (1.0 - wt) * out[texels.flat], 0.0, 1.0)
+    return out.astype(np.float32).reshape(texels.shape + (3,))

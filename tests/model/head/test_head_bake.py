@@ -3,22 +3,42 @@
 import numpy as np
 from head_synthetic import random_person, synthetic_reconstruction
 
-from lap_model.head.bake import texel_map
+from lap_model.head.bake import SCALP_SHADE, scalp_weights, texel_map
 from lap_model.head.build import build_head
+from lap_model.head.template import load_template
 
 
-def test_the_face_tile_carries_the_photo_texture_and_the_rest_a_skin_tone():
+def test_the_face_tile_carries_the_photo_texture_the_scalp_a_neutral_and_the_rest_a_skin_tone():
     rec = synthetic_reconstruction(*random_person(5))
     head = build_head(rec, scale=1.0, texture_size=128)
     texture, tm = head.texture, texel_map(128)
     assert texture.shape == (128, 256, 3) and np.isfinite(texture).all()
+    scalp = scalp_weights(128).reshape(tm.shape)[tm.rows, tm.cols]
     face = texture[tm.rows[tm.part == 0], tm.cols[tm.part == 0]]
-    back = texture[tm.rows[tm.part == 1], tm.cols[tm.part == 1]]
+    back = texture[tm.rows[(tm.part == 1) & (scalp == 0)], tm.cols[(tm.part == 1) & (scalp == 0)]]
     assert face.std(0).max() > 0.03  # the pattern of the photo texture shows on the face
     assert back.std(0).max() < 1e-3  # nothing seen there: one skin tone
     # the tone is the face's median colour, inside the range of the photo texture
     lo, hi = rec.texture.reshape(-1, 3).min(0), rec.texture.reshape(-1, 3).max(0)
     assert ((back[0] >= lo) & (back[0] <= hi)).all()
+    # the scalp: one neutral grey, darker than the skin
+    top = texture[tm.rows[(tm.part == 1) & (scalp == 1)], tm.cols[(tm.part == 1) & (scalp == 1)]]
+    assert len(top) > 100 and top.std(0).max() < 1e-3
+    np.testing.assert_allclose(top[0], SCALP_SHADE * back[0].mean(), atol=1e-5)
+
+
+def test_the_scalp_is_the_top_and_back_of_the_head_and_not_the_face_or_the_ears():
+    template, tm = load_template(), texel_map(64)
+    scalp = scalp_weights(64).reshape(tm.shape)[tm.rows, tm.cols]
+    points = np.einsum("nk,nkd->nd", tm.bary, template.neutral[template.corner_verts[tm.corners]])
+    landmarks = template.neutral[template.landmarks68]
+    brows, chin = landmarks[17:27, 1].max(), landmarks[8, 1]
+    front = points[:, 2] > 6.0
+    assert (scalp[front & (points[:, 1] < brows + 2.0)] == 0).all()  # the forehead and all below it
+    assert (scalp[points[:, 1] < chin] == 0).all()  # nothing under the chin's level, the neck included
+    assert scalp[points[:, 2] < -6.0].max() == 1  # the back of the head
+    assert (scalp[points[:, 1] > points[:, 1].max() - 1.0] == 1).all()  # the crown
+    assert (scalp[tm.part >= 2] == 0).all()  # the mouth and eye sockets
 
 
 def test_the_texel_map_covers_each_skin_island_once():
