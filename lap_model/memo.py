@@ -54,5 +54,4 @@ def by_content(function):
                 store.popitem(last=False)
         return value
 
-    cached.cache_clear = store.clear
     return cached

@@ -180,9 +180,9 @@ def bake_texture(
     colour = sample(texture, (at[:, 0] + 0.5) * k - 0.5, (at[:, 1] + 0.5) * k - 0.5)
     wt = at[:, 2:3]
     sure = colour[::16][wt[::16, 0] > 0.9]  # every 16th texel: plenty for a median, 16 times cheaper
-    tone = np.median(sure, axis=0) if len(sure) > 50 else np.array([0.7, 0.55, 0.45])
+    tone = (np.median(sure, axis=0) if len(sure) > 50 else np.array([0.7, 0.55, 0.45])).astype(np.float32)
     scalp = scalp_weights(size)[:, None]
-    out = (1.0 - scalp) * tone + scalp * (SCALP_SHADE * float(np.mean(tone)))  # unseen: skin or scalp
-    out[texels.mouth] = tone * MOUTH_SHADE
+    out = (1.0 - scalp) * tone + scalp * np.float32(SCALP_SHADE * tone.mean())  # unseen: skin or scalp
+    out[texels.mouth] = tone * MOUTH_SHADE.astype(np.float32)
     out[texels.flat] = np.clip(wt * colour + (1.0 - wt) * out[texels.flat], 0.0, 1.0)
-    return out.astype(np.float32).reshape(texels.shape + (3,))
+    return out.reshape(texels.shape + (3,))
