@@ -2,8 +2,8 @@
 
 The face relief's texture (:mod:`lap_model.phototexture`: projected, de-lit, visibility-weighted,
 blended and completed by symmetry) lies in the canonical frame.  Each texel of the head's skin atlas
-is a point on the fitted head (the UV triangle it falls in, its barycentric weights); posed in the
-photo's expression and projected into the canonical frame it reads the face texture, where that
+(face and head-and-neck parts) is a point on the fitted head (its UV triangle, barycentric weights);
+posed in the photo's expression and projected into the canonical frame it reads the face texture, where that
 point is the surface LAP saw (its depth agrees with LAP's depth, it faces the camera, it lies in the
 face mask).  The weight fades over the mask's rim; everything else gets the face's skin tone (its
 median), the mouth socket a darker shade of it, and the scalp a neutral colour (:func:`scalp_weights`:
@@ -95,7 +95,8 @@ def texel_map(size: int) -> TexelMap:
 
 @dataclass(frozen=True)
 class FaceTexels:
-    """The face part's texels, ready for one sparse product per bake."""
+    """The texels a photo can reach (the face and the head-and-neck skin: the forehead's top, the
+    temples and the ears lie on the head part), ready for one sparse product per bake."""
 
     flat: np.ndarray  # (N,) flat texel index into the (H * W) atlas
     interpolate: object  # scipy.sparse (N, V): the barycentric weights of each texel's triangle
@@ -108,7 +109,7 @@ def face_texels(size: int) -> FaceTexels:
     from scipy import sparse
 
     template, tm = load_template(), texel_map(size)
-    face = tm.part == 0
+    face = tm.part <= 1  # the face and head_neck parts (SKIN_PARTS' first two)
     verts = template.corner_verts[tm.corners[face]]
     rows = np.repeat(np.arange(len(verts)), 3)
     matrix = sparse.csr_matrix((tm.bary[face].ravel(), (rows, verts.ravel())),
@@ -177,6 +178,8 @@ def bake_texture(
     u, v, w = vertex_lookup(posed_camera, normals_camera, depth, weight, fov_deg)
     at = texels.interpolate @ np.stack([u, v, w], 1).astype(np.float32)  # (N, 3): u, v, weight per texel
     k = len(texture) / len(depth)  # canonical pixel u -> texel (u + 0.5) k - 0.5
+    reached = at[:, 2] > 0  # the back of the head and the neck's sides: no photo reaches them
+    at, flat = at[reached], texels.flat[reached]
     colour = sample(texture, (at[:, 0] + 0.5) * k - 0.5, (at[:, 1] + 0.5) * k - 0.5)
     wt = at[:, 2:3]
     sure = colour[::16][wt[::16, 0] > 0.9]  # every 16th texel: plenty for a median, 16 times cheaper
@@ -184,5 +187,5 @@ def bake_texture(
     scalp = scalp_weights(size)[:, None]
     out = (1.0 - scalp) * tone + scalp * np.float32(SCALP_SHADE * tone.mean())  # unseen: skin or scalp
     out[texels.mouth] = tone * MOUTH_SHADE.astype(np.float32)
-    out[texels.flat] = np.clip(wt * colour + (1.0 - wt) * out[texels.flat], 0.0, 1.0)
+    out[flat] = np.clip(wt * colour + (1.0 - wt) * out[flat], 0.0, 1.0)
     return out.reshape(texels.shape + (3,))

@@ -8,21 +8,26 @@ from lap_model.head.build import build_head
 from lap_model.head.template import load_template
 
 
-def test_the_face_tile_carries_the_photo_texture_the_scalp_a_neutral_and_the_rest_a_skin_tone():
+def test_the_photo_reaches_the_skin_it_sees_the_scalp_a_neutral_and_the_rest_a_skin_tone():
     rec = synthetic_reconstruction(*random_person(5))
     head = build_head(rec, scale=1.0, texture_size=128)
-    texture, tm = head.texture, texel_map(128)
+    texture, tm, template = head.texture, texel_map(128), load_template()
     assert texture.shape == (128, 256, 3) and np.isfinite(texture).all()
     scalp = scalp_weights(128).reshape(tm.shape)[tm.rows, tm.cols]
-    face = texture[tm.rows[tm.part == 0], tm.cols[tm.part == 0]]
-    back = texture[tm.rows[(tm.part == 1) & (scalp == 0)], tm.cols[(tm.part == 1) & (scalp == 0)]]
+    points = np.einsum("nk,nkd->nd", tm.bary, template.neutral[template.corner_verts[tm.corners]])
+    at = lambda keep: texture[tm.rows[keep], tm.cols[keep]]  # noqa: E731
+    face = at(tm.part == 0)
+    back = at((tm.part == 1) & (scalp == 0) & (points[:, 2] < -2.0))  # behind the ears: no photo sees it
     assert face.std(0).max() > 0.03  # the pattern of the photo texture shows on the face
     assert back.std(0).max() < 1e-3  # nothing seen there: one skin tone
+    # the head part's skin in front of the ears (the temples, the sides of the brow) carries the photo too
+    temples = at((tm.part == 1) & (scalp == 0) & (points[:, 2] > 2.0))
+    assert (np.abs(temples - back[0]).max(1) > 0.01).sum() > 100
     # the tone is the face's median colour, inside the range of the photo texture
     lo, hi = rec.texture.reshape(-1, 3).min(0), rec.texture.reshape(-1, 3).max(0)
     assert ((back[0] >= lo) & (back[0] <= hi)).all()
-    # the scalp: one neutral grey, darker than the skin
-    top = texture[tm.rows[(tm.part == 1) & (scalp == 1)], tm.cols[(tm.part == 1) & (scalp == 1)]]
+    # the scalp out of the photo's sight: one neutral grey, darker than the skin
+    top = at((tm.part == 1) & (scalp == 1) & (points[:, 2] < 0.0))
     assert len(top) > 100 and top.std(0).max() < 1e-3
     np.testing.assert_allclose(top[0], SCALP_SHADE * back[0].mean(), atol=1e-5)
 
