@@ -197,9 +197,17 @@ class CollectionFitConfig:
     # interpolated anew each step.  5 cost 0.7-0.8 % of the six-photo SIDE on 12 identities of each
     # held-out set, 10 cost 1.8-3.4 % (research/README.md, "Faster collection fits").
     zbuffer_every: int = 5
+    # The face is near mirror-symmetric in the canonical frame (Unsup3D's premise; the networks' flip
+    # losses): the residual grid's squared asymmetry and the albedo's mean absolute asymmetry cost this
+    # much, so that what one side shows also shapes the other and the free albedo cannot take up the
+    # shading that the shape should explain.  0.1 / 0.1: six-photo SIDE / MAD -4.8 % / -6.5 % on the
+    # ICT tuning set, -8.4 % / -8.2 % on the canonical-mesh one (research/README.md, "A symmetric fit")
+    symmetry_depth: float = 0.1
+    symmetry_albedo: float = 0.1
 
     def __post_init__(self):
         invalid = self.steps < 0 or self.zbuffer_every < 1 or self.coarse < 3 or self.smooth < 0
+        invalid = invalid or self.symmetry_depth < 0 or self.symmetry_albedo < 0
         invalid = invalid or self.lr <= 0 or self.pose_lr <= 0 or self.robust < 0
         if self.min_photos < 2 or invalid:
             raise ConfigError(f"collection fit: invalid settings {self}")

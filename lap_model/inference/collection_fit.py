@@ -12,7 +12,8 @@ once the networks have spoken, the personalised face is fitted to every photo of
   scale), light and colour tint (geometric mean 1),
 
 by Adam on the absolute error of each photo in its face region (the canonical face prior seen from its
-predicted view, fixed), plus a bending penalty on the residual.  The error is *robust*: each pixel's
+predicted view, fixed), plus a bending penalty on the residual and a mirror-symmetry penalty on the
+residual and the albedo (the canonical frame's symmetry, Unsup3D's premise).  The error is *robust*: each pixel's
 is Cauchy-weighted against its photo's median error (``CollectionFitConfig.robust``), so that what the
 Lambertian surface cannot explain (a hand, glasses, an open mouth, a cast shadow) does not drag the
 views and the depth after it (docs/texture.md, "0.7").  The albedo is shared, so what differs between
@@ -121,7 +122,7 @@ def _descend(problem: _Problem, albedo: torch.Tensor, deltas: list[torch.Tensor]
             winners[0] = _winners(problem, *deltas)
         step[0] += 1
         errors = _photo_error(problem, albedo, *deltas, robust=cfg.robust, winners=winners[0])
-        return sum(errors) + cfg.smooth * _bending(deltas[0])
+        return sum(errors) + cfg.smooth * _bending(deltas[0]) + _asymmetry(deltas[0], albedo, cfg)
 
     clamp = lambda: albedo.clamp_(0.0, 1.0)  # noqa: E731
     # albedo, residual, views, lights, tints
@@ -198,6 +199,13 @@ def _bending(residual: torch.Tensor) -> torch.Tensor:
     r = residual[0, 0]
     lap = 4 * r[1:-1, 1:-1] - r[:-2, 1:-1] - r[2:, 1:-1] - r[1:-1, :-2] - r[1:-1, 2:]
     return lap.square().mean()
+
+
+def _asymmetry(residual: torch.Tensor, albedo: torch.Tensor, cfg: CollectionFitConfig) -> torch.Tensor:
+    """The mirror-asymmetry penalty of the residual grid (1, 1, C, C; mean square) and the albedo
+    (1, 3, S, S; mean absolute), each about the canonical frame's vertical centre line."""
+    depth = (residual - residual.flip(-1)).square().mean()
+    return cfg.symmetry_depth * depth + cfg.symmetry_albedo * (albedo - albedo.flip(-1)).abs().mean()
 
 
 def apply_fit(model, out, fit: CollectionFit):

@@ -62,6 +62,32 @@ def test_a_z_buffer_kept_for_five_steps_fits_as_well_as_one_drawn_at_every_step(
         CollectionFitConfig(zbuffer_every=0)
 
 
+def test_the_symmetry_penalty_costs_only_what_the_mirror_image_does_not_share():
+    from lap_model.inference.collection_fit import _asymmetry
+
+    cfg = CollectionFitConfig(symmetry_depth=2.0, symmetry_albedo=3.0)
+    grid, albedo = torch.rand(1, 1, 8, 8, dtype=torch.float64), torch.rand(1, 3, 6, 6, dtype=torch.float64)
+    symmetric = _asymmetry(grid + grid.flip(-1), albedo + albedo.flip(-1), cfg)
+    assert float(symmetric) == 0.0
+    expected = 2.0 * (grid - grid.flip(-1)).square().mean() + 3.0 * (albedo - albedo.flip(-1)).abs().mean()
+    torch.testing.assert_close(_asymmetry(grid, albedo, cfg), expected)
+    assert float(_asymmetry(grid, albedo, CollectionFitConfig(symmetry_depth=0, symmetry_albedo=0))) == 0.0
+    with pytest.raises(ConfigError, match="collection fit"):
+        CollectionFitConfig(symmetry_albedo=-1.0)
+
+
+def test_the_symmetric_fit_is_closer_to_the_truth_than_the_fit_without_it(model):
+    sides = []
+    for index in (25, 26):  # not the tuning identities (synthetic_confirm, the ICT tuning set)
+        coll, photos = _collection(index, 6)
+        fits = [reconstruct(photos, resolution=64, detect=False, model=model, texture_size=64,
+                            collection_fit=CollectionFitConfig(symmetry_depth=w, symmetry_albedo=w))
+                for w in (0.0, 0.1)]  # fmt: skip
+        sides.append([_side(rec, coll) for rec in fits])
+    plain, symmetric = np.mean(sides, axis=0)
+    assert symmetric < plain, sides
+
+
 def test_the_fit_needs_three_photos_and_can_be_tuned_or_turned_off(model):
     _, photos = _collection(24, 3)
     pair = reconstruct(photos[:2], resolution=64, detect=False, model=model, texture_size=64)
