@@ -3,4 +3,4 @@
 This package never imports bpy.  The public API is in :mod:`lap_model.reconstruct`.
 """
 
-__version__ = "0.14.0"
+__version__ = "0.15.0"

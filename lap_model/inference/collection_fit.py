@@ -13,14 +13,14 @@ once the networks have spoken, the personalised face is fitted to every photo of
 
 by Adam on the absolute error of each photo in its face region (the canonical face prior seen from its
 predicted view, fixed), plus a bending penalty on the residual and a mirror-symmetry penalty on the
-residual and the albedo (the canonical frame's symmetry, Unsup3D's premise).  The error is *robust*: each pixel's
-is Cauchy-weighted against its photo's median error (``CollectionFitConfig.robust``), so that what the
-Lambertian surface cannot explain (a hand, glasses, an open mouth, a cast shadow) does not drag the
-views and the depth after it (docs/texture.md, "0.7").  The albedo is shared, so what differs between
-the photos (the shading under different lights, the parallax of different views) has to be explained
-by the shape: photometric stereo and multi-view stereo inside LAP's own
-Lambertian renderer.  With one photo the albedo absorbs everything and the fit only hurts (SIDE +6 %,
-docs/model.md), so it runs from ``CollectionFitConfig.min_photos`` photos on.
+residual and the albedo (the canonical frame's symmetry, Unsup3D's premise). The error is *robust*: each
+pixel's is Cauchy-weighted against its photo's median error (``CollectionFitConfig.robust``), so that
+what the Lambertian surface cannot explain (a hand, glasses, an open mouth, a cast shadow) does not drag
+the views and the depth after it (docs/texture.md, "0.7"). The albedo is shared, so what differs between
+the photos (the shading under different lights, the parallax of different views) has to be explained by
+the shape: photometric stereo and multi-view stereo inside LAP's own Lambertian renderer. With one photo
+the albedo absorbs what the shape should explain and the fit hurts (MAD +1.3 %, symmetric albedo and
+all; research/README.md, "A symmetric fit"), so it runs from ``CollectionFitConfig.min_photos`` on.
 
 Photos kept out of the texture (the held-out check) never shape the face, but they are *placed*
 against it in the same loop: their view, light and tint are fitted with the albedo and depth detached
@@ -122,7 +122,8 @@ def _descend(problem: _Problem, albedo: torch.Tensor, deltas: list[torch.Tensor]
             winners[0] = _winners(problem, *deltas)
         step[0] += 1
         errors = _photo_error(problem, albedo, *deltas, robust=cfg.robust, winners=winners[0])
-        return sum(errors) + cfg.smooth * _bending(deltas[0]) + _asymmetry(deltas[0], albedo, cfg)
+        penalties = cfg.smooth * _bending(deltas[0]) + asymmetry_penalty(deltas[0], albedo, cfg)
+        return sum(errors) + penalties
 
     clamp = lambda: albedo.clamp_(0.0, 1.0)  # noqa: E731
     # albedo, residual, views, lights, tints
@@ -201,7 +202,7 @@ def _bending(residual: torch.Tensor) -> torch.Tensor:
     return lap.square().mean()
 
 
-def _asymmetry(residual: torch.Tensor, albedo: torch.Tensor, cfg: CollectionFitConfig) -> torch.Tensor:
+def asymmetry_penalty(residual: torch.Tensor, albedo: torch.Tensor, cfg: CollectionFitConfig) -> torch.Tensor:
     """The mirror-asymmetry penalty of the residual grid (1, 1, C, C; mean square) and the albedo
     (1, 3, S, S; mean absolute), each about the canonical frame's vertical centre line."""
     depth = (residual - residual.flip(-1)).square().mean()

@@ -63,15 +63,16 @@ def test_a_z_buffer_kept_for_five_steps_fits_as_well_as_one_drawn_at_every_step(
 
 
 def test_the_symmetry_penalty_costs_only_what_the_mirror_image_does_not_share():
-    from lap_model.inference.collection_fit import _asymmetry
+    from lap_model.inference.collection_fit import asymmetry_penalty
 
     cfg = CollectionFitConfig(symmetry_depth=2.0, symmetry_albedo=3.0)
     grid, albedo = torch.rand(1, 1, 8, 8, dtype=torch.float64), torch.rand(1, 3, 6, 6, dtype=torch.float64)
-    symmetric = _asymmetry(grid + grid.flip(-1), albedo + albedo.flip(-1), cfg)
+    symmetric = asymmetry_penalty(grid + grid.flip(-1), albedo + albedo.flip(-1), cfg)
     assert float(symmetric) == 0.0
     expected = 2.0 * (grid - grid.flip(-1)).square().mean() + 3.0 * (albedo - albedo.flip(-1)).abs().mean()
-    torch.testing.assert_close(_asymmetry(grid, albedo, cfg), expected)
-    assert float(_asymmetry(grid, albedo, CollectionFitConfig(symmetry_depth=0, symmetry_albedo=0))) == 0.0
+    torch.testing.assert_close(asymmetry_penalty(grid, albedo, cfg), expected)
+    off = CollectionFitConfig(symmetry_depth=0, symmetry_albedo=0)
+    assert float(asymmetry_penalty(grid, albedo, off)) == 0.0
     with pytest.raises(ConfigError, match="collection fit"):
         CollectionFitConfig(symmetry_albedo=-1.0)
 
