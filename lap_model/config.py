@@ -200,8 +200,9 @@ class CollectionFitConfig:
     # The face is near mirror-symmetric in the canonical frame (Unsup3D's premise; the networks' flip
     # losses): the residual grid's squared asymmetry and the albedo's mean absolute asymmetry cost this
     # much, so that what one side shows also shapes the other and the free albedo cannot take up the
-    # shading that the shape should explain.  0.1 / 0.1: six-photo SIDE / MAD -4.8 % / -6.5 % on the
-    # ICT tuning set, -8.4 % / -8.2 % on the canonical-mesh one (research/README.md, "A symmetric fit")
+    # shading that the shape should explain.  0.1 / 0.1: six-photo SIDE / MAD -4.0 % / -6.4 % on all 120
+    # targets of the ICT tuning set, -8.4 % / -8.2 % on the canonical-mesh one (photo 0 the target;
+    # research/README.md, "A symmetric fit")
     symmetry_depth: float = 0.1
     symmetry_albedo: float = 0.1
 

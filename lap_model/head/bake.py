@@ -1,14 +1,14 @@
 """The photo texture re-targeted to the head's UV atlas.
 
 The face relief's texture (:mod:`lap_model.phototexture`: projected, de-lit, visibility-weighted,
-blended and completed by symmetry) lies in the canonical frame.  Each texel of the head's skin atlas
+blended and completed by symmetry) lies in the canonical frame. Each texel of the head's skin atlas
 (face and head-and-neck parts) is a point on the fitted head (its UV triangle, barycentric weights);
-posed in the photo's expression and projected into the canonical frame it reads the face texture, where that
-point is the surface LAP saw (its depth agrees with LAP's depth, it faces the camera, it lies in the
-face mask).  The weight fades over the mask's rim; everything else gets the face's skin tone (its
+posed in the photo's expression and projected into the canonical frame it reads the face texture, where
+that point is the surface LAP saw (its depth agrees with LAP's depth, it faces the camera, it lies in
+the face mask). The weight fades over the mask's rim; everything else gets the face's skin tone (its
 median), the mouth socket a darker shade of it, and the scalp a neutral colour (:func:`scalp_weights`:
-hair is not modelled, and a bald skin tone there reads as a bald head).  The atlas is H x 2H (face
-tile left, back of the head right), H = ``size``.
+hair is not modelled, and a bald skin tone there reads as a bald head). The atlas is H x 2H (face tile
+left, back of the head right), H = ``size``.
 
 The texel -> (triangle, barycentric) map depends on the template alone: it is made once per size.
 """
@@ -109,13 +109,13 @@ def face_texels(size: int) -> FaceTexels:
     from scipy import sparse
 
     template, tm = load_template(), texel_map(size)
-    face = tm.part <= 1  # the face and head_neck parts (SKIN_PARTS' first two)
-    verts = template.corner_verts[tm.corners[face]]
+    skin = tm.part <= 1  # the face and head_neck parts (SKIN_PARTS' first two)
+    verts = template.corner_verts[tm.corners[skin]]
     rows = np.repeat(np.arange(len(verts)), 3)
-    matrix = sparse.csr_matrix((tm.bary[face].ravel(), (rows, verts.ravel())),
+    matrix = sparse.csr_matrix((tm.bary[skin].ravel(), (rows, verts.ravel())),
                                shape=(len(verts), template.num_vertices), dtype=np.float32)  # fmt: skip
     flat = tm.rows * tm.shape[1] + tm.cols
-    return FaceTexels(flat[face], matrix, flat[tm.part == 2], tm.shape)
+    return FaceTexels(flat[skin], matrix, flat[tm.part == 2], tm.shape)
 
 
 @cache
