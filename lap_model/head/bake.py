@@ -119,12 +119,18 @@ def face_texels(size: int) -> FaceTexels:
 
 
 @cache
+def texel_points(size: int) -> np.ndarray:
+    """(N, 3) float32: the point of the template's neutral head (cm) at each texel of :func:`texel_map`."""
+    template, tm = load_template(), texel_map(size)
+    corners = np.asarray(template.neutral, np.float32)[template.corner_verts[tm.corners]]
+    return np.einsum("nk,nkd->nd", tm.bary, corners)
+
+
+@cache
 def scalp_weights(size: int) -> np.ndarray:
     """(size * 2 size,) flat atlas weights in [0, 1]: how far each skin texel lies in the scalp, above
     ``HAIRLINE`` on the template's neutral head (0 for texels no skin triangle covers)."""
-    template, tm = load_template(), texel_map(size)
-    points = np.einsum("nk,nkd->nd", tm.bary, np.asarray(template.neutral, np.float32)[
-        template.corner_verts[tm.corners]])  # fmt: skip
+    tm, points = texel_map(size), texel_points(size)
     knots_z, knots_y = (np.array(k, np.float32) for k in zip(*HAIRLINE, strict=True))
     above = points[:, 1] - np.interp(points[:, 2], knots_z, knots_y)
     t = np.clip(above / HAIRLINE_FEATHER + 0.5, 0.0, 1.0)

@@ -3,7 +3,7 @@
 import numpy as np
 from head_synthetic import random_person, synthetic_reconstruction
 
-from lap_model.head.bake import SCALP_SHADE, scalp_weights, texel_map
+from lap_model.head.bake import SCALP_SHADE, scalp_weights, texel_map, texel_points
 from lap_model.head.build import build_head
 from lap_model.head.template import load_template
 
@@ -11,10 +11,9 @@ from lap_model.head.template import load_template
 def test_the_photo_reaches_the_skin_it_sees_the_scalp_a_neutral_and_the_rest_a_skin_tone():
     rec = synthetic_reconstruction(*random_person(5))
     head = build_head(rec, scale=1.0, texture_size=128)
-    texture, tm, template = head.texture, texel_map(128), load_template()
+    texture, tm, points = head.texture, texel_map(128), texel_points(128)
     assert texture.shape == (128, 256, 3) and np.isfinite(texture).all()
     scalp = scalp_weights(128).reshape(tm.shape)[tm.rows, tm.cols]
-    points = np.einsum("nk,nkd->nd", tm.bary, template.neutral[template.corner_verts[tm.corners]])
     at = lambda keep: texture[tm.rows[keep], tm.cols[keep]]  # noqa: E731
     face = at(tm.part == 0)
     back = at((tm.part == 1) & (scalp == 0) & (points[:, 2] < -2.0))  # behind the ears: no photo sees it
@@ -33,9 +32,8 @@ def test_the_photo_reaches_the_skin_it_sees_the_scalp_a_neutral_and_the_rest_a_s
 
 
 def test_the_scalp_is_the_top_and_back_of_the_head_and_not_the_face_or_the_ears():
-    template, tm = load_template(), texel_map(64)
+    template, tm, points = load_template(), texel_map(64), texel_points(64)
     scalp = scalp_weights(64).reshape(tm.shape)[tm.rows, tm.cols]
-    points = np.einsum("nk,nkd->nd", tm.bary, template.neutral[template.corner_verts[tm.corners]])
     landmarks = template.neutral[template.landmarks68]
     brows, chin = landmarks[17:27, 1].max(), landmarks[8, 1]
     front = points[:, 2] > 6.0
